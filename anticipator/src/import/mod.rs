@@ -1,0 +1,1 @@
+//! Importers: real data in, episodes and feature sequences out.
