@@ -9,13 +9,17 @@ pub const LANDMARK_COUNT: usize = 68;
 /// The five classes of the Brain4Cars data, in the order of the published
 /// folds' `actions` lists (index + 1 is the fold label; 0 is padding).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
 pub enum Maneuver {
     /// Driving straight: no maneuver follows.
+    #[serde(rename = "end_action")]
     EndAction,
+    #[serde(rename = "lchange")]
     LChange,
+    #[serde(rename = "rchange")]
     RChange,
+    #[serde(rename = "lturn")]
     LTurn,
+    #[serde(rename = "rturn")]
     RTurn,
 }
 
@@ -192,5 +196,12 @@ mod tests {
             assert_eq!(Maneuver::from_name(m.name()), Some(m));
         }
         assert_eq!(Maneuver::from_name("uturn"), None);
+    }
+
+    #[test]
+    fn serialised_names_are_the_data_set_names() {
+        for m in Maneuver::ALL {
+            assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
+        }
     }
 }
