@@ -230,4 +230,130 @@ mod tests {
         // atan2(0, 0) = 0: a zero vector is in the third angle bin.
         assert_eq!(bin4(0f64.atan2(0.0), [-FRAC_PI_2, 0.0, FRAC_PI_2]), 2);
     }
+
+    use crate::episode::{LanePosition, Maneuver, Source};
+
+    /// An episode of `n` frames where every point moves by (dx, dy) pixels
+    /// per frame, at a known speed, on lane 2 of 3.
+    fn moving(n: usize, dx: f64, dy: f64) -> Episode {
+        let inside = (0..n)
+            .map(|i| {
+                let p = |k: usize| [k as f64 + dx * i as f64, 2.0 * k as f64 + dy * i as f64];
+                InsideFrame {
+                    face_box_px: Some([0.0, 0.0, 100.0, 100.0]),
+                    landmarks_px: (0..68).map(p).collect(),
+                    match_prev_px: if i == 0 { vec![] } else { (0..68).map(p).collect() },
+                    match_next_px: (0..68).map(p).collect(),
+                    head_euler_rad: Some([0.1, -0.2, 0.3]),
+                    likelihood: Some(-0.1),
+                }
+            })
+            .collect();
+        let outside = (0..n)
+            .map(|_| OutsideFrame {
+                speed_kmh: Some(80.0),
+                lane: Some(LanePosition { lane_no: 2, total_lanes: 3 }),
+                intersection: Some(false),
+                junction_distance_m: None,
+            })
+            .collect();
+        Episode {
+            id: "test_0_0_1".into(),
+            source: Source::Synthetic { scenario: "unit".into(), seed: 0 },
+            maneuver: Maneuver::LChange,
+            frame_rate_hz: 25.0,
+            first_tracked_frame: 0,
+            maneuver_start_frame: n - 1,
+            inside,
+            outside,
+        }
+    }
+
+    #[test]
+    fn steady_rightward_motion() {
+        let ep = moving(150, 3.0, 0.0);
+        let f = extract(&ep, FeatureLayout::HeadPose16);
+        assert_eq!(f.len(), 7);
+        let w = &f[6];
+        assert_eq!(w.len(), 16);
+        // Head pose: 20 frames of (0.1, -0.2, 0.3) summed, over 21.
+        assert!((w[0] - 2.0 / 21.0).abs() < 1e-12);
+        assert!((w[1] + 4.0 / 21.0).abs() < 1e-12);
+        // All 20 per-frame means are 3: the fourth bin, L2-normalised.
+        assert_eq!(&w[3..7], &[0.0, 0.0, 0.0, 1.0]);
+        // 1360 angles of 0: third bin, divided by the norm 1360.
+        assert_eq!(&w[7..11], &[0.0, 0.0, 1.0, 0.0]);
+        assert_eq!(w[11], 3.0);
+        // Lane 2 of 3: both changes possible, no intersection; 80 km/h.
+        assert_eq!(&w[12..15], &[1.0, 1.0, 0.0]);
+        assert_eq!(w[15], 0.5);
+    }
+
+    #[test]
+    fn frames_with_no_matched_points_count_one_zero_vector() {
+        let mut ep = moving(150, -3.0, 0.0);
+        for f in &mut ep.inside[130..=149] {
+            f.match_prev_px.clear();
+        }
+        let w = &extract(&ep, FeatureLayout::Face13)[6];
+        // The last window is frames 129..149; every pair in it lost its
+        // matches: 20 zero means (third bin) and 20 single zero vectors
+        // (third angle bin, normalised by sqrt(20^2)).
+        assert_eq!(&w[0..4], &[0.0, 0.0, 1.0, 0.0]);
+        assert_eq!(&w[4..8], &[0.0, 0.0, 1.0, 0.0]);
+        assert_eq!(w[8], 0.0);
+    }
+
+    #[test]
+    fn unknown_speed_and_lane_use_the_reference_defaults() {
+        let mut ep = moving(150, 1.0, 1.0);
+        for o in &mut ep.outside {
+            o.speed_kmh = None;
+            o.lane = None;
+            o.intersection = None;
+        }
+        let w = &extract(&ep, FeatureLayout::Face13)[0];
+        assert_eq!(&w[9..12], &[1.0, 1.0, 0.0]);
+        assert_eq!(w[12], 30.0 / 160.0);
+    }
+
+    #[test]
+    fn unknown_speed_frames_are_ignored_in_the_mean() {
+        let mut ep = moving(150, 1.0, 1.0);
+        // Window 7 averages frames 129..148; make half of them unknown and
+        // the rest 40 km/h.
+        for (i, o) in ep.outside.iter_mut().enumerate() {
+            o.speed_kmh = if i % 2 == 0 { None } else { Some(40.0) };
+        }
+        let w = &extract(&ep, FeatureLayout::Face13)[6];
+        assert_eq!(w[12], 40.0 / 160.0);
+    }
+
+    #[test]
+    fn lane_edges_and_intersection() {
+        let mut ep = moving(150, 0.0, 0.0);
+        for o in &mut ep.outside {
+            o.lane = Some(LanePosition { lane_no: 1, total_lanes: 1 });
+            o.intersection = Some(true);
+        }
+        let w = &extract(&ep, FeatureLayout::Face13)[0];
+        assert_eq!(&w[9..12], &[0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn short_events_give_no_windows_and_late_tracks_fewer() {
+        assert!(extract(&moving(20, 1.0, 0.0), FeatureLayout::Face13).is_empty());
+        let mut ep = moving(150, 1.0, 0.0);
+        ep.first_tracked_frame = 60;
+        // k = 149, 129, 109, 89 (k - 20 > 60); 69 - 20 = 49 is not.
+        assert_eq!(extract(&ep, FeatureLayout::Face13).len(), 4);
+    }
+
+    #[test]
+    fn window_beyond_the_frames_is_none() {
+        let ep = moving(30, 1.0, 0.0);
+        assert!(window_features(&ep.inside, &ep.outside, Window { end_frame: 30 }, FeatureLayout::Face13).is_none());
+        assert!(window_features(&ep.inside, &ep.outside, Window { end_frame: 10 }, FeatureLayout::Face13).is_none());
+        assert!(window_features(&ep.inside, &ep.outside, Window { end_frame: 29 }, FeatureLayout::Face13).is_some());
+    }
 }

@@ -1,0 +1,3 @@
+pub mod features;
+pub mod import;
+pub mod split;
