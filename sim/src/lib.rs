@@ -2,3 +2,6 @@
 //! and the cabin camera, producing episodes in the `anticipator` form.
 
 pub use anticipator;
+
+pub mod python_env;
+pub mod sumo;

@@ -2,21 +2,80 @@
 //! instead of returning a silent default, so importers can name the field
 //! that was wrong.
 
+use std::cell::Cell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::Once;
 
 use matrw::{MatFile, MatVariable, MatlabType};
 
 /// Parses a MAT-file held in memory.
 ///
-/// `matrw`'s parser indexes and unwraps internally on malformed input, so a
-/// corrupt file could panic inside it; the panic is caught here and turned
-/// into an error because bad input must never take the process down.
+/// `matrw`'s parser unwraps internally on some malformed input (a truncated
+/// deflate stream, for one), so a corrupt file could panic inside it; the
+/// panic is caught here and turned into an error, because bad input must
+/// never take the process down, and its message is kept off stderr.
 pub fn parse(bytes: &[u8]) -> Result<MatFile, String> {
-    match catch_unwind(AssertUnwindSafe(|| matrw::load_matfile_from_u8(bytes))) {
+    install_quiet_panic_hook();
+    QUIET_PANICS.with(|q| q.set(true));
+    let result = catch_unwind(AssertUnwindSafe(|| matrw::load_matfile_from_u8(bytes)));
+    QUIET_PANICS.with(|q| q.set(false));
+    match result {
         Ok(Ok(file)) => Ok(file),
-        Ok(Err(e)) => Err(format!("not a readable MAT-file (v5/v7): {e:?}")),
-        Err(_) => Err("not a readable MAT-file: the parser rejected its structure".into()),
+        Ok(Err(e)) => Err(format!("not a readable MAT-file (v5/v7): {}", first_cause(&format!("{e:?}")))),
+        Err(payload) => {
+            let why = payload
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| payload.downcast_ref::<&str>().copied())
+                .unwrap_or("malformed structure");
+            Err(format!("not a readable MAT-file: {}", first_cause(why)))
+        }
     }
+}
+
+thread_local! {
+    static QUIET_PANICS: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Chains a hook that stays silent for panics caught by [`parse`] on this
+/// thread and defers to the previous hook for every other panic.
+fn install_quiet_panic_hook() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET_PANICS.with(Cell::get) {
+                previous(info);
+            }
+        }));
+    });
+}
+
+/// binrw's errors print a framed, coloured backtrace; keep the one line
+/// that says what went wrong.
+fn first_cause(text: &str) -> String {
+    let mut plain = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            // Skip an ANSI colour sequence: ESC [ ... m
+            for d in chars.by_ref() {
+                if d == 'm' {
+                    break;
+                }
+            }
+        } else {
+            plain.push(c);
+        }
+    }
+    let line = plain
+        .lines()
+        .map(str::trim)
+        .find(|l| l.contains("Error:"))
+        .map(|l| l.trim_start_matches(|c: char| c.is_ascii_digit() || c == ':' || c == ' '))
+        .or_else(|| plain.lines().map(str::trim).find(|l| !l.is_empty()))
+        .unwrap_or("unknown error");
+    line.chars().take(200).collect()
 }
 
 pub fn variable<'a>(file: &'a MatFile, name: &str) -> Result<&'a MatVariable, String> {

@@ -1,0 +1,32 @@
+# The two set-up commands are `make demo` and `make test`; both run `setup`
+# first, which creates .venv (pinned SUMO/libsumo from PyPI) when missing.
+SHELL := /bin/bash
+CARGO ?= cargo
+TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
+B4C := $(TARGET_DIR)/release/b4c
+OUT ?= out
+
+.PHONY: setup build demo test bench clean-out
+
+setup:
+	@bash scripts/setup-venv.sh
+
+build: setup
+	$(CARGO) build --release --locked
+
+# The main job on the real data, until the simulator lands: import every
+# event as an MCAP episode, check the extractor against the published folds
+# from those episodes, and make the drive-grouped folds.
+demo: build
+	$(B4C) import brain4cars --out $(OUT)/episodes
+	$(B4C) features check --episodes $(OUT)/episodes
+	$(B4C) split --episodes $(OUT)/episodes --out $(OUT)/split.json
+
+test: setup
+	$(CARGO) test --workspace --locked
+
+bench: build
+	$(B4C) bench features
+
+clean-out:
+	rm -rf $(OUT)

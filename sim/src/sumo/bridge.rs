@@ -1,0 +1,469 @@
+//! A running SUMO simulation in this process, through libsumo.
+//!
+//! libsumo is one global simulation per process and not thread-safe, so
+//! [`Sumo`] is a guard: at most one exists at a time (a second
+//! [`Sumo::start`] returns [`SumoError::AlreadyRunning`]), its calls take
+//! `&mut self`, and dropping it closes SUMO. Parallel runs are separate
+//! processes. Once closed, a new one can be started in the same process.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use pyo3::prelude::*;
+
+use super::error::SumoError;
+use super::interpreter::{self, Libsumo};
+use super::preflight;
+use super::tools::SumoTools;
+use crate::python_env::PythonEnv;
+
+/// A point in SUMO's network coordinates (metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct XY {
+    pub x: f64,
+    pub y: f64,
+}
+
+impl From<(f64, f64)> for XY {
+    fn from((x, y): (f64, f64)) -> Self {
+        XY { x, y }
+    }
+}
+
+/// Geographic position (degrees), from the network's projection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LonLat {
+    pub lon: f64,
+    pub lat: f64,
+}
+
+/// Whether to check the arguments in a child `sumo` first (see
+/// [`preflight`](super::preflight) for why that is the default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preflight {
+    /// Dry-run the arguments in a subprocess; a SUMO crash there is an error
+    /// here instead of the end of this process.
+    Subprocess,
+    /// Start in-process straight away: saves one network load, but a network
+    /// that crashes SUMO crashes b4c.
+    Skip,
+}
+
+/// A vehicle for [`Sumo::add_vehicle`]; the strings are SUMO's
+/// (`depart="now"`, `departLane="best"`, `departSpeed="max"`, ...).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VehicleSpec {
+    pub id: String,
+    pub route: String,
+    pub type_id: String,
+    pub depart: String,
+    pub depart_lane: String,
+    pub depart_pos: String,
+    pub depart_speed: String,
+}
+
+impl VehicleSpec {
+    /// libsumo's defaults: default type, depart now on the first lane at
+    /// the route's start, standing.
+    pub fn new(id: impl Into<String>, route: impl Into<String>) -> Self {
+        VehicleSpec {
+            id: id.into(),
+            route: route.into(),
+            type_id: "DEFAULT_VEHTYPE".into(),
+            depart: "now".into(),
+            depart_lane: "first".into(),
+            depart_pos: "base".into(),
+            depart_speed: "0".into(),
+        }
+    }
+}
+
+/// Set while a [`Sumo`] exists.
+static RUNNING: AtomicBool = AtomicBool::new(false);
+
+/// Holds the one-instance slot; releasing it on drop covers every early
+/// return of a failed start.
+struct Slot;
+
+impl Slot {
+    fn claim() -> Result<Slot, SumoError> {
+        RUNNING
+            .compare_exchange(false, true, Ordering::AcqRel, Ordering::Acquire)
+            .map(|_| Slot)
+            .map_err(|_| SumoError::AlreadyRunning)
+    }
+}
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        RUNNING.store(false, Ordering::Release);
+    }
+}
+
+/// The running simulation.
+pub struct Sumo {
+    lib: &'static Libsumo,
+    tools: SumoTools,
+    closed: bool,
+    // Declared last so it is released after `Drop::drop` closed SUMO.
+    _slot: Slot,
+}
+
+impl Sumo {
+    /// Start SUMO in-process with `args` (everything after the program name,
+    /// e.g. `["-n", "net.xml", "--step-length", "0.04"]`), after a dry run in
+    /// a subprocess.
+    pub fn start(env: &PythonEnv, args: &[impl AsRef<str>]) -> Result<Sumo, SumoError> {
+        Sumo::start_with(env, args, Preflight::Subprocess)
+    }
+
+    pub fn start_with(
+        env: &PythonEnv,
+        args: &[impl AsRef<str>],
+        preflight: Preflight,
+    ) -> Result<Sumo, SumoError> {
+        let slot = Slot::claim()?;
+        let tools = SumoTools::locate(env)?;
+        let args: Vec<String> = args.iter().map(|a| a.as_ref().to_string()).collect();
+        if preflight == Preflight::Subprocess {
+            preflight::check(&tools, &args)?;
+        }
+        let lib = interpreter::load(env)?;
+        let mut cmd = vec![tools.sumo().to_string_lossy().into_owned()];
+        cmd.extend(args);
+        Python::attach(|py| {
+            let module = lib.module.bind(py);
+            match module.call_method1("start", (cmd,)) {
+                Ok(_) => Ok(()),
+                Err(err) => {
+                    let error = lib.error(py, &err);
+                    // Leave libsumo clean for a later start; a close after a
+                    // failed start is a no-op or raises, either is fine.
+                    let _ = module.call_method0("close");
+                    Err(error)
+                }
+            }
+        })?;
+        Ok(Sumo {
+            lib,
+            tools,
+            closed: false,
+            _slot: slot,
+        })
+    }
+
+    /// The SUMO programs of the environment this simulation runs from.
+    pub fn tools(&self) -> &SumoTools {
+        &self.tools
+    }
+
+    /// libsumo's own version label, e.g. "SUMO 1.28.0".
+    pub fn version_label(&self) -> &str {
+        &self.lib.version_label
+    }
+
+    /// Close the simulation, reporting SUMO's error if closing fails
+    /// (dropping closes too, silently).
+    pub fn close(mut self) -> Result<(), SumoError> {
+        self.closed = true;
+        let lib = self.lib;
+        Python::attach(|py| {
+            lib.module
+                .bind(py)
+                .call_method0("close")
+                .map(drop)
+                .map_err(|e| lib.error(py, &e))
+        })
+    }
+
+    /// Run `f` attached to Python, mapping its exception to [`SumoError`].
+    fn with<R>(
+        &mut self,
+        f: impl for<'py> FnOnce(Python<'py>, &'static Libsumo) -> PyResult<R>,
+    ) -> Result<R, SumoError> {
+        let lib = self.lib;
+        Python::attach(|py| f(py, lib).map_err(|e| lib.error(py, &e)))
+    }
+
+    // --- simulation -----------------------------------------------------
+
+    /// Advance one step (`--step-length`).
+    pub fn step(&mut self) -> Result<(), SumoError> {
+        self.with(|py, lib| lib.module.bind(py).call_method0("simulationStep").map(drop))
+    }
+
+    /// Advance until simulation time `t` (seconds).
+    pub fn step_until(&mut self, t: f64) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            lib.module
+                .bind(py)
+                .call_method1("simulationStep", (t,))
+                .map(drop)
+        })
+    }
+
+    /// Current simulation time (seconds).
+    pub fn time(&mut self) -> Result<f64, SumoError> {
+        self.with(|py, lib| lib.simulation.bind(py).call_method0("getTime")?.extract())
+    }
+
+    /// Step length (seconds).
+    pub fn delta_t(&mut self) -> Result<f64, SumoError> {
+        self.with(|py, lib| lib.simulation.bind(py).call_method0("getDeltaT")?.extract())
+    }
+
+    /// Vehicles running plus those still to depart; 0 when traffic is done.
+    pub fn min_expected_vehicles(&mut self) -> Result<i64, SumoError> {
+        self.with(|py, lib| {
+            lib.simulation
+                .bind(py)
+                .call_method0("getMinExpectedNumber")?
+                .extract()
+        })
+    }
+
+    /// Lower-left and upper-right corners of the network.
+    pub fn net_boundary(&mut self) -> Result<(XY, XY), SumoError> {
+        self.with(|py, lib| {
+            let (lo, hi): ((f64, f64), (f64, f64)) = lib
+                .simulation
+                .bind(py)
+                .call_method0("getNetBoundary")?
+                .extract()?;
+            Ok((lo.into(), hi.into()))
+        })
+    }
+
+    /// Network coordinates to longitude/latitude (the network's projection;
+    /// a generated network without one maps x, y to themselves).
+    pub fn xy_to_lon_lat(&mut self, p: XY) -> Result<LonLat, SumoError> {
+        self.with(|py, lib| {
+            let (lon, lat): (f64, f64) = lib
+                .simulation
+                .bind(py)
+                .call_method1("convertGeo", (p.x, p.y, false))?
+                .extract()?;
+            Ok(LonLat { lon, lat })
+        })
+    }
+
+    pub fn lon_lat_to_xy(&mut self, g: LonLat) -> Result<XY, SumoError> {
+        self.with(|py, lib| {
+            let xy: (f64, f64) = lib
+                .simulation
+                .bind(py)
+                .call_method1("convertGeo", (g.lon, g.lat, true))?
+                .extract()?;
+            Ok(xy.into())
+        })
+    }
+
+    // --- network --------------------------------------------------------
+
+    pub fn edge_lane_count(&mut self, edge_id: &str) -> Result<usize, SumoError> {
+        self.with(|py, lib| {
+            lib.edge
+                .bind(py)
+                .call_method1("getLaneNumber", (edge_id,))?
+                .extract()
+        })
+    }
+
+    /// A lane's centre line, as network points.
+    pub fn lane_shape(&mut self, lane_id: &str) -> Result<Vec<XY>, SumoError> {
+        self.with(|py, lib| {
+            let points: Vec<(f64, f64)> = lib
+                .lane
+                .bind(py)
+                .call_method1("getShape", (lane_id,))?
+                .extract()?;
+            Ok(points.into_iter().map(XY::from).collect())
+        })
+    }
+
+    pub fn lane_length(&mut self, lane_id: &str) -> Result<f64, SumoError> {
+        self.with(|py, lib| {
+            lib.lane
+                .bind(py)
+                .call_method1("getLength", (lane_id,))?
+                .extract()
+        })
+    }
+
+    // --- vehicles -------------------------------------------------------
+
+    pub fn vehicle_ids(&mut self) -> Result<Vec<String>, SumoError> {
+        self.with(|py, lib| lib.vehicle.bind(py).call_method0("getIDList")?.extract())
+    }
+
+    pub fn vehicle_position(&mut self, id: &str) -> Result<XY, SumoError> {
+        self.with(|py, lib| {
+            let xy: (f64, f64) = lib
+                .vehicle
+                .bind(py)
+                .call_method1("getPosition", (id,))?
+                .extract()?;
+            Ok(xy.into())
+        })
+    }
+
+    /// Speed (m/s).
+    pub fn vehicle_speed(&mut self, id: &str) -> Result<f64, SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getSpeed", (id,))?
+                .extract()
+        })
+    }
+
+    /// Heading in SUMO's convention: degrees clockwise from north.
+    pub fn vehicle_angle(&mut self, id: &str) -> Result<f64, SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getAngle", (id,))?
+                .extract()
+        })
+    }
+
+    pub fn vehicle_lane_id(&mut self, id: &str) -> Result<String, SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getLaneID", (id,))?
+                .extract()
+        })
+    }
+
+    /// Lane index on its edge, 0 = rightmost.
+    pub fn vehicle_lane_index(&mut self, id: &str) -> Result<i32, SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getLaneIndex", (id,))?
+                .extract()
+        })
+    }
+
+    /// The edge the vehicle is on (an internal `:junction` edge inside
+    /// intersections).
+    pub fn vehicle_road_id(&mut self, id: &str) -> Result<String, SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getRoadID", (id,))?
+                .extract()
+        })
+    }
+
+    /// Place a vehicle at `pos` (the ego car is driven this way).
+    /// `angle`: heading in degrees from north, `None` to let SUMO derive it;
+    /// `keep_route`: SUMO's bit set (1 = stay on the route, 2 = anywhere).
+    pub fn move_to_xy(
+        &mut self,
+        id: &str,
+        edge_id: &str,
+        lane_index: i32,
+        pos: XY,
+        angle: Option<f64>,
+        keep_route: i32,
+    ) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            let angle = angle.unwrap_or(lib.invalid_double);
+            lib.vehicle
+                .bind(py)
+                .call_method1(
+                    "moveToXY",
+                    (id, edge_id, lane_index, pos.x, pos.y, angle, keep_route),
+                )
+                .map(drop)
+        })
+    }
+
+    /// Hold the speed (m/s); a negative value gives control back to SUMO.
+    pub fn set_speed(&mut self, id: &str, speed: f64) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("setSpeed", (id, speed))
+                .map(drop)
+        })
+    }
+
+    /// Change to `lane_index` and stay there for `duration` seconds.
+    pub fn change_lane(
+        &mut self,
+        id: &str,
+        lane_index: i32,
+        duration: f64,
+    ) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("changeLane", (id, lane_index, duration))
+                .map(drop)
+        })
+    }
+
+    /// SUMO's lane-change mode bit set (0 = no autonomous changes).
+    pub fn set_lane_change_mode(&mut self, id: &str, mode: i32) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("setLaneChangeMode", (id, mode))
+                .map(drop)
+        })
+    }
+
+    pub fn add_route(&mut self, route_id: &str, edges: &[&str]) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            lib.route
+                .bind(py)
+                .call_method1("add", (route_id, edges.to_vec()))
+                .map(drop)
+        })
+    }
+
+    pub fn add_vehicle(&mut self, v: &VehicleSpec) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1(
+                    "add",
+                    (
+                        v.id.as_str(),
+                        v.route.as_str(),
+                        v.type_id.as_str(),
+                        v.depart.as_str(),
+                        v.depart_lane.as_str(),
+                        v.depart_pos.as_str(),
+                        v.depart_speed.as_str(),
+                    ),
+                )
+                .map(drop)
+        })
+    }
+}
+
+// By hand: the Python handles have nothing useful to show.
+impl std::fmt::Debug for Sumo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sumo")
+            .field("version", &self.lib.version_label)
+            .field("env", &self.lib.root)
+            .field("closed", &self.closed)
+            .finish()
+    }
+}
+
+impl Drop for Sumo {
+    fn drop(&mut self) {
+        if self.closed {
+            return;
+        }
+        let lib = self.lib;
+        // try_attach: never panic in drop, even if the interpreter is going
+        // away at process exit.
+        let _ = Python::try_attach(|py| lib.module.bind(py).call_method0("close").map(drop));
+    }
+}

@@ -1,0 +1,17 @@
+//! SUMO in-process through libsumo, imported into embedded CPython (pyo3)
+//! from the project's Python environment.
+//!
+//! - [`Sumo`]: the running simulation (one per process) and its typed calls.
+//! - [`SumoTools`]: SUMO's programs and scripts for scenario generation.
+//! - [`SumoError`]: everything that can go wrong, SUMO's messages included.
+
+mod bridge;
+mod error;
+mod interpreter;
+mod preflight;
+mod tools;
+
+pub use bridge::{LonLat, Preflight, Sumo, VehicleSpec, XY};
+pub use error::SumoError;
+pub use interpreter::LIBSUMO_VERSION;
+pub use tools::SumoTools;

@@ -1,0 +1,70 @@
+//! The real Brain4Cars data through the CLI: the extractor reproduces the
+//! published folds, and importing to MCAP loses nothing the features use.
+
+mod common;
+use common::*;
+
+#[test]
+fn features_check_matches_the_published_folds_from_params_and_from_mcap() {
+    let Some(data) = data_root() else { return };
+    let params = data.join("params");
+    let reference = data.join("folds/all_new_features");
+    let p = params.to_str().unwrap();
+    let r = reference.to_str().unwrap();
+
+    let o = run(&["features", "check", "--params", p, "--reference", r]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let from_params = json_line(&o);
+    assert_eq!(from_params["events"], 561, "{from_params}");
+    assert!(from_params["matched"].as_u64().unwrap() >= 350, "{from_params}");
+    assert!(from_params["max_abs_diff"].as_f64().unwrap() <= 1e-4, "{from_params}");
+    assert_eq!(from_params["exact_at_6_digits"], 350, "{from_params}");
+
+    let out = tempfile::tempdir().unwrap();
+    let episodes = out.path().join("episodes");
+    let o = run(&["import", "brain4cars", "--params", p, "--out", episodes.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("imported 594 episodes"), "{text}");
+    for (class, n) in [("end_action", 234), ("lchange", 124), ("rchange", 123), ("lturn", 58), ("rturn", 55)] {
+        assert!(text.lines().any(|l| l.split_whitespace().collect::<Vec<_>>() == [class, &n.to_string()]), "{class} {n}: {text}");
+        let files = std::fs::read_dir(episodes.join(class)).unwrap().count();
+        assert_eq!(files, n, "{class}: one MCAP file per event");
+    }
+
+    let o = run(&["features", "check", "--episodes", episodes.to_str().unwrap(), "--reference", r]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json_line(&o), from_params, "features from the MCAP episodes differ from those from params/");
+}
+
+#[test]
+fn corrupt_files_are_listed_and_the_rest_imported() {
+    let Some(data) = data_root() else { return };
+    let src = data.join("params/lchange/20141019_132535_1229_1379/new_param_20141019_132535_1229_1379.mat");
+    let bytes = std::fs::read(&src).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let params = tmp.path().join("params");
+    let put = |class: &str, event: &str, content: &[u8]| {
+        let dir = params.join(class).join(event);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(format!("new_param_{event}.mat")), content).unwrap();
+    };
+    put("lchange", "20141019_132535_1229_1379", &bytes);
+    put("lchange", "20141019_132535_1_2", &bytes[..bytes.len() / 2]);
+    put("rturn", "20141019_132535_3_4", b"not a MAT-file at all");
+    put("rturn", "20141019_132535_5_6", &[]);
+
+    let out = tmp.path().join("episodes");
+    let o = run(&["import", "brain4cars", "--params", params.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "failures make the exit code non-zero");
+    let text = stdout(&o);
+    assert!(text.contains("imported 1 episodes"), "{text}");
+    let err = stderr(&o);
+    assert!(err.contains("3 file(s) failed"), "{err}");
+    for name in ["new_param_20141019_132535_1_2.mat", "new_param_20141019_132535_3_4.mat", "new_param_20141019_132535_5_6.mat"] {
+        assert!(err.contains(name), "{name} not named in {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(out.join("lchange/20141019_132535_1229_1379.mcap").is_file());
+    assert!(!out.join("rturn").exists() || std::fs::read_dir(out.join("rturn")).unwrap().count() == 0);
+}
