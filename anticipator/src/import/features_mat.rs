@@ -78,3 +78,65 @@ mod tests {
         assert!(parse_feature_sequences(&[0xffu8; 4096]).is_err());
     }
 }
+
+#[cfg(test)]
+mod real_data {
+    use std::path::PathBuf;
+
+    use super::*;
+    use crate::import::fold_pickle::{fold_dirs, read_fold};
+    use crate::reference_check::ReferenceIndex;
+
+    fn data_root() -> Option<PathBuf> {
+        let dir = std::env::var_os("B4C_DATA")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/brain4cars"));
+        if dir.join("features").is_dir() {
+            return Some(dir);
+        }
+        assert!(std::env::var("B4C_REQUIRE_DATA").as_deref() != Ok("1"), "B4C_REQUIRE_DATA=1 but no data at {}", dir.display());
+        eprintln!("skipped: no Brain4Cars data at {}", dir.display());
+        None
+    }
+
+    /// PROTOCOL.md 1.3: the `all` folds hold the f_13 sequences (every one
+    /// of the 124 lchange sequences).
+    #[test]
+    fn f13_lchange_sequences_are_the_all_folds_sequences() {
+        let Some(root) = data_root() else { return };
+        let lchange = read_feature_file(&root.join("features/lchange_f_13_ww_20_df_20.mat")).unwrap();
+        assert_eq!(lchange.maneuver, Maneuver::LChange);
+        assert_eq!(lchange.sequences.len(), 124);
+        assert!(lchange.sequences.iter().all(|s| s.iter().all(|w| w.len() == 13)));
+
+        let mut published = Vec::new();
+        for dir in fold_dirs(&root.join("folds/all")).unwrap() {
+            let fold = read_fold(&dir).unwrap();
+            published.extend(fold.train.sequences.iter().chain(&fold.test.sequences).map(|s| s.unpadded().features));
+        }
+        let index = ReferenceIndex::new(published);
+        let mut worst = 0.0f64;
+        for (i, seq) in lchange.sequences.iter().enumerate() {
+            let (_, diff) = index.nearest(seq).unwrap_or_else(|| panic!("no published sequence of length {}", seq.len()));
+            assert!(diff < 1e-4, "lchange sequence {i} is {diff} from the nearest published one");
+            worst = worst.max(diff);
+        }
+        eprintln!("124 lchange f_13 sequences found in the all folds, worst difference {worst:e}");
+    }
+
+    #[test]
+    fn every_feature_file_reads() {
+        let Some(root) = data_root() else { return };
+        let expected = [("end_action", 234), ("lchange", 124), ("rchange", 123), ("lturn", 58), ("rturn", 55)];
+        for (class, _) in expected {
+            for dims in [12usize, 13] {
+                let f = read_feature_file(&root.join(format!("features/{class}_f_{dims}_ww_20_df_20.mat"))).unwrap();
+                assert_eq!(f.maneuver.name(), class);
+                assert!(!f.sequences.is_empty());
+                for s in &f.sequences {
+                    assert!(s.iter().all(|w| w.len() == if dims == 12 { 9 } else { 13 }), "{class} f_{dims}");
+                }
+            }
+        }
+    }
+}
