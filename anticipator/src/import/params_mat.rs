@@ -238,4 +238,74 @@ mod tests {
             assert!(parse_lane_info(bad).is_err(), "{bad} should be rejected");
         }
     }
+
+    fn real_event() -> Option<(Vec<u8>, ParamsFile)> {
+        let root = std::env::var_os("B4C_DATA")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/brain4cars"));
+        let event = "20141019_132535_1229_1379";
+        let path = root.join(format!("params/lchange/{event}/new_param_{event}.mat"));
+        let Ok(bytes) = std::fs::read(&path) else {
+            assert!(std::env::var("B4C_REQUIRE_DATA").as_deref() != Ok("1"), "B4C_REQUIRE_DATA=1 but {} is missing", path.display());
+            eprintln!("skipped: {} is missing", path.display());
+            return None;
+        };
+        Some((bytes, ParamsFile { path, maneuver: Maneuver::LChange, event_id: event.into() }))
+    }
+
+    #[test]
+    fn a_real_event_reads_with_its_frames_and_lane() {
+        let Some((bytes, file)) = real_event() else { return };
+        let ep = parse_params(&bytes, &file).unwrap();
+        assert_eq!(ep.frame_count(), 151);
+        assert_eq!((ep.first_tracked_frame, ep.maneuver_start_frame), (0, 150));
+        assert_eq!(ep.outside[0].lane, Some(LanePosition { lane_no: 2, total_lanes: 3 }));
+        assert_eq!(ep.outside[0].intersection, Some(false));
+        // Values read off the file with matrw in exploration (frame 1).
+        assert_eq!(ep.outside[0].speed_kmh, Some(122.7205042639));
+        assert_eq!(ep.inside[0].face_box_px.unwrap()[0], 799.256555058353);
+        assert_eq!(ep.inside[0].landmarks_px.len(), 68);
+        assert_eq!(ep.inside[1].match_prev_px.len(), 68);
+    }
+
+    /// Seeded mutations of a real event file (bit flips, truncations,
+    /// overwritten lengths) must give errors or episodes, never a panic or
+    /// an abort.
+    #[test]
+    fn mutated_event_files_never_panic() {
+        let Some((bytes, file)) = real_event() else { return };
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut errors = 0;
+        for round in 0..400 {
+            let mut m = bytes.clone();
+            match round % 4 {
+                0 => m.truncate((next() as usize) % bytes.len()),
+                1 => {
+                    for _ in 0..1 + next() % 4 {
+                        let i = (next() as usize) % m.len();
+                        m[i] ^= 1 << (next() % 8);
+                    }
+                }
+                2 => {
+                    // Header and first element tags: where lengths live.
+                    let i = 128 + (next() as usize) % 64;
+                    m[i] = next() as u8;
+                }
+                _ => {
+                    let i = (next() as usize) % m.len();
+                    m.splice(i..i, (0..(next() % 16)).map(|_| next() as u8));
+                }
+            }
+            if parse_params(&m, &file).is_err() {
+                errors += 1;
+            }
+        }
+        assert!(errors > 300, "most mutations should be rejected, {errors} were");
+    }
 }
