@@ -2,6 +2,7 @@
 
 mod cmd;
 mod data_dir;
+mod parallel;
 mod progress;
 
 use std::process::ExitCode;

@@ -68,3 +68,38 @@ fn corrupt_files_are_listed_and_the_rest_imported() {
     assert!(out.join("lchange/20141019_132535_1229_1379.mcap").is_file());
     assert!(!out.join("rturn").exists() || std::fs::read_dir(out.join("rturn")).unwrap().count() == 0);
 }
+
+#[test]
+fn split_of_the_real_events_keeps_drives_apart_and_every_class_in_every_fold() {
+    let Some(data) = data_root() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("split.json");
+    let params = data.join("params");
+    let o = run(&["split", "--params", params.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("561 events split (33 too short for a window)"), "{text}");
+    let split: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let assignments = split["assignments"].as_array().unwrap();
+    assert_eq!(assignments.len(), 561);
+    let mut fold_of_drive = std::collections::BTreeMap::new();
+    let mut counts = [[0usize; 5]; 5];
+    let classes = ["end_action", "lchange", "rchange", "lturn", "rturn"];
+    for a in assignments {
+        let fold = a["fold"].as_u64().unwrap() as usize;
+        let drive = a["drive"].as_str().unwrap().to_string();
+        assert_eq!(*fold_of_drive.entry(drive.clone()).or_insert(fold), fold, "drive {drive} in two folds");
+        let c = classes.iter().position(|c| *c == a["maneuver"].as_str().unwrap()).unwrap();
+        counts[fold][c] += 1;
+    }
+    for (c, name) in classes.iter().enumerate() {
+        let per_fold: Vec<usize> = counts.iter().map(|r| r[c]).collect();
+        let (min, max) = (*per_fold.iter().min().unwrap(), *per_fold.iter().max().unwrap());
+        assert!(min > 0 && max - min <= 2, "{name} spread badly over folds: {per_fold:?}");
+    }
+    // The same data gives the same split, byte for byte.
+    let again = tmp.path().join("again.json");
+    let o = run(&["split", "--params", params.to_str().unwrap(), "--out", again.to_str().unwrap()]);
+    assert!(o.status.success());
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap());
+}

@@ -16,6 +16,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 
 use crate::data_dir;
+use crate::parallel;
 use crate::progress;
 
 #[derive(Subcommand)]
@@ -177,15 +178,19 @@ pub fn load_episodes(src: &SourceArgs) -> Result<(Vec<Episode>, Vec<ImportError>
     data_dir::require_dir(&params, "--params")?;
     let (files, mut failures) = list_params_files(&params)?;
     let pb = progress::bar(files.len() as u64, "reading");
+    let read = parallel::map(&files, |f| {
+        let r = read_params_file(f);
+        pb.inc(1);
+        r
+    });
+    pb.finish_and_clear();
     let mut episodes = Vec::with_capacity(files.len());
-    for f in &files {
-        match read_params_file(f) {
+    for r in read {
+        match r {
             Ok(ep) => episodes.push(ep),
             Err(e) => failures.push(e),
         }
-        pb.inc(1);
     }
-    pb.finish_and_clear();
     Ok((episodes, failures))
 }
 
@@ -197,16 +202,20 @@ fn load_mcap_episodes(dir: &Path) -> Result<(Vec<Episode>, Vec<ImportError>)> {
         bail!("{}: no .mcap episodes below it", dir.display());
     }
     let pb = progress::bar(paths.len() as u64, "reading");
+    let read = parallel::map(&paths, |p| {
+        let r = read_episode(p).map_err(|e| ImportError::new(p, e.to_string()));
+        pb.inc(1);
+        r
+    });
+    pb.finish_and_clear();
     let mut episodes = Vec::with_capacity(paths.len());
     let mut failures = Vec::new();
-    for p in &paths {
-        match read_episode(p) {
+    for r in read {
+        match r {
             Ok(ep) => episodes.push(ep),
-            Err(e) => failures.push(ImportError::new(p, e.to_string())),
+            Err(e) => failures.push(e),
         }
-        pb.inc(1);
     }
-    pb.finish_and_clear();
     Ok((episodes, failures))
 }
 

@@ -12,6 +12,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
 use crate::data_dir;
+use crate::parallel;
 use crate::progress;
 
 #[derive(Subcommand)]
@@ -44,22 +45,24 @@ fn brain4cars(a: Brain4carsArgs) -> Result<ExitCode> {
     let (files, mut failures) = list_params_files(&params)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let pb = progress::bar(files.len() as u64, "importing");
-    let mut counts: BTreeMap<Maneuver, usize> = BTreeMap::new();
-    for file in &files {
-        pb.set_message(file.event_id.clone());
+    let results = parallel::map(&files, |file| {
         let class_dir = a.out.join(file.maneuver.name());
         let written = read_params_file(file).and_then(|ep| {
             std::fs::create_dir_all(&class_dir).map_err(|e| ImportError::new(&class_dir, e.to_string()))?;
             let path = class_dir.join(format!("{}.mcap", ep.id));
             write_episode(&path, &ep).map_err(|e| ImportError::new(&path, e.to_string()))
         });
-        match written {
-            Ok(()) => *counts.entry(file.maneuver).or_default() += 1,
+        pb.inc(1);
+        written.map(|()| file.maneuver)
+    });
+    pb.finish_and_clear();
+    let mut counts: BTreeMap<Maneuver, usize> = BTreeMap::new();
+    for r in results {
+        match r {
+            Ok(m) => *counts.entry(m).or_default() += 1,
             Err(e) => failures.push(e),
         }
-        pb.inc(1);
     }
-    pb.finish_and_clear();
     let total: usize = counts.values().sum();
     println!("imported {total} episodes into {}", a.out.display());
     for m in Maneuver::ALL {
