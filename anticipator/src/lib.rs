@@ -5,9 +5,13 @@ pub mod episode;
 pub mod episode_mcap;
 pub mod features;
 pub mod import;
+pub mod model;
 pub mod reference_check;
+pub mod rng;
 pub mod scoring;
 pub mod sequence_model;
 pub mod splits;
+pub mod train;
 
 pub use episode::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};
+pub mod baselines;

@@ -1,0 +1,328 @@
+//! The paper's recurrent anticipators (S-RNN, F-RNN-UL, F-RNN-EL) and our
+//! F-RNN-EL+, on hand-written f32 kernels.
+//!
+//! A [`Model`] is one or more [`net::Net`]s (an ensemble averages their
+//! probabilities), the input normalisation they were trained with, and a
+//! [`ModelCard`]: what the model expects and where it came from. It runs
+//! online one window at a time ([`Model::step`] on a [`StreamState`]) and
+//! offline through the [`SequenceModel`] trait; both go through the same
+//! [`net::Net::step`] that training uses.
+//!
+//! On disk a model is `NAME.safetensors` (the weights) and `NAME.json` (the
+//! card); see [`io`].
+
+pub mod io;
+pub mod kernels;
+pub mod net;
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::episode::Maneuver;
+use crate::features::{FeatureLayout, OUTSIDE_DIMS};
+use crate::scoring::Setting;
+use crate::sequence_model::SequenceModel;
+pub use io::{default_model_path, load, load_default, save, ModelCard, Provenance, TrainingRecord, CARD_FORMAT, CARD_FORMAT_VERSION};
+pub use net::{Arch, Net, Shape};
+
+/// LSTM units, as in the paper.
+pub const HIDDEN: usize = 64;
+/// Fusion-layer units, as in the paper.
+pub const FUSION: usize = 64;
+
+/// The model families b4c trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ModelKind {
+    /// Both streams concatenated into one LSTM, uniform loss.
+    #[serde(rename = "s-rnn")]
+    SRnn,
+    /// Fusion network, uniform loss.
+    #[serde(rename = "f-rnn-ul")]
+    FRnnUl,
+    /// Fusion network, exponential loss: the paper's final model.
+    #[serde(rename = "f-rnn-el")]
+    FRnnEl,
+    /// F-RNN-EL with standardised inputs, weight decay and an ensemble of
+    /// independently seeded members. Still causal: every member is.
+    #[serde(rename = "f-rnn-el+")]
+    FRnnElPlus,
+}
+
+impl ModelKind {
+    pub const ALL: [ModelKind; 4] = [ModelKind::SRnn, ModelKind::FRnnUl, ModelKind::FRnnEl, ModelKind::FRnnElPlus];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::SRnn => "s-rnn",
+            ModelKind::FRnnUl => "f-rnn-ul",
+            ModelKind::FRnnEl => "f-rnn-el",
+            ModelKind::FRnnElPlus => "f-rnn-el+",
+        }
+    }
+
+    pub fn arch(self) -> Arch {
+        match self {
+            ModelKind::SRnn => Arch::Simple,
+            _ => Arch::Fusion,
+        }
+    }
+
+    /// The exponential loss of the paper (weight `exp(-(T - 1 - t))`), or
+    /// the uniform one.
+    pub fn exponential_loss(self) -> bool {
+        matches!(self, ModelKind::FRnnEl | ModelKind::FRnnElPlus)
+    }
+
+    /// The network for a setting.
+    pub fn shape(self, setting: Setting) -> Shape {
+        Shape {
+            arch: self.arch(),
+            input_dims: layout_of(setting).dims(),
+            outside_dims: OUTSIDE_DIMS,
+            hidden: HIDDEN,
+            fusion: FUSION,
+            outputs: setting.output_count(),
+        }
+    }
+}
+
+impl fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown model {0:?}: expected s-rnn, f-rnn-ul, f-rnn-el or f-rnn-el+")]
+pub struct UnknownModel(pub String);
+
+impl FromStr for ModelKind {
+    type Err = UnknownModel;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ModelKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| UnknownModel(s.to_string()))
+    }
+}
+
+/// The feature layout of a published setting.
+pub fn layout_of(setting: Setting) -> FeatureLayout {
+    match setting {
+        Setting::AllNewFeatures => FeatureLayout::HeadPose16,
+        Setting::All | Setting::Lane | Setting::Turns => FeatureLayout::Face13,
+    }
+}
+
+/// Per-dimension standardisation `(x - mean) / std`, fitted on training
+/// data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Normalisation {
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+}
+
+impl Normalisation {
+    /// Mean and standard deviation over the given feature rows; a constant
+    /// dimension keeps std 1 so it passes through shifted, not blown up.
+    pub fn fit<'a>(rows: impl Iterator<Item = &'a [f32]>, dims: usize) -> Normalisation {
+        let (mut sum, mut sq, mut n) = (vec![0.0f64; dims], vec![0.0f64; dims], 0usize);
+        for row in rows {
+            for (k, &v) in row.iter().enumerate().take(dims) {
+                sum[k] += f64::from(v);
+                sq[k] += f64::from(v) * f64::from(v);
+            }
+            n += 1;
+        }
+        let n = n.max(1) as f64;
+        let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
+        let std = sq
+            .iter()
+            .zip(&mean)
+            .map(|(q, m)| {
+                let var = (q / n - m * m).max(0.0);
+                if var.sqrt() < 1e-6 { 1.0 } else { var.sqrt() as f32 }
+            })
+            .collect();
+        Normalisation { mean: mean.into_iter().map(|m| m as f32).collect(), std }
+    }
+
+    pub fn apply(&self, x: &[f32], out: &mut [f32]) {
+        for (((o, &v), &m), &s) in out.iter_mut().zip(x).zip(&self.mean).zip(&self.std) {
+            *o = (v - m) / s;
+        }
+    }
+}
+
+/// Why a model cannot answer, load or be saved.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("feature vector of {got} dimensions; the model takes {expected} ({layout})")]
+    WrongDims { expected: usize, got: usize, layout: &'static str },
+    #[error("feature {dim} is not finite ({value}); the model does not guess")]
+    NonFinite { dim: usize, value: f32 },
+    #[error("the model was trained on {model} features, these are {given}")]
+    WrongLayout { model: &'static str, given: &'static str },
+    #[error("{path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{path}: the model card (JSON sidecar) is missing; every model file needs its {expected}")]
+    MissingCard { path: String, expected: String },
+    #[error("{path}: {problem}")]
+    BadCard { path: String, problem: String },
+    #[error("{path}: the weights do not match the card: {problem}")]
+    Mismatch { path: String, problem: String },
+    #[error("{path}: safetensors: {source}")]
+    Safetensors { path: String, source: safetensors::SafeTensorError },
+    #[error("an ensemble needs at least one member with the card's shape")]
+    NoMembers,
+}
+
+/// A trained anticipator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    card: ModelCard,
+    members: Vec<Net>,
+}
+
+/// One stream's recurrent state and scratch, for [`Model::step`].
+#[derive(Debug, Clone)]
+pub struct StreamState {
+    /// Per member: the previous step's activations (`None` before the first
+    /// step) and the current step's.
+    prev: Vec<Option<net::StepActs>>,
+    cur: Vec<net::StepActs>,
+    x_norm: Vec<f32>,
+    probs: Vec<f32>,
+    steps: usize,
+}
+
+impl StreamState {
+    /// Windows seen since the last reset.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Forgets the stream (a new drive or episode).
+    pub fn reset(&mut self) {
+        self.prev.iter_mut().for_each(|p| *p = None);
+        self.steps = 0;
+    }
+}
+
+impl Model {
+    /// A model from its card and members; checks that they agree.
+    pub fn new(card: ModelCard, members: Vec<Net>) -> Result<Model, ModelError> {
+        if members.is_empty() || members.iter().any(|m| *m.shape() != card.shape) {
+            return Err(ModelError::NoMembers);
+        }
+        Ok(Model { card, members })
+    }
+
+    pub fn card(&self) -> &ModelCard {
+        &self.card
+    }
+
+    pub fn card_mut(&mut self) -> &mut ModelCard {
+        &mut self.card
+    }
+
+    pub fn members(&self) -> &[Net] {
+        &self.members
+    }
+
+    pub fn threshold(&self) -> f32 {
+        self.card.threshold
+    }
+
+    pub fn layout(&self) -> FeatureLayout {
+        self.card.feature_layout
+    }
+
+    /// An error unless the model was trained on `layout` features.
+    pub fn check_layout(&self, layout: FeatureLayout) -> Result<(), ModelError> {
+        if layout == self.card.feature_layout {
+            Ok(())
+        } else {
+            Err(ModelError::WrongLayout { model: self.card.feature_layout.name(), given: layout.name() })
+        }
+    }
+
+    /// A fresh stream.
+    pub fn zero_state(&self) -> StreamState {
+        StreamState {
+            prev: vec![None; self.members.len()],
+            cur: self.members.iter().map(|m| m.acts(1)).collect(),
+            x_norm: vec![0.0; self.card.shape.input_dims],
+            probs: vec![0.0; self.card.shape.outputs],
+            steps: 0,
+        }
+    }
+
+    /// One 0.8 s window of one stream: the output probabilities (padding
+    /// output first, then the setting's classes), from the stream's state,
+    /// which advances. Incremental: O(1) in the stream's length.
+    pub fn step<'s>(&self, state: &'s mut StreamState, features: &[f32]) -> Result<&'s [f32], ModelError> {
+        self.check_input(features)?;
+        match &self.card.normalisation {
+            Some(n) => n.apply(features, &mut state.x_norm),
+            None => state.x_norm.copy_from_slice(features),
+        }
+        state.probs.fill(0.0);
+        let scale = 1.0 / self.members.len() as f32;
+        for (k, net) in self.members.iter().enumerate() {
+            let prev = state.prev[k].as_ref().map(|a| (a.h.as_slice(), a.c.as_slice()));
+            net.step(&state.x_norm, prev, None, &mut state.cur[k], 1);
+            for (p, &q) in state.probs.iter_mut().zip(&state.cur[k].p) {
+                *p += q * scale;
+            }
+            // The current activations become the previous ones; the old
+            // previous buffer is reused next step.
+            let mut spare = state.prev[k].take().unwrap_or_else(|| net.acts(1));
+            std::mem::swap(&mut spare, &mut state.cur[k]);
+            state.prev[k] = Some(spare);
+        }
+        state.steps += 1;
+        Ok(&state.probs)
+    }
+
+    /// Probabilities for every prefix of one sequence (`T x D`).
+    pub fn sequence_probs(&self, sequence: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, ModelError> {
+        let mut state = self.zero_state();
+        sequence.iter().map(|x| self.step(&mut state, x).map(<[f32]>::to_vec)).collect()
+    }
+
+    fn check_input(&self, features: &[f32]) -> Result<(), ModelError> {
+        let expected = self.card.shape.input_dims;
+        if features.len() != expected {
+            return Err(ModelError::WrongDims { expected, got: features.len(), layout: self.card.feature_layout.name() });
+        }
+        match features.iter().position(|v| !v.is_finite()) {
+            Some(dim) => Err(ModelError::NonFinite { dim, value: features[dim] }),
+            None => Ok(()),
+        }
+    }
+
+    /// The classes of the outputs 1..=K.
+    pub fn classes(&self) -> &'static [Maneuver] {
+        self.card.setting.classes()
+    }
+}
+
+impl SequenceModel for Model {
+    fn name(&self) -> &str {
+        &self.card.name
+    }
+
+    fn setting(&self) -> Setting {
+        self.card.setting
+    }
+
+    /// Bad input (wrong width, NaN) cannot be returned through this trait,
+    /// so it yields NaN rows, which the scorer rejects with an error naming
+    /// the event: never a silent answer. Use [`Model::sequence_probs`] to get
+    /// the error itself.
+    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
+        self.sequence_probs(sequence)
+            .unwrap_or_else(|_| vec![vec![f32::NAN; self.card.shape.outputs]; sequence.len().max(1)])
+    }
+}

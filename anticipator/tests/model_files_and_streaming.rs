@@ -1,0 +1,218 @@
+//! Model files (safetensors + card), determinism, the online step against
+//! the batched pass, and bad input: every failure is an error that says
+//! what is wrong.
+
+use std::path::{Path, PathBuf};
+
+use anticipator::features::FeatureLayout;
+use anticipator::import::fold_pickle::LabelledSequence;
+use anticipator::model::net::Trace;
+use anticipator::model::rng::SplitMix64;
+use anticipator::model::{load, save, Model, ModelError, ModelKind};
+use anticipator::scoring::{score, Setting};
+use anticipator::sequence_model::SequenceModel;
+use anticipator::train::{train, TrainConfig};
+
+/// Synthetic lane-setting data of the `Face13` width: the class shows in
+/// the sign of dimension 8 (mean horizontal motion), growing over time.
+fn synthetic(n: usize, seed: u64) -> Vec<LabelledSequence> {
+    let mut rng = SplitMix64::new(seed);
+    (0..n)
+        .map(|i| {
+            let label = 1 + (i % 3) as u8;
+            let len = 4 + i % 4;
+            let sign = match label {
+                2 => -1.0,
+                3 => 1.0,
+                _ => 0.0,
+            };
+            let features = (0..len)
+                .map(|t| {
+                    let mut f: Vec<f32> = (0..13).map(|_| rng.next_f64() as f32 * 0.2).collect();
+                    f[8] = sign * (t as f32 + 1.0) * 0.5 + (rng.next_f64() as f32 - 0.5) * 0.3;
+                    f
+                })
+                .collect();
+            LabelledSequence { features, labels: vec![label; len] }
+        })
+        .collect()
+}
+
+fn quick(kind: ModelKind, threads: usize, seed: u64) -> Model {
+    let mut cfg = TrainConfig::new(kind, Setting::Lane);
+    cfg.epochs = 15;
+    cfg.threads = threads;
+    cfg.seed = seed;
+    train(&cfg, &synthetic(60, 4), &mut |_, _| {}, &mut |_| Ok(())).unwrap()
+}
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+fn bytes(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap()
+}
+
+#[test]
+fn same_seed_same_weights_whatever_the_threads() {
+    let dir = tmp();
+    let (a, b, c) = (dir.path().join("a.safetensors"), dir.path().join("b.safetensors"), dir.path().join("c.safetensors"));
+    save(&mut quick(ModelKind::FRnnEl, 1, 7), &a).unwrap();
+    save(&mut quick(ModelKind::FRnnEl, 2, 7), &b).unwrap();
+    save(&mut quick(ModelKind::FRnnEl, 2, 8), &c).unwrap();
+    assert_eq!(bytes(&a), bytes(&b), "threads changed the weights");
+    assert_ne!(bytes(&a), bytes(&c), "the seed did not matter");
+}
+
+#[test]
+fn save_load_round_trip_gives_the_same_probabilities() {
+    for kind in [ModelKind::SRnn, ModelKind::FRnnUl, ModelKind::FRnnElPlus] {
+        let dir = tmp();
+        let path = dir.path().join("m.safetensors");
+        let mut model = quick(kind, 2, 3);
+        save(&mut model, &path).unwrap();
+        assert!(path.with_extension("json").is_file());
+        let loaded = load(&path).unwrap();
+        assert_eq!(loaded.card(), model.card());
+        let seq = &synthetic(5, 9)[4].features;
+        assert_eq!(loaded.step_probs(seq), model.step_probs(seq), "{kind}");
+        assert_eq!(loaded.layout(), FeatureLayout::Face13);
+    }
+}
+
+#[test]
+fn the_online_step_matches_the_batched_pass() {
+    // The batched pass (sgemm) and the online step (plain loops) share the
+    // step function; they differ only by summation order.
+    let model = quick(ModelKind::FRnnEl, 1, 5);
+    let seqs = synthetic(12, 21);
+    let net = &model.members()[0];
+    let t = 7;
+    let b = seqs.len();
+    let mut xs = vec![0.0f32; t * b * 13];
+    let mut mask = vec![0.0f32; t * b];
+    for (i, s) in seqs.iter().enumerate() {
+        let offset = t - s.features.len();
+        for (k, f) in s.features.iter().enumerate() {
+            xs[((offset + k) * b + i) * 13..((offset + k) * b + i + 1) * 13].copy_from_slice(f);
+            mask[(offset + k) * b + i] = 1.0;
+        }
+    }
+    let mut trace = Trace::default();
+    net.forward(&xs, &mask, t, b, &mut trace);
+    for (i, s) in seqs.iter().enumerate() {
+        let online = model.sequence_probs(&s.features).unwrap();
+        let offset = t - s.features.len();
+        for (k, row) in online.iter().enumerate() {
+            let o = 4;
+            let batched = &trace.steps[offset + k].p[i * o..(i + 1) * o];
+            for (x, y) in row.iter().zip(batched) {
+                assert!((x - y).abs() < 1e-5, "sequence {i} step {k}: {x} vs {y}");
+            }
+        }
+    }
+}
+
+#[test]
+fn streaming_state_is_incremental_and_resettable() {
+    let model = quick(ModelKind::FRnnEl, 1, 5);
+    let seq = &synthetic(3, 2)[2].features;
+    let whole = model.sequence_probs(seq).unwrap();
+    let mut state = model.zero_state();
+    for (k, x) in seq.iter().enumerate() {
+        let p = model.step(&mut state, x).unwrap().to_vec();
+        assert_eq!(p, whole[k]);
+        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+    }
+    assert_eq!(state.steps(), seq.len());
+    state.reset();
+    assert_eq!(model.step(&mut state, &seq[0]).unwrap(), whole[0].as_slice());
+}
+
+#[test]
+fn bad_inputs_are_errors_not_answers() {
+    let model = quick(ModelKind::FRnnEl, 1, 5);
+    let mut state = model.zero_state();
+    assert!(matches!(model.step(&mut state, &[0.0; 16]), Err(ModelError::WrongDims { expected: 13, got: 16, .. })));
+    let mut nan = vec![0.1f32; 13];
+    nan[3] = f32::NAN;
+    let err = model.step(&mut state, &nan).unwrap_err();
+    assert!(matches!(err, ModelError::NonFinite { dim: 3, .. }), "{err}");
+    // Through the SequenceModel trait the NaN reaches the scorer, which
+    // refuses to score it.
+    let probs = model.step_probs(&[nan]);
+    assert!(score(&[(probs, anticipator::Maneuver::LChange)], Setting::Lane.classes(), 0.5).is_err());
+    assert!(model.check_layout(FeatureLayout::HeadPose16).is_err());
+    assert!(model.check_layout(FeatureLayout::Face13).is_ok());
+}
+
+fn saved(dir: &Path) -> PathBuf {
+    let path = dir.join("m.safetensors");
+    save(&mut quick(ModelKind::FRnnEl, 1, 5), &path).unwrap();
+    path
+}
+
+#[test]
+fn a_missing_card_is_an_error() {
+    let dir = tmp();
+    let path = saved(dir.path());
+    std::fs::remove_file(path.with_extension("json")).unwrap();
+    let err = load(&path).unwrap_err();
+    assert!(matches!(err, ModelError::MissingCard { .. }), "{err}");
+    assert!(err.to_string().contains("m.json"), "{err}");
+}
+
+#[test]
+fn a_card_of_another_version_is_an_error() {
+    let dir = tmp();
+    let path = saved(dir.path());
+    let card = path.with_extension("json");
+    let text = std::fs::read_to_string(&card).unwrap().replace("\"format_version\": 1", "\"format_version\": 99");
+    std::fs::write(&card, text).unwrap();
+    let err = load(&path).unwrap_err();
+    assert!(err.to_string().contains("format version"), "{err}");
+}
+
+#[test]
+fn weights_of_another_run_are_an_error() {
+    let dir = tmp();
+    let path = saved(dir.path());
+    let other = dir.path().join("o.safetensors");
+    save(&mut quick(ModelKind::FRnnEl, 1, 6), &other).unwrap();
+    std::fs::copy(&other, &path).unwrap();
+    let err = load(&path).unwrap_err();
+    assert!(matches!(err, ModelError::Mismatch { .. }), "{err}");
+}
+
+#[test]
+fn a_card_that_does_not_fit_the_tensors_is_an_error() {
+    // A card claiming the 16-dim layout over 13-dim weights: the hash is
+    // right (same weights file) but the shapes are not.
+    let dir = tmp();
+    let path = saved(dir.path());
+    let card = path.with_extension("json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&card).unwrap()).unwrap();
+    v["feature_layout"] = "head_pose16".into();
+    v["shape"]["input_dims"] = 16.into();
+    v["setting"] = "all_new_features".into();
+    std::fs::write(&card, v.to_string()).unwrap();
+    let err = load(&path).unwrap_err();
+    assert!(err.to_string().contains("lstm.w_x") || err.to_string().contains("classes"), "{err}");
+}
+
+#[test]
+fn the_shipped_anticipator_loads_and_fits_the_simulator_features() {
+    let model = anticipator::model::load_default().expect("anticipator/models/f-rnn-el.safetensors and its card");
+    let card = model.card();
+    assert_eq!(card.kind, ModelKind::FRnnEl);
+    assert_eq!(card.setting, Setting::AllNewFeatures);
+    assert_eq!(model.layout(), FeatureLayout::HeadPose16);
+    assert_eq!(card.shape.outputs, 6);
+    assert!((20_000..30_000).contains(&card.param_count), "{}", card.param_count);
+    assert!(card.provenance.command.contains("train"), "{}", card.provenance.command);
+    assert!(card.provenance.license.contains("non-commercial"));
+    let mut state = model.zero_state();
+    let p = model.step(&mut state, &[0.1; 16]).unwrap();
+    assert_eq!(p.len(), 6);
+}

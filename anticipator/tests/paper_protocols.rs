@@ -1,0 +1,118 @@
+//! The selection protocols of `b4c paper`, on synthetic folds with a
+//! stand-in model family.
+
+use anticipator::import::fold_pickle::LabelledSequence;
+use anticipator::scoring::Setting;
+use anticipator::sequence_model::SequenceModel;
+use anticipator::train::paper::{evaluate, CandidateSink, Fitter, FoldData, MeanSe, PaperError, Protocol};
+use anticipator::train::{carve_validation, Event};
+use anticipator::Maneuver;
+
+/// Augmented like the published train folds: each event plus prefixes that
+/// keep its first window, left-padded to 7 with label 0.
+fn augmented(events: usize) -> Vec<LabelledSequence> {
+    let mut out = Vec::new();
+    for e in 0..events {
+        let label = 1 + (e % 3) as u8;
+        let features: Vec<Vec<f32>> = (0..7).map(|t| vec![e as f32 + t as f32 * 0.01, label as f32]).collect();
+        for len in [7, 6, 5, 4] {
+            let pad = 7 - len;
+            let mut f = vec![vec![0.0, 0.0]; pad];
+            f.extend(features[..len].iter().cloned());
+            let mut l = vec![0u8; pad];
+            l.extend(vec![label; len]);
+            out.push(LabelledSequence { features: f, labels: l });
+        }
+    }
+    out
+}
+
+#[test]
+fn validation_keeps_every_events_copies_together() {
+    let train = augmented(30);
+    let (rest, val) = carve_validation(&train, Setting::Lane, 0.2, 1);
+    assert_eq!(val.len(), 6, "20% of 10 events per class, 3 classes");
+    assert_eq!(rest.len(), 24 * 4);
+    for v in &val {
+        assert_eq!(v.features.len(), 7, "the validation event is the original, longest sequence");
+        assert!(rest.iter().all(|s| s.unpadded().features[0] != v.features[0]), "a copy of a held-out event leaked");
+    }
+    // Deterministic for a seed, different across seeds.
+    assert_eq!(carve_validation(&train, Setting::Lane, 0.2, 1).1, val);
+    assert_ne!(carve_validation(&train, Setting::Lane, 0.2, 2).1, val);
+}
+
+/// Predicts the class in feature 1 with a confidence that grows with the
+/// candidate index; candidate 0 is always wrong.
+struct Toy {
+    confidence: f32,
+    wrong: bool,
+}
+
+impl SequenceModel for Toy {
+    fn name(&self) -> &str {
+        "toy"
+    }
+    fn setting(&self) -> Setting {
+        Setting::Lane
+    }
+    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
+        sequence
+            .iter()
+            .map(|x| {
+                let mut k = x[1] as usize;
+                if self.wrong {
+                    k = 1 + (k % 3);
+                }
+                let mut p = vec![(1.0 - self.confidence) / 3.0; 4];
+                p[k] = self.confidence;
+                p
+            })
+            .collect()
+    }
+}
+
+struct ToyFitter;
+
+impl Fitter for ToyFitter {
+    fn name(&self) -> String {
+        "toy".into()
+    }
+    fn fit(&self, _: Setting, train: &[LabelledSequence], _: usize, sink: &mut CandidateSink) -> Result<(), PaperError> {
+        assert!(!train.is_empty());
+        sink("wrong", &Toy { confidence: 0.9, wrong: true })?;
+        sink("right", &Toy { confidence: 0.9, wrong: false })?;
+        Ok(())
+    }
+}
+
+#[test]
+fn both_protocols_pick_the_better_candidate_and_summarise_over_folds() {
+    let classes = Setting::Lane.classes();
+    let test: Vec<Event> = (0..9)
+        .map(|e| {
+            let k = e % 3;
+            Event { features: vec![vec![0.0, (k + 1) as f32]; 5], actual: classes[k] }
+        })
+        .collect();
+    let folds: Vec<FoldData> = (1..=3).map(|fold| FoldData { fold, train: augmented(30), test: test.clone() }).collect();
+    for protocol in [Protocol::Reference, Protocol::Validation] {
+        let row = evaluate(&ToyFitter, Setting::Lane, "published", &folds, protocol, 0.2, 1).unwrap();
+        assert_eq!(row.folds, 3);
+        assert_eq!(row.protocol, protocol);
+        assert!(row.per_fold.iter().all(|f| f.candidate == "right"), "{protocol:?}");
+        assert_eq!(row.f1.mean, 1.0);
+        assert_eq!(row.f1.se, 0.0);
+        // Straight events predicted straight: end_action output is the argmax.
+        assert_eq!(row.fpp.mean, 0.0);
+    }
+    assert!(test.iter().any(|e| e.actual == Maneuver::EndAction));
+}
+
+#[test]
+fn standard_error_is_the_sample_std_over_root_n() {
+    let m = MeanSe::of(&[1.0, 2.0, 3.0, 4.0]);
+    assert_eq!(m.mean, 2.5);
+    assert!((m.se - (1.666_666_666_666_666_7f64 / 4.0).sqrt()).abs() < 1e-12);
+    assert_eq!(MeanSe::of(&[0.7]).se, 0.0);
+}

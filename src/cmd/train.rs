@@ -1,0 +1,177 @@
+//! `b4c train`: one recurrent model on one published fold, written as
+//! safetensors + JSON card.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anticipator::import::fold_pickle::read_fold;
+use anticipator::model::io::sha256_hex;
+use anticipator::model::{save, Model, ModelKind};
+use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold, Report, Setting};
+use anticipator::sequence_model::SequenceModel;
+use anticipator::train::{carve_validation, events_from_split, train, Checkpoint, Event, TrainConfig};
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+
+use crate::data_dir;
+use crate::progress;
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum Selection {
+    /// Hold out whole events of the training fold; keep the checkpoint and
+    /// threshold with the best F1 on them
+    Validation,
+    /// The last epoch; threshold by F1 on the held-out events
+    Last,
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Published setting: all, all_new_features, lane or turns
+    #[arg(long)]
+    pub setting: Setting,
+    /// Fold number (1-based)
+    #[arg(long, default_value_t = 1)]
+    pub fold: usize,
+    /// s-rnn, f-rnn-ul, f-rnn-el or f-rnn-el+
+    #[arg(long)]
+    pub model: ModelKind,
+    /// Weights file to write (.safetensors); the card goes beside it (.json)
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The published folds folder holding <setting>/fold_<k> [default: <data>/folds]
+    #[arg(long)]
+    pub folds: Option<PathBuf>,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long)]
+    pub learning_rate: Option<f64>,
+    /// Worker threads (results do not depend on it)
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    #[arg(long, value_enum, default_value = "validation")]
+    pub select: Selection,
+    /// Share of the training fold's events held out for selection
+    #[arg(long, default_value_t = 0.2)]
+    pub validation_fraction: f64,
+}
+
+pub fn config(kind: ModelKind, setting: Setting, epochs: Option<usize>, lr: Option<f64>, seed: u64, threads: usize) -> TrainConfig {
+    let mut cfg = TrainConfig::new(kind, setting);
+    if let Some(e) = epochs {
+        cfg.epochs = e;
+    }
+    if let Some(lr) = lr {
+        cfg.learning_rate = lr;
+    }
+    cfg.seed = seed;
+    cfg.threads = threads.max(1);
+    cfg
+}
+
+fn probs(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec<f32>>, anticipator::Maneuver)> {
+    events.iter().map(|e| (model.step_probs(&e.features), e.actual)).collect()
+}
+
+fn put(metrics: &mut std::collections::BTreeMap<String, f64>, set: &str, r: &Report) {
+    for (k, v) in [
+        ("pr", r.pr_macro),
+        ("re", r.re_macro),
+        ("f1", r.f1_macro),
+        ("ttm_s", r.ttm_s),
+        ("fpp", r.fpp),
+        ("pr_micro", r.pr_micro),
+        ("re_micro", r.re_micro),
+        ("events", r.events as f64),
+    ] {
+        metrics.insert(format!("{set}.{k}"), v);
+    }
+}
+
+pub fn run(a: TrainArgs) -> Result<ExitCode> {
+    let folds = data_dir::or_default(a.folds.clone(), "folds")?;
+    let dir = folds.join(a.setting.name()).join(format!("fold_{}", a.fold));
+    data_dir::require_dir(&dir, "fold")?;
+    if !(0.0..1.0).contains(&a.validation_fraction) {
+        bail!("--validation-fraction must be in [0, 1)");
+    }
+    let fold = read_fold(&dir)?;
+    let dims = anticipator::model::layout_of(a.setting).dims();
+    if fold.train.feature_dim() != Some(dims) {
+        bail!("{}: features of {:?} dimensions, the {} setting takes {dims}", dir.display(), fold.train.feature_dim(), a.setting);
+    }
+    let test = events_from_split(&fold.test, a.setting).map_err(anyhow::Error::msg)?;
+    let (train_set, validation) = carve_validation(&fold.train.sequences, a.setting, a.validation_fraction, a.seed);
+    let cfg = config(a.model, a.setting, a.epochs, a.learning_rate, a.seed, a.threads);
+    let grid = reference_threshold_grid();
+    let classes = a.setting.classes();
+    let pb = progress::bar(cfg.epochs as u64, "epochs");
+    let mut best: Option<(f64, f32, Model)> = None;
+    let mut on_epoch = |_e: usize, loss: f64| {
+        pb.inc(1);
+        pb.set_message(format!("loss {loss:.4}"));
+    };
+    let select = a.select;
+    let epochs = cfg.epochs;
+    let mut on_checkpoint = |c: Checkpoint| {
+        if select == Selection::Last && c.epoch != epochs {
+            return Ok(());
+        }
+        let s = sweep_threshold(&probs(c.model, &validation), classes, &grid)
+            .map_err(|e| anticipator::train::TrainError::Callback(e.to_string()))?;
+        if best.as_ref().is_none_or(|b| s.best.f1_macro > b.0) {
+            best = Some((s.best.f1_macro, s.best.threshold, c.model.clone()));
+        }
+        Ok(())
+    };
+    train(&cfg, &train_set, &mut on_epoch, &mut on_checkpoint)?;
+    pb.finish_and_clear();
+    let Some((_, threshold, mut model)) = best else { bail!("no checkpoint was scored") };
+    let val_report = score(&probs(&model, &validation), classes, threshold)?;
+    let test_report = score(&probs(&model, &test), classes, threshold)?;
+    let card = model.card_mut();
+    card.threshold = threshold;
+    card.training.selection = match a.select {
+        Selection::Validation => "validation: checkpoint and threshold by macro F1 on held-out training events",
+        Selection::Last => "last-epoch: threshold by macro F1 on held-out training events",
+    }
+    .into();
+    card.training.validation_events = validation.len();
+    put(&mut card.metrics, "validation", &val_report);
+    put(&mut card.metrics, "test", &test_report);
+    card.provenance.data = format!("brain4cars folds/{}/fold_{}", a.setting.name(), a.fold);
+    for entry in std::fs::read_dir(&dir)? {
+        let p = entry?.path();
+        if p.extension().is_some_and(|e| e == "pik") {
+            let bytes = std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?;
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            card.provenance.files.insert(format!("folds/{}/fold_{}/{name}", a.setting.name(), a.fold), sha256_hex(&bytes));
+        }
+    }
+    card.provenance.command = command_line();
+    save(&mut model, &a.out)?;
+    let summary = serde_json::json!({
+        "model": a.model.name(),
+        "setting": a.setting.name(),
+        "fold": a.fold,
+        "out": a.out.display().to_string(),
+        "selected_epoch": model.card().training.selected_epoch,
+        "threshold": threshold,
+        "validation": {"f1": val_report.f1_macro, "pr": val_report.pr_macro, "re": val_report.re_macro},
+        "test": {"f1": test_report.f1_macro, "pr": test_report.pr_macro, "re": test_report.re_macro,
+                  "ttm_s": test_report.ttm_s, "fpp": test_report.fpp},
+    });
+    println!("{summary}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The command as typed, minus the program's directory, for the card.
+pub fn command_line() -> String {
+    let mut args: Vec<String> = std::env::args().collect();
+    if let Some(first) = args.first_mut() {
+        *first = Path::new(first.as_str()).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    }
+    args.join(" ")
+}

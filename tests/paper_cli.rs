@@ -1,0 +1,33 @@
+//! `b4c paper` end to end on a small budget: two folds, a few epochs; the
+//! shape of paper.json and paper.md, not the figures.
+
+mod common;
+
+use common::{data_root, run, stderr};
+
+#[test]
+fn paper_writes_rows_under_both_protocols() {
+    let Some(data) = data_root() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "paper", "--data", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(),
+        "--models", "f-rnn-el", "--settings", "turns", "--epochs", "3", "--max-folds", "2", "--no-grouped", "--no-baselines",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("paper.json")).unwrap()).unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for (row, protocol) in rows.iter().zip(["reference", "validation"]) {
+        for key in ["setting", "model", "protocol", "pr", "re", "f1", "ttm_s", "fpp", "folds"] {
+            assert!(row.get(key).is_some(), "row lacks {key}: {row}");
+        }
+        assert_eq!(row["protocol"], protocol);
+        assert_eq!(row["setting"], "turns");
+        assert_eq!(row["folds"], 2);
+        assert!(row["f1"]["mean"].as_f64().is_some() && row["f1"]["se"].as_f64().is_some());
+    }
+    let md = std::fs::read_to_string(dir.path().join("paper.md")).unwrap();
+    assert!(md.contains("| turns | f-rnn-el |"), "{md}");
+    assert!(md.contains("`reference`") && md.contains("`validation`"));
+}
