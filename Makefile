@@ -21,12 +21,14 @@ demo: build
 	$(B4C) import brain4cars --out $(OUT)/episodes
 	$(B4C) features check --episodes $(OUT)/episodes
 	$(B4C) split --episodes $(OUT)/episodes --out $(OUT)/split.json
+	$(B4C) run --out $(OUT)/run.mcap
 
 test: setup
 	$(CARGO) test --workspace --locked
 
 bench: build
-	$(B4C) bench features
+	$(B4C) bench train
+	$(B4C) bench infer
 
 clean-out:
 	rm -rf $(OUT)

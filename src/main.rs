@@ -32,6 +32,19 @@ enum Command {
     Features(cmd::features::FeaturesCommand),
     /// Make cross-validation folds grouped by drive, and print them.
     Split(cmd::split::SplitArgs),
+    /// Simulate a drive in SUMO traffic and record it (drive, intentions, ground truth, episodes).
+    Run(cmd::run::RunArgs),
+    /// Train a recurrent anticipator on a published fold (safetensors + JSON card).
+    Train(cmd::train::TrainArgs),
+    /// Score a saved model on a published test fold.
+    Eval(cmd::eval::EvalArgs),
+    /// Reproduce the paper's RNN rows (Tables I-III) and the drive-grouped table.
+    Paper(cmd::paper::PaperArgs),
+    /// Time training and streaming inference (JSON).
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCommand),
+    /// Fit a driver profile (head, cues, camera, tracker) to the real params events.
+    Calibrate(cmd::calibrate::CalibrateArgs),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +53,12 @@ fn main() -> ExitCode {
         Command::Import(c) => cmd::import::run(c),
         Command::Features(c) => cmd::features::run(c),
         Command::Split(a) => cmd::split::run(a),
+        Command::Run(a) => cmd::run::run(a),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
+        Command::Paper(a) => cmd::paper::run(a),
+        Command::Bench(c) => cmd::bench::run(c),
+        Command::Calibrate(a) => cmd::calibrate::run(a),
     };
     match result {
         Ok(code) => code,

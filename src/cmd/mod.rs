@@ -1,3 +1,9 @@
 pub mod features;
 pub mod import;
 pub mod split;
+pub mod run;
+pub mod train;
+pub mod eval;
+pub mod paper;
+pub mod bench;
+pub mod calibrate;

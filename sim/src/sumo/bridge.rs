@@ -415,6 +415,84 @@ impl Sumo {
         })
     }
 
+    /// Replace the vehicle's route; the first edge must be the one it is on.
+    pub fn set_route(&mut self, id: &str, edges: &[&str]) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("setRoute", (id, edges.to_vec()))
+                .map(drop)
+        })
+    }
+
+    /// The speed (m/s) SUMO's own models would give the vehicle next, were
+    /// it not controlled through TraCI (car following, signals, limits).
+    pub fn vehicle_speed_without_traci(&mut self, id: &str) -> Result<f64, SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getSpeedWithoutTraCI", (id,))?
+                .extract()
+        })
+    }
+
+    /// The lane-change model's state toward `direction` (+1 left, -1
+    /// right): SUMO's `(state before TraCI, state after TraCI)` bit sets
+    /// (LCA_LEFT = 2, LCA_RIGHT = 4, LCA_STRATEGIC = 8, ...).
+    pub fn lane_change_state(&mut self, id: &str, direction: i32) -> Result<(i32, i32), SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getLaneChangeState", (id, direction))?
+                .extract()
+        })
+    }
+
+    /// The leader within `distance` m: its id and the gap (m), if any.
+    pub fn vehicle_leader(&mut self, id: &str, distance: f64) -> Result<Option<(String, f64)>, SumoError> {
+        self.with(|py, lib| {
+            let r = lib.vehicle.bind(py).call_method1("getLeader", (id, distance))?;
+            if r.is_none() {
+                return Ok(None);
+            }
+            let (who, gap): (String, f64) = r.extract()?;
+            Ok((!who.is_empty()).then_some((who, gap)))
+        })
+    }
+
+    /// Neighbours on the adjacent lanes: SUMO's `getNeighbors` mode bits
+    /// (1: left instead of right, 2: leaders instead of followers); pairs of
+    /// vehicle id and gap (m).
+    pub fn vehicle_neighbors(&mut self, id: &str, mode: i32) -> Result<Vec<(String, f64)>, SumoError> {
+        self.with(|py, lib| {
+            lib.vehicle
+                .bind(py)
+                .call_method1("getNeighbors", (id, mode))?
+                .extract()
+        })
+    }
+
+    /// Vehicles that collided in the last step.
+    pub fn colliding_vehicles(&mut self) -> Result<Vec<String>, SumoError> {
+        self.with(|py, lib| {
+            lib.simulation
+                .bind(py)
+                .call_method0("getCollidingVehiclesIDList")?
+                .extract()
+        })
+    }
+
+    /// Number of vehicles that have departed so far (all of them, not just
+    /// the last step's), via `getDepartedNumber` summed by the caller.
+    pub fn departed_number(&mut self) -> Result<i64, SumoError> {
+        self.with(|py, lib| {
+            lib.simulation
+                .bind(py)
+                .call_method0("getDepartedNumber")?
+                .extract()
+        })
+    }
+
     pub fn add_route(&mut self, route_id: &str, edges: &[&str]) -> Result<(), SumoError> {
         self.with(|py, lib| {
             lib.route

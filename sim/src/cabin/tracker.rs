@@ -1,0 +1,90 @@
+//! The face tracker's view of the projected face: what a CLM-style tracker
+//! writes per frame, with its errors. Form as in the real `params` frames:
+//! when tracked, 68 landmarks, the same 68 as `match_prev` and `match_next`,
+//! the box as the landmarks' bounding box `[x, y, w, h]`, three Euler
+//! angles and a likelihood; when lost, the last box and a likelihood only
+//! (the real files keep both on lost frames).
+
+use anticipator::InsideFrame;
+
+use crate::head::profile::TrackerSpec;
+use crate::head::sample::normal;
+use crate::rng::Rng;
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrackerState {
+    /// Frames left in the current loss (0 = tracking).
+    pub lost_frames_left: usize,
+    pub last_box_px: Option<[f64; 4]>,
+    pub losses: usize,
+}
+
+pub struct Tracker<'p> {
+    pub spec: &'p TrackerSpec,
+    pub frame_rate_hz: f64,
+}
+
+impl Tracker<'_> {
+    /// One frame: `landmarks_px` are the true projections, `euler_true_rad`
+    /// the true head pose relative to the camera (`[pitch, yaw, roll]`).
+    pub fn observe(
+        &self,
+        state: &mut TrackerState,
+        landmarks_px: &[[f64; 2]],
+        euler_true_rad: [f64; 3],
+        rng: &mut Rng,
+    ) -> InsideFrame {
+        let s = self.spec;
+        let dt_s = 1.0 / self.frame_rate_hz;
+        // Losses start as a hazard, much higher with the face turned away
+        // (shoulder checks hide half the landmarks).
+        if state.lost_frames_left == 0 {
+            let turned = euler_true_rad[1].abs() > s.loss_yaw_rad;
+            let rate_per_min = if turned { s.loss_rate_turned_per_min } else { s.loss_rate_per_min };
+            if rng.uniform() < rate_per_min / 60.0 * dt_s {
+                let frames = (s.loss_duration.sample(rng) * self.frame_rate_hz).round().max(1.0) as usize;
+                state.lost_frames_left = frames;
+                state.losses += 1;
+            }
+        }
+        if state.lost_frames_left > 0 {
+            state.lost_frames_left -= 1;
+            return InsideFrame {
+                face_box_px: state.last_box_px,
+                likelihood: Some(s.lost_likelihood_mean + s.likelihood_sd * normal(rng)),
+                ..InsideFrame::default()
+            };
+        }
+        let shift = [s.shape_jitter_px * normal(rng), s.shape_jitter_px * normal(rng)];
+        let points: Vec<[f64; 2]> = landmarks_px
+            .iter()
+            .map(|p| {
+                [p[0] + shift[0] + s.landmark_jitter_px * normal(rng), p[1] + shift[1] + s.landmark_jitter_px * normal(rng)]
+            })
+            .collect();
+        let face_box = bounding_box(&points);
+        state.last_box_px = face_box;
+        let euler = [0, 1, 2].map(|i| s.euler_gain[i] * euler_true_rad[i] + s.euler_offset_rad[i] + s.euler_sd_rad[i] * normal(rng));
+        let likelihood = s.likelihood_mean - s.likelihood_per_yaw * euler_true_rad[1].abs() + s.likelihood_sd * normal(rng);
+        InsideFrame {
+            face_box_px: face_box,
+            match_prev_px: points.clone(),
+            match_next_px: points.clone(),
+            landmarks_px: points,
+            head_euler_rad: Some(euler),
+            likelihood: Some(likelihood),
+        }
+    }
+}
+
+/// `[x, y, w, h]` of the points, as the real box is.
+pub fn bounding_box(points: &[[f64; 2]]) -> Option<[f64; 4]> {
+    let first = points.first()?;
+    let mut lo = *first;
+    let mut hi = *first;
+    for p in points {
+        lo = [lo[0].min(p[0]), lo[1].min(p[1])];
+        hi = [hi[0].max(p[0]), hi[1].max(p[1])];
+    }
+    Some([lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]])
+}

@@ -1,0 +1,516 @@
+//! Fits a driver profile to real `params` episodes: face size and place in
+//! pixels, the camera's direction (from the head pose at rest), landmark
+//! jitter, the pixel sweep per radian of yaw, the glances before each
+//! maneuver class (size, lead time, duration, how often none), distraction
+//! glances while driving straight, track losses and the likelihood.
+//!
+//! Pure computation over [`Episode`]s; reading the files is the caller's.
+//!
+//! Conventions of the real data (checked on the 594 events): `Euler[1]` is
+//! the yaw (largest excursions before lane changes) and falls when the
+//! driver looks left; the box is the landmarks' bounding box; tracked frames
+//! carry 68 landmarks equal to `match_prev` and `match_next`; lost frames keep
+//! a box and a likelihood only.
+
+use anticipator::{Episode, Maneuver};
+use serde::Serialize;
+
+use crate::cabin::{CabinCamera, Face3d};
+use crate::head::profile::DriverProfile;
+use crate::head::sample::DurationDist;
+use crate::head::HeadPose;
+
+/// A deviation of the driver-frame yaw from the episode's median beyond
+/// this counts as a glance (about 8.6 degrees: well above tracker noise,
+/// below a mirror check).
+pub const GLANCE_THRESHOLD_RAD: f64 = 0.15;
+/// Shorter excursions are tracker flicker, not glances.
+const MIN_GLANCE_FRAMES: usize = 5;
+/// Frames whose mean horizontal landmark motion stays below this on both
+/// sides count as a still head (for jitter).
+const STILL_MOTION_PX: f64 = 0.3;
+const FPS: f64 = 25.0;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrateError {
+    #[error("no episodes of class {0} with a tracked face")]
+    NoEpisodes(&'static str),
+    #[error("too little data to fit {what}: {got} samples, need {need}")]
+    TooLittle { what: &'static str, got: usize, need: usize },
+}
+
+/// The glances found before one maneuver class.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct ClassFit {
+    pub events: usize,
+    pub with_glance: usize,
+    pub lead_time_s: Summary,
+    pub fixation_s: Summary,
+    /// Peak yaw toward the expected side (driver frame, left positive).
+    pub peak_yaw_rad: Summary,
+    pub peak_left_rad: Summary,
+    pub peak_right_rad: Summary,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Summary {
+    pub n: usize,
+    pub mean: f64,
+    pub sd: f64,
+    pub p05: f64,
+    pub median: f64,
+    pub p90: f64,
+    pub p95: f64,
+}
+
+impl Summary {
+    pub fn of(xs: &[f64]) -> Summary {
+        let mut v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return Summary::default();
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n.max(2).saturating_sub(1) as f64).sqrt();
+        let q = |p: f64| v[((p * (n - 1) as f64).round() as usize).min(n - 1)];
+        Summary { n, mean, sd, p05: q(0.05), median: q(0.5), p90: q(0.9), p95: q(0.95) }
+    }
+}
+
+/// The numbers behind a fitted profile.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct CalibrationReport {
+    pub episodes: usize,
+    pub tracked_frames: usize,
+    pub face_width_px: Summary,
+    pub face_height_px: Summary,
+    pub face_centre_x_px: Summary,
+    pub face_centre_y_px: Summary,
+    pub rest_euler_rad: [f64; 3],
+    pub euler_step_sd_rad: [f64; 3],
+    pub landmark_jitter_px: f64,
+    pub shape_jitter_px: f64,
+    /// Mean horizontal landmark motion per radian of yaw change (px/rad).
+    pub dx_per_yaw_px: f64,
+    pub yaw_rate_p99_rad_s: f64,
+    pub lchange: ClassFit,
+    pub rchange: ClassFit,
+    pub lturn: ClassFit,
+    pub rturn: ClassFit,
+    pub distraction_per_min: f64,
+    pub distraction_duration_s: Summary,
+    pub distraction_left_share: f64,
+    pub loss_per_min: f64,
+    pub loss_turned_per_min: f64,
+    pub loss_duration_s: Summary,
+    pub likelihood: Summary,
+    pub lost_likelihood: Summary,
+    pub likelihood_per_yaw: f64,
+}
+
+/// A glance: a run of frames with |yaw deviation| above the threshold.
+#[derive(Debug, Clone, Copy)]
+struct Glance {
+    start: usize,
+    end: usize,
+    peak_rad: f64,
+}
+
+/// Driver-frame yaw deviations (left positive) of an episode's tracked
+/// frames from its median, `None` where lost.
+fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
+    let frames = &ep.inside[ep.first_tracked_frame..=ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1))];
+    let mut yaws: Vec<f64> = frames.iter().filter_map(|f| f.head_euler_rad.map(|e| e[1])).collect();
+    if yaws.is_empty() {
+        return vec![None; frames.len()];
+    }
+    yaws.sort_by(f64::total_cmp);
+    let median = yaws[yaws.len() / 2];
+    frames.iter().map(|f| f.head_euler_rad.map(|e| -(e[1] - median))).collect()
+}
+
+fn glances(dev: &[Option<f64>]) -> Vec<Glance> {
+    let mut out = Vec::new();
+    let mut k = 0;
+    while k < dev.len() {
+        let Some(d) = dev[k] else {
+            k += 1;
+            continue;
+        };
+        if d.abs() <= GLANCE_THRESHOLD_RAD {
+            k += 1;
+            continue;
+        }
+        let sign = d.signum();
+        let start = k;
+        let mut peak = d;
+        // A lost frame inside a glance does not end it (the tracker often
+        // drops the face at the far point of a turn).
+        while k < dev.len() && dev[k].is_none_or(|x| x * sign > GLANCE_THRESHOLD_RAD) {
+            if let Some(x) = dev[k] {
+                if x.abs() > peak.abs() {
+                    peak = x;
+                }
+            }
+            k += 1;
+        }
+        if k - start >= MIN_GLANCE_FRAMES {
+            // Onset: back from the start to where the head left the median
+            // by a third of the threshold.
+            let mut onset = start;
+            while onset > 0 && dev[onset - 1].is_some_and(|x| x * sign > GLANCE_THRESHOLD_RAD / 3.0) {
+                onset -= 1;
+            }
+            out.push(Glance { start: onset, end: k, peak_rad: peak });
+        }
+    }
+    out
+}
+
+fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
+    let mut lead = Vec::new();
+    let mut fix = Vec::new();
+    let mut peak = Vec::new();
+    let mut peak_l = Vec::new();
+    let mut peak_r = Vec::new();
+    let mut with = 0;
+    for ep in eps {
+        let dev = yaw_deviation(ep);
+        let g = glances(&dev);
+        let n = dev.len();
+        if let Some(p) = g.iter().filter(|g| g.peak_rad > 0.0).map(|g| g.peak_rad).reduce(f64::max) {
+            peak_l.push(p);
+        }
+        if let Some(p) = g.iter().filter(|g| g.peak_rad < 0.0).map(|g| g.peak_rad).reduce(f64::min) {
+            peak_r.push(p);
+        }
+        let toward: Vec<&Glance> = g
+            .iter()
+            .filter(|g| left_expected.is_none_or(|left| (g.peak_rad > 0.0) == left))
+            .collect();
+        let Some(first) = toward.first() else { continue };
+        with += 1;
+        lead.push((n - first.start) as f64 / FPS);
+        let biggest = toward.iter().max_by(|a, b| a.peak_rad.abs().total_cmp(&b.peak_rad.abs())).copied();
+        if let Some(b) = biggest {
+            peak.push(b.peak_rad);
+        }
+        fix.extend(toward.iter().map(|g| (g.end - g.start) as f64 / FPS));
+    }
+    ClassFit {
+        events: eps.len(),
+        with_glance: with,
+        lead_time_s: Summary::of(&lead),
+        fixation_s: Summary::of(&fix),
+        peak_yaw_rad: Summary::of(&peak),
+        peak_left_rad: Summary::of(&peak_l),
+        peak_right_rad: Summary::of(&peak_r),
+    }
+}
+
+/// Per-frame mean horizontal motion of the matched points from frame i to
+/// i+1 (the extractor's m_i), where both frames have matches.
+fn mean_dx(ep: &Episode, i: usize) -> Option<f64> {
+    let (a, b) = (&ep.inside.get(i)?.match_next_px, &ep.inside.get(i + 1)?.match_prev_px);
+    if a.is_empty() || a.len() != b.len() {
+        return None;
+    }
+    Some(a.iter().zip(b).map(|(p, q)| q[0] - p[0]).sum::<f64>() / a.len() as f64)
+}
+
+fn robust_sd(xs: &mut [f64]) -> f64 {
+    if xs.is_empty() {
+        return 0.0;
+    }
+    xs.sort_by(f64::total_cmp);
+    let med = xs[xs.len() / 2];
+    let mut dev: Vec<f64> = xs.iter().map(|x| (x - med).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    1.4826 * dev[dev.len() / 2]
+}
+
+/// Fits the profile's measurable parts to the episodes; the rest (targets
+/// never looked at in the data, head damping) stays as in `base`.
+pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(DriverProfile, CalibrationReport), CalibrateError> {
+    let mut r = CalibrationReport { episodes: episodes.len(), ..CalibrationReport::default() };
+    let of = |m: Maneuver| -> Vec<&Episode> { episodes.iter().filter(|e| e.maneuver == m && e.inside.len() > e.maneuver_start_frame).collect() };
+    let straight = of(Maneuver::EndAction);
+    if straight.is_empty() {
+        return Err(CalibrateError::NoEpisodes("end_action"));
+    }
+
+    // Face size, place, pose at rest, jitter, motion per yaw, likelihood.
+    let (mut w, mut h, mut cx, mut cy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut euler: [Vec<f64>; 3] = Default::default();
+    let mut euler_step: [Vec<f64>; 3] = Default::default();
+    let (mut resid, mut still_dx) = (Vec::new(), Vec::new());
+    let (mut dyaw, mut dxs) = (Vec::new(), Vec::new());
+    let (mut lk, mut lk_lost, mut lk_yaw) = (Vec::new(), Vec::new(), Vec::new());
+    let mut yaw_rates = Vec::new();
+    for ep in episodes {
+        let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
+        for i in ep.first_tracked_frame..=last {
+            let f = &ep.inside[i];
+            let Some(e) = f.head_euler_rad else {
+                lk_lost.extend(f.likelihood);
+                continue;
+            };
+            r.tracked_frames += 1;
+            if let Some(b) = f.face_box_px {
+                w.push(b[2]);
+                h.push(b[3]);
+                cx.push(b[0] + b[2] / 2.0);
+                cy.push(b[1] + b[3] / 2.0);
+            }
+            if ep.maneuver == Maneuver::EndAction {
+                for k in 0..3 {
+                    euler[k].push(e[k]);
+                }
+            }
+            if let Some(l) = f.likelihood {
+                lk.push(l);
+                lk_yaw.push((e[1], l));
+            }
+            let next = ep.inside.get(i + 1).and_then(|n| n.head_euler_rad);
+            if let (Some(n), Some(m)) = (next, mean_dx(ep, i)) {
+                dyaw.push(n[1] - e[1]);
+                dxs.push(m);
+                yaw_rates.push(((n[1] - e[1]) * FPS).abs());
+                let before = i.checked_sub(1).and_then(|p| mean_dx(ep, p));
+                let after = mean_dx(ep, i + 1);
+                if before.is_some_and(|b| b.abs() < STILL_MOTION_PX) && m.abs() < STILL_MOTION_PX && after.is_some_and(|a| a.abs() < STILL_MOTION_PX) {
+                    still_dx.push(m);
+                    for k in 0..3 {
+                        euler_step[k].push(n[k] - e[k]);
+                    }
+                    let a = &ep.inside[i].match_next_px;
+                    let b = &ep.inside[i + 1].match_prev_px;
+                    for (p, q) in a.iter().zip(b) {
+                        resid.push(q[0] - p[0] - m);
+                    }
+                }
+            }
+        }
+    }
+    if w.len() < 100 {
+        return Err(CalibrateError::TooLittle { what: "the face box", got: w.len(), need: 100 });
+    }
+    r.face_width_px = Summary::of(&w);
+    r.face_height_px = Summary::of(&h);
+    r.face_centre_x_px = Summary::of(&cx);
+    r.face_centre_y_px = Summary::of(&cy);
+    for k in 0..3 {
+        r.rest_euler_rad[k] = Summary::of(&euler[k]).median;
+        // A difference of two independent errors has sqrt(2) their sd.
+        r.euler_step_sd_rad[k] = robust_sd(&mut euler_step[k]) / 2f64.sqrt();
+    }
+    r.landmark_jitter_px = robust_sd(&mut resid) / 2f64.sqrt();
+    r.shape_jitter_px = robust_sd(&mut still_dx) / 2f64.sqrt();
+    // Both the pose and the landmarks are noisy, so ordinary least squares
+    // would shrink the slope toward 0: reduced major axis (ratio of spreads,
+    // sign of the covariance) over frames where the head is turning.
+    let moving: Vec<(f64, f64)> = dyaw.iter().zip(&dxs).filter(|(a, _)| a.abs() > 0.01).map(|(a, b)| (*a, *b)).collect();
+    let sxy: f64 = moving.iter().map(|(a, b)| a * b).sum();
+    let sxx: f64 = moving.iter().map(|(a, _)| a * a).sum();
+    let syy: f64 = moving.iter().map(|(_, b)| b * b).sum();
+    r.dx_per_yaw_px = if sxx > 0.0 && moving.len() >= 10 { sxy.signum() * (syy / sxx).sqrt() } else { 0.0 };
+    r.yaw_rate_p99_rad_s = {
+        let mut v = yaw_rates;
+        v.sort_by(f64::total_cmp);
+        v.get((v.len() as f64 * 0.99) as usize).copied().unwrap_or(3.0)
+    };
+    r.likelihood = Summary::of(&lk);
+    r.lost_likelihood = Summary::of(&lk_lost);
+    {
+        let rest = r.rest_euler_rad[1];
+        let xs: Vec<f64> = lk_yaw.iter().map(|(y, _)| (y - rest).abs()).collect();
+        let ys: Vec<f64> = lk_yaw.iter().map(|(_, l)| *l).collect();
+        let (mx, my) = (xs.iter().sum::<f64>() / xs.len().max(1) as f64, ys.iter().sum::<f64>() / ys.len().max(1) as f64);
+        let cov: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+        let var: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+        r.likelihood_per_yaw = if var > 0.0 { (-cov / var).max(0.0) } else { 0.0 };
+    }
+
+    // Glances before each maneuver class.
+    r.lchange = fit_class(&of(Maneuver::LChange), Some(true));
+    r.rchange = fit_class(&of(Maneuver::RChange), Some(false));
+    r.lturn = fit_class(&of(Maneuver::LTurn), None);
+    r.rturn = fit_class(&of(Maneuver::RTurn), None);
+
+    // Distraction: glances while driving straight; track losses.
+    let mut n_glances = 0usize;
+    let mut left = 0usize;
+    let mut road_s = 0.0;
+    let mut durations = Vec::new();
+    let (mut losses, mut losses_turned, mut loss_len) = (0usize, 0usize, Vec::new());
+    let (mut tracked_s, mut turned_s) = (0.0, 0.0);
+    let loss_yaw = base.tracker.loss_yaw_rad;
+    for ep in episodes {
+        let dev = yaw_deviation(ep);
+        let frames = &ep.inside[ep.first_tracked_frame..ep.first_tracked_frame + dev.len()];
+        let mut k = 0;
+        while k < frames.len() {
+            if frames[k].head_euler_rad.is_some() {
+                tracked_s += 1.0 / FPS;
+                let rel = frames[k].head_euler_rad.map_or(0.0, |e| e[1]).abs();
+                if rel > loss_yaw {
+                    turned_s += 1.0 / FPS;
+                }
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < frames.len() && frames[k].head_euler_rad.is_none() {
+                k += 1;
+            }
+            if start > 0 {
+                losses += 1;
+                loss_len.push((k - start) as f64 / FPS);
+                if frames[start - 1].head_euler_rad.is_some_and(|e| e[1].abs() > loss_yaw) {
+                    losses_turned += 1;
+                }
+            }
+        }
+        if ep.maneuver == Maneuver::EndAction {
+            let g = glances(&dev);
+            n_glances += g.len();
+            left += g.iter().filter(|g| g.peak_rad > 0.0).count();
+            let away: f64 = g.iter().map(|g| (g.end - g.start) as f64 / FPS).sum();
+            durations.extend(g.iter().map(|g| (g.end - g.start) as f64 / FPS));
+            road_s += dev.len() as f64 / FPS - away;
+        }
+    }
+    r.distraction_per_min = if road_s > 0.0 { n_glances as f64 / road_s * 60.0 } else { 0.0 };
+    r.distraction_duration_s = Summary::of(&durations);
+    r.distraction_left_share = if n_glances > 0 { left as f64 / n_glances as f64 } else { 0.5 };
+    let frontal_s = (tracked_s - turned_s).max(1.0);
+    r.loss_per_min = (losses - losses_turned) as f64 / frontal_s * 60.0;
+    r.loss_turned_per_min = if turned_s > 1.0 { losses_turned as f64 / turned_s * 60.0 } else { base.tracker.loss_rate_turned_per_min };
+    r.loss_duration_s = Summary::of(&loss_len);
+
+    Ok((apply(base, &r), r))
+}
+
+fn dist(s: &Summary, fallback: DurationDist, floor_s: f64) -> DurationDist {
+    if s.n < 3 {
+        return fallback;
+    }
+    let min_s = s.p05.max(floor_s);
+    let max_s = s.p95.max(min_s);
+    DurationDist { mean_s: s.mean.clamp(min_s, max_s), sd_s: s.sd, min_s, max_s }
+}
+
+fn round(x: f64, digits: i32) -> f64 {
+    let k = 10f64.powi(digits);
+    (x * k).round() / k
+}
+
+fn round_dist(d: DurationDist) -> DurationDist {
+    DurationDist { mean_s: round(d.mean_s, 3), sd_s: round(d.sd_s, 3), min_s: round(d.min_s, 3), max_s: round(d.max_s, 3) }
+}
+
+/// The fitted numbers written into a copy of `base`.
+fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
+    let mut p = base.clone();
+    p.name = "fitted".into();
+    // Camera direction from the pose at rest: Euler = [-(pitch - elevation),
+    // -(yaw - azimuth), roll] with the head at rest (pitch = yaw = 0).
+    p.camera.azimuth_rad = round(r.rest_euler_rad[1].clamp(-1.2, 1.2), 4);
+    p.camera.elevation_rad = round(r.rest_euler_rad[0].clamp(-1.0, 1.0), 4);
+    p.tracker.euler_offset_rad = [0.0, 0.0, round(r.rest_euler_rad[2], 4)];
+    p.camera.face_centre_px = [round(r.face_centre_x_px.median, 1), round(r.face_centre_y_px.median, 1)];
+    // Pixel sweep per radian: set the pivot so the model's matches the data's.
+    let sweep = |p: &DriverProfile, pivot: f64, focal: f64| {
+        let mut q = p.clone();
+        q.face.pivot_behind_m = pivot;
+        q.camera.focal_px = focal;
+        let face = Face3d::from_spec(&q.face);
+        let cam = CabinCamera::new(&q.camera, &face);
+        let a = cam.project(&face, &HeadPose::default());
+        let b = cam.project(&face, &HeadPose { yaw_rad: 0.01, ..HeadPose::default() });
+        let dx = a.iter().zip(&b).map(|(u, v)| v[0] - u[0]).sum::<f64>() / a.len() as f64 / 0.01;
+        let xs: Vec<f64> = a.iter().map(|u| u[0]).collect();
+        let width = xs.iter().cloned().fold(f64::MIN, f64::max) - xs.iter().cloned().fold(f64::MAX, f64::min);
+        (dx, width)
+    };
+    // Focal length: the box width scales with it.
+    let (_, w0) = sweep(&p, p.face.pivot_behind_m, 1000.0);
+    if w0 > 0.0 && r.face_width_px.median > 0.0 {
+        p.camera.focal_px = round(1000.0 * r.face_width_px.median / w0, 1);
+    }
+    // The real slope is per radian of Euler yaw, which falls as the driver
+    // looks left, while the model's is per radian of left yaw.
+    let target = -r.dx_per_yaw_px;
+    let (s0, _) = sweep(&p, 0.0, p.camera.focal_px);
+    let (s1, _) = sweep(&p, 0.2, p.camera.focal_px);
+    if (s1 - s0).abs() > 1e-9 && target.is_finite() {
+        p.face.pivot_behind_m = round(((target - s0) / (s1 - s0) * 0.2).clamp(0.0, 0.3), 4);
+    }
+    p.tracker.landmark_jitter_px = round(r.landmark_jitter_px, 3);
+    p.tracker.shape_jitter_px = round(r.shape_jitter_px, 3);
+    p.tracker.euler_sd_rad = r.euler_step_sd_rad.map(|x| round(x, 4));
+    p.tracker.likelihood_mean = round(r.likelihood.mean, 3);
+    p.tracker.likelihood_sd = round(r.likelihood.sd, 3);
+    p.tracker.likelihood_per_yaw = round(r.likelihood_per_yaw, 3);
+    p.tracker.lost_likelihood_mean = round(r.lost_likelihood.mean, 3);
+    p.tracker.loss_rate_per_min = round(r.loss_per_min, 3);
+    p.tracker.loss_rate_turned_per_min = round(r.loss_turned_per_min, 3);
+    p.tracker.loss_duration = round_dist(dist(&r.loss_duration_s, base.tracker.loss_duration, 0.04));
+    p.head.max_rate_rad_s = round(r.yaw_rate_p99_rad_s.clamp(1.0, 6.0), 3);
+
+    // Cues: lead times, fixations, omission, target yaws.
+    for (fit, spec) in [(&r.lchange, &mut p.cues.lchange), (&r.rchange, &mut p.cues.rchange), (&r.lturn, &mut p.cues.lturn), (&r.rturn, &mut p.cues.rturn)] {
+        spec.lead_time = round_dist(dist(&fit.lead_time_s, spec.lead_time, 0.2));
+        spec.fixation = round_dist(dist(&fit.fixation_s, spec.fixation, 0.2));
+        if fit.events > 0 && !spec.sequence.is_empty() {
+            // No glance at all means every cue was left out: p^n.
+            let none = 1.0 - fit.with_glance as f64 / fit.events as f64;
+            spec.omit_probability = round(none.powf(1.0 / spec.sequence.len() as f64).clamp(0.0, 1.0), 3);
+        }
+    }
+    let t = &mut p.targets;
+    if r.lchange.peak_yaw_rad.n >= 3 {
+        t.left_mirror.yaw_rad = round(r.lchange.peak_yaw_rad.median, 3);
+        t.left_shoulder.yaw_rad = round(r.lchange.peak_yaw_rad.p90.max(t.left_mirror.yaw_rad), 3);
+    }
+    if r.rchange.peak_yaw_rad.n >= 3 {
+        t.right_mirror.yaw_rad = round(r.rchange.peak_yaw_rad.median, 3);
+        t.right_shoulder.yaw_rad = round(r.rchange.peak_yaw_rad.p05.min(t.right_mirror.yaw_rad), 3);
+    }
+    let turns_left: Vec<f64> = [&r.lturn, &r.rturn].iter().filter(|f| f.peak_left_rad.n > 0).map(|f| f.peak_left_rad.median).collect();
+    let turns_right: Vec<f64> = [&r.lturn, &r.rturn].iter().filter(|f| f.peak_right_rad.n > 0).map(|f| f.peak_right_rad.median).collect();
+    if !turns_left.is_empty() {
+        t.cross_left.yaw_rad = round(turns_left.iter().sum::<f64>() / turns_left.len() as f64, 3);
+    }
+    if !turns_right.is_empty() {
+        t.cross_right.yaw_rad = round(turns_right.iter().sum::<f64>() / turns_right.len() as f64, 3);
+    }
+    for d in [&mut t.left_mirror, &mut t.left_shoulder, &mut t.cross_left] {
+        d.yaw_rad = d.yaw_rad.clamp(0.05, 2.4);
+    }
+    for d in [&mut t.right_mirror, &mut t.right_shoulder, &mut t.cross_right] {
+        d.yaw_rad = d.yaw_rad.clamp(-2.4, -0.05);
+    }
+    // Yaw scatter of one glance around its target.
+    if r.lchange.peak_yaw_rad.n >= 3 {
+        t.yaw_sd_rad = round(((r.lchange.peak_yaw_rad.sd + r.rchange.peak_yaw_rad.sd) / 2.0).clamp(0.0, 0.5), 3);
+    }
+
+    // Distraction, with the left/right share of the mix.
+    p.distraction.rate_per_min = round(r.distraction_per_min.clamp(0.0, 120.0), 3);
+    p.distraction.duration = round_dist(dist(&r.distraction_duration_s, base.distraction.duration, 0.2));
+    let m = &mut p.distraction.mix;
+    let l_sum = m.scenery_left + m.left_mirror;
+    let r_sum = m.passenger + m.infotainment + m.phone + m.scenery_right + m.right_mirror;
+    let share = r.distraction_left_share.clamp(0.0, 1.0);
+    if l_sum > 0.0 && r_sum > 0.0 {
+        let (kl, kr) = (share / l_sum, (1.0 - share) / r_sum);
+        m.scenery_left = round(m.scenery_left * kl, 4);
+        m.left_mirror = round(m.left_mirror * kl, 4);
+        for x in [&mut m.passenger, &mut m.infotainment, &mut m.phone, &mut m.scenery_right, &mut m.right_mirror] {
+            *x = round(*x * kr, 4);
+        }
+    }
+    p
+}

@@ -1,0 +1,468 @@
+//! The ego's driver: the route ahead, the lane path the body follows, and
+//! maneuvers decided before they are executed (an intention, then the
+//! start after the lead time).
+//!
+//! Turns come from the route: the next junction's choice becomes an
+//! intention when the ego is `lead_time_s` away from it. Lane changes come
+//! from SUMO's lane-change wishes (the ego's own changes are off; b4c reads
+//! the wish, records the intention and starts the change after the lead
+//! time) or from the script.
+
+use anticipator::Maneuver;
+use serde::Serialize;
+
+use crate::network::{Polyline, RoadNet};
+use crate::rng::Rng;
+use crate::scenario::{EgoSpec, Policy, ScriptAction};
+
+/// Bits of SUMO's lane-change state.
+pub mod lca {
+    pub const LEFT: i32 = 2;
+    pub const RIGHT: i32 = 4;
+    pub const STRATEGIC: i32 = 8;
+    pub const SPEEDGAIN: i32 = 32;
+    pub const KEEPRIGHT: i32 = 64;
+    pub const BLOCKED: i32 = 512 | 1024 | 2048 | 4096;
+}
+
+/// Why a maneuver was intended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Cause {
+    Route,
+    Script,
+    SumoStrategic,
+    SumoSpeedGain,
+    SumoKeepRight,
+}
+
+/// A maneuver the driver decided on.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Intention {
+    pub id: u32,
+    pub maneuver: Maneuver,
+    pub time_s: f64,
+    pub cause: Cause,
+    /// When b4c began executing it (lane change: the lateral move; turn:
+    /// the front axle entering the junction), if it did.
+    pub executed_s: Option<f64>,
+    /// Given up (the lane never became free, or the road ran out).
+    pub abandoned: bool,
+}
+
+/// A lane change being executed.
+#[derive(Debug, Clone, Copy)]
+struct LaneChange {
+    start_s: f64,
+    duration_s: f64,
+    /// Lateral offset of the start position from the target lane's centre.
+    offset0_m: f64,
+}
+
+/// One lane of the path and where it starts along the path.
+#[derive(Debug, Clone, Copy)]
+pub struct Segment {
+    pub lane: usize,
+    pub s0: f64,
+    /// For the internal lanes of a connection: its direction.
+    pub dir: Option<char>,
+    /// The route index of the normal edge this segment is on or leads to.
+    pub route_index: usize,
+}
+
+pub struct Driver {
+    spec: EgoSpec,
+    rng: Rng,
+    live: Vec<bool>,
+    pub route: Vec<usize>,
+    /// Route index of the edge the ego is on (or leaving, inside a junction).
+    pub cur: usize,
+    /// The lane the body follows on the current edge.
+    pub lane: usize,
+    pub path: Polyline,
+    pub segments: Vec<Segment>,
+    pub intentions: Vec<Intention>,
+    lane_change: Option<LaneChange>,
+    /// Pending lane-change intention: (intention index, direction +1/-1, due).
+    pending_change: Option<(usize, i32, f64)>,
+    /// Pending turn: (intention index, route index of the edge after the junction).
+    pending_turn: Option<(usize, usize)>,
+    /// Scripted turn waiting for a junction: (script time, left?).
+    script_turn: Option<(f64, bool)>,
+    script_done: Vec<bool>,
+    wish_since: Option<(i32, f64)>,
+    last_change_end: f64,
+    /// SUMO must be told the route again.
+    pub route_dirty: bool,
+    pub route_ended: bool,
+}
+
+const PATH_AHEAD_M: f64 = 400.0;
+
+impl Driver {
+    pub fn new(spec: &EgoSpec, net: &RoadNet, route: Vec<usize>, start_lane: usize, seed: u64) -> Driver {
+        let mut d = Driver {
+            spec: spec.clone(),
+            rng: Rng::new(seed ^ 0xD21E_u64),
+            live: net.live_edges(),
+            route,
+            cur: 0,
+            lane: start_lane,
+            path: Polyline::new(Vec::new()),
+            segments: Vec::new(),
+            intentions: Vec::new(),
+            lane_change: None,
+            pending_change: None,
+            pending_turn: None,
+            script_turn: None,
+            script_done: vec![false; spec.script.len()],
+            wish_since: None,
+            last_change_end: f64::NEG_INFINITY,
+            route_dirty: false,
+            route_ended: false,
+        };
+        d.extend_route(net);
+        d.rebuild_path(net);
+        d
+    }
+
+    /// Edges from the current one on, for SUMO's setRoute.
+    pub fn sumo_route<'n>(&self, net: &'n RoadNet) -> Vec<&'n str> {
+        self.route[self.cur..].iter().map(|&e| net.edges[e].id.as_str()).collect()
+    }
+
+    /// Keep at least three edges planned ahead.
+    fn extend_route(&mut self, net: &RoadNet) {
+        while self.route.len() < self.cur + 4 {
+            let last = *self.route.last().unwrap_or(&0);
+            let options: Vec<(usize, char)> = net
+                .next_edges(last)
+                .into_iter()
+                .filter(|&(e, d)| d != 't' && self.live.get(e).copied().unwrap_or(false))
+                .collect();
+            let options = if options.is_empty() {
+                net.next_edges(last).into_iter().filter(|&(_, d)| d != 't').collect()
+            } else {
+                options
+            };
+            if options.is_empty() {
+                return;
+            }
+            let turning: Vec<usize> =
+                options.iter().filter(|(_, d)| matches!(d, 'l' | 'r')).map(|&(e, _)| e).collect();
+            let straight: Vec<usize> =
+                options.iter().filter(|(_, d)| !matches!(d, 'l' | 'r')).map(|&(e, _)| e).collect();
+            let pick = match self.spec.policy {
+                Policy::Sumo if !turning.is_empty() && (straight.is_empty() || self.rng.uniform() < self.spec.turn_share) => {
+                    turning[self.rng.below(turning.len())]
+                }
+                Policy::Sumo if !straight.is_empty() => straight[self.rng.below(straight.len())],
+                _ => straight.first().or(turning.first()).copied().unwrap_or(options[0].0),
+            };
+            self.route.push(pick);
+            self.route_dirty = true;
+        }
+    }
+
+    /// The lane path from the current lane along the route.
+    fn rebuild_path(&mut self, net: &RoadNet) {
+        let mut points: Vec<[f64; 2]> = Vec::new();
+        let mut segments = Vec::new();
+        let mut lane = self.lane;
+        let mut k = self.cur;
+        let push = |points: &mut Vec<[f64; 2]>, segments: &mut Vec<Segment>, l: usize, dir, ri| {
+            let s0 = Polyline::new(points.clone()).length();
+            segments.push(Segment { lane: l, s0, dir, route_index: ri });
+            for &p in &net.lanes[l].shape.points {
+                if points.last().is_some_and(|q: &[f64; 2]| (q[0] - p[0]).abs() < 1e-6 && (q[1] - p[1]).abs() < 1e-6) {
+                    continue;
+                }
+                points.push(p);
+            }
+        };
+        push(&mut points, &mut segments, lane, None, k);
+        while Polyline::new(points.clone()).length() < PATH_AHEAD_M + net.lanes[self.lane].shape.length() {
+            let Some(&next) = self.route.get(k + 1) else { break };
+            let Some(c) = net.connection_to_edge(lane, next) else { break };
+            for &v in &c.via {
+                push(&mut points, &mut segments, v, Some(c.dir), k + 1);
+            }
+            push(&mut points, &mut segments, c.to, None, k + 1);
+            lane = c.to;
+            k += 1;
+        }
+        self.path = Polyline::new(points);
+        self.segments = segments;
+    }
+
+    /// The segment at path arc length `s`.
+    pub fn segment_at(&self, s: f64) -> Segment {
+        let i = self.segments.partition_point(|g| g.s0 <= s).saturating_sub(1);
+        self.segments[i.min(self.segments.len() - 1)]
+    }
+
+    /// Lateral reference offset and its rate at time `t`.
+    pub fn offset(&self, t: f64) -> (f64, f64) {
+        match self.lane_change {
+            Some(lc) => {
+                let tau = ((t - lc.start_s) / lc.duration_s).clamp(0.0, 1.0);
+                let pi = std::f64::consts::PI;
+                let off = lc.offset0_m * 0.5 * (1.0 + (pi * tau).cos());
+                let rate = if tau < 1.0 { -lc.offset0_m * 0.5 * pi * (pi * tau).sin() / lc.duration_s } else { 0.0 };
+                (off, rate)
+            }
+            None => (0.0, 0.0),
+        }
+    }
+
+    pub fn in_lane_change(&self) -> bool {
+        self.lane_change.is_some()
+    }
+
+    fn intend(&mut self, maneuver: Maneuver, t: f64, cause: Cause) -> usize {
+        let id = self.intentions.len() as u32;
+        self.intentions.push(Intention { id, maneuver, time_s: t, cause, executed_s: None, abandoned: false });
+        self.intentions.len() - 1
+    }
+
+    /// One decision step at time `t`, with the front axle at path arc length
+    /// `s_front` and the centre at `s_centre`; `wish` is SUMO's
+    /// lane-change state (left, right) for the ego, if read.
+    pub fn step(&mut self, net: &RoadNet, t: f64, s_front: f64, speed: f64, wish: Option<(i32, i32)>) {
+        // Advance along the path: the body is on the segment under its front axle.
+        let seg = self.segment_at(s_front);
+        if seg.dir.is_none() && seg.lane != self.lane {
+            // Entered the next normal lane.
+            self.lane = seg.lane;
+            self.cur = seg.route_index;
+            self.extend_route(net);
+            self.rebuild_path(net);
+            // Positions along the new path come with the next frame.
+            return;
+        }
+        if let Some(lc) = self.lane_change {
+            if t >= lc.start_s + lc.duration_s {
+                self.lane_change = None;
+                self.last_change_end = t;
+            }
+        }
+        let lane_len = net.lanes[self.lane].shape.length();
+        let on_lane = seg.dir.is_none();
+        let to_end = if on_lane { lane_len - (s_front - seg.s0) } else { 0.0 };
+
+        // Turn at the junction ahead: intention a lead time before it.
+        if on_lane && self.pending_turn.is_none() {
+            if let Some(&next) = self.route.get(self.cur + 1) {
+                if let Some(c) = net.connection_to_edge(self.lane, next) {
+                    let at = net.junction(&net.edges[net.lanes[self.lane].edge].to);
+                    let turn = match c.dir {
+                        'l' => Some(Maneuver::LTurn),
+                        'r' => Some(Maneuver::RTurn),
+                        _ => None,
+                    };
+                    if let (Some(m), Some(j)) = (turn, at) {
+                        if is_turn_junction(net, self.lane, j) && to_end <= (speed * self.spec.lead_time_s).max(12.0) {
+                            let cause = if self.script_turn.is_some() { Cause::Script } else { Cause::Route };
+                            self.script_turn = None;
+                            let i = self.intend(m, t, cause);
+                            self.pending_turn = Some((i, self.cur + 1));
+                        }
+                    }
+                }
+            }
+        }
+        // The turn starts when the front axle enters the junction's lane.
+        if let Some((i, ri)) = self.pending_turn {
+            if seg.dir.is_some() && seg.route_index == ri {
+                self.intentions[i].executed_s = Some(t);
+                self.pending_turn = None;
+            } else if self.cur >= ri {
+                self.pending_turn = None;
+            }
+        }
+
+        // Scripted steps that fall due.
+        for k in 0..self.spec.script.len() {
+            if self.script_done[k] {
+                continue;
+            }
+            let step = self.spec.script[k].clone();
+            match step.action {
+                ScriptAction::ChangeLeft | ScriptAction::ChangeRight => {
+                    if t + 1e-9 >= step.at_s - self.spec.lead_time_s && self.pending_change.is_none() {
+                        let dir = if step.action == ScriptAction::ChangeLeft { 1 } else { -1 };
+                        let m = if dir > 0 { Maneuver::LChange } else { Maneuver::RChange };
+                        let i = self.intend(m, t, Cause::Script);
+                        self.pending_change = Some((i, dir, step.at_s));
+                        self.script_done[k] = true;
+                    }
+                }
+                ScriptAction::TurnLeft | ScriptAction::TurnRight => {
+                    if t + 1e-9 >= step.at_s {
+                        self.script_done[k] = true;
+                        let left = step.action == ScriptAction::TurnLeft;
+                        self.script_turn = Some((t, left));
+                        self.plan_scripted_turn(net, left);
+                    }
+                }
+            }
+        }
+
+        // The route needs another lane for the next junction: the driver
+        // moves over (SUMO does not always wish it in time).
+        if on_lane && self.pending_change.is_none() && self.lane_change.is_none() && t - self.last_change_end >= 1.0 {
+            if let Some(&next) = self.route.get(self.cur + 1) {
+                if net.connection_to_edge(self.lane, next).is_none() {
+                    let edge = &net.edges[net.lanes[self.lane].edge];
+                    let idx = net.lanes[self.lane].index as usize;
+                    let reaches = |i: usize| edge.lanes.get(i).is_some_and(|&l| net.connection_to_edge(l, next).is_some());
+                    let dir = if reaches(idx + 1) {
+                        Some(1)
+                    } else if idx > 0 && reaches(idx - 1) {
+                        Some(-1)
+                    } else {
+                        None
+                    };
+                    if let Some(dir) = dir {
+                        let m = if dir > 0 { Maneuver::LChange } else { Maneuver::RChange };
+                        let i = self.intend(m, t, Cause::Route);
+                        self.pending_change = Some((i, dir, t + self.spec.lead_time_s));
+                    }
+                }
+            }
+        }
+
+        // SUMO's wishes become intentions (sumo policy).
+        if self.spec.policy == Policy::Sumo && on_lane && self.pending_change.is_none() && self.lane_change.is_none() {
+            if let Some((left, right)) = wish {
+                if std::env::var_os("B4C_DEBUG_WISH").is_some() && (left | right) & lca::STRATEGIC != 0 {
+                    eprintln!("t={t:.2} lane={} wish l={left} r={right} to_end={to_end:.0}", net.lanes[self.lane].id);
+                }
+                let want = if left & lca::LEFT != 0 && left & (lca::STRATEGIC | lca::SPEEDGAIN | lca::KEEPRIGHT) != 0 {
+                    Some((1, left))
+                } else if right & lca::RIGHT != 0 && right & (lca::STRATEGIC | lca::SPEEDGAIN | lca::KEEPRIGHT) != 0 {
+                    Some((-1, right))
+                } else {
+                    None
+                };
+                match (want, self.wish_since) {
+                    (Some((dir, _)), Some((d, since))) if d == dir => {
+                        let (_, state) = want.unwrap_or((0, 0));
+                        let strategic = state & lca::STRATEGIC != 0;
+                        let settled = t - since >= if strategic { 0.2 } else { 1.0 };
+                        let rested = t - self.last_change_end >= if strategic { 1.0 } else { 6.0 };
+                        if settled && rested {
+                            let cause = if strategic {
+                                Cause::SumoStrategic
+                            } else if state & lca::SPEEDGAIN != 0 {
+                                Cause::SumoSpeedGain
+                            } else {
+                                Cause::SumoKeepRight
+                            };
+                            let m = if dir > 0 { Maneuver::LChange } else { Maneuver::RChange };
+                            let i = self.intend(m, t, cause);
+                            self.pending_change = Some((i, dir, t + self.spec.lead_time_s));
+                            self.wish_since = None;
+                        }
+                    }
+                    (Some((dir, _)), _) => self.wish_since = Some((dir, t)),
+                    (None, _) => self.wish_since = None,
+                }
+            }
+        }
+
+        // A due lane change starts, if the lane is there, free and long enough.
+        if let Some((i, dir, due)) = self.pending_change {
+            if t + 1e-9 >= due && self.lane_change.is_none() && on_lane {
+                let edge = &net.edges[net.lanes[self.lane].edge];
+                let idx = net.lanes[self.lane].index as i64 + i64::from(dir);
+                let target = (idx >= 0).then(|| edge.lanes.get(idx as usize).copied()).flatten();
+                let blocked = match wish {
+                    Some((l, r)) => (if dir > 0 { l } else { r }) & lca::BLOCKED != 0,
+                    None => false,
+                };
+                // Room: the lane change may run on into the next edge when
+                // the target lane leads on along the route.
+                let leads_on = |target: usize| {
+                    self.route.get(self.cur + 1).is_some_and(|&n| net.connection_to_edge(target, n).is_some_and(|c| c.dir == 's'))
+                };
+                let room = to_end > speed * self.spec.lane_change_s + 5.0 || target.is_some_and(leads_on);
+                let cause = self.intentions[i].cause;
+                // A driver who must leave pushes in after waiting a while.
+                let forced = cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && t - due > 3.0);
+                match target {
+                    Some(target) if room && (!blocked || forced) => {
+                        let proj = net.lanes[target].shape.project(self.path.at(s_front).0);
+                        self.lane_change = Some(LaneChange {
+                            start_s: t,
+                            duration_s: self.spec.lane_change_s,
+                            offset0_m: proj.lateral_m,
+                        });
+                        self.lane = target;
+                        self.intentions[i].executed_s = Some(t);
+                        self.pending_change = None;
+                        self.rebuild_path(net);
+                    }
+                    _ if t - due > 10.0 || target.is_none() => {
+                        if std::env::var_os("B4C_DEBUG").is_some() {
+                            eprintln!("abandon t={t:.2} target={target:?} room={room} to_end={to_end:.1} blocked={blocked} wish={wish:?}");
+                        }
+                        self.intentions[i].abandoned = true;
+                        self.pending_change = None;
+                    }
+                    _ => {}
+                }
+            }
+        }
+
+        // The current lane must lead on along the route; near its end,
+        // re-plan to where it does lead.
+        if on_lane {
+            let next = self.route.get(self.cur + 1).copied();
+            let connected = next.is_some_and(|n| net.connection_to_edge(self.lane, n).is_some());
+            if next.is_some() && !connected && to_end < 25.0 && self.lane_change.is_none() {
+                let options: Vec<usize> = net
+                    .connections_from(self.lane)
+                    .filter(|c| c.dir != 't')
+                    .map(|c| net.lanes[c.to].edge)
+                    .collect();
+                let mut live: Vec<usize> = options.iter().copied().filter(|&e| self.live[e]).collect();
+                // Straight on first.
+                live.sort_by_key(|&e| net.connection_to_edge(self.lane, e).map_or(1, |c| usize::from(c.dir != 's')));
+                if let Some(&e) = live.first().or(options.first()) {
+                    self.route.truncate(self.cur + 1);
+                    self.route.push(e);
+                    self.extend_route(net);
+                    self.route_dirty = true;
+                    self.rebuild_path(net);
+                }
+            }
+            if next.is_none() && to_end < 5.0 {
+                self.route_ended = true;
+            }
+        }
+    }
+
+    /// Re-route so that the next junction where the turn is possible
+    /// turns that way.
+    fn plan_scripted_turn(&mut self, net: &RoadNet, left: bool) {
+        let want = if left { 'l' } else { 'r' };
+        for k in self.cur..self.route.len().saturating_sub(1) {
+            let e = self.route[k];
+            if let Some(&(target, _)) = net.next_edges(e).iter().find(|&&(_, d)| d == want) {
+                self.route.truncate(k + 1);
+                self.route.push(target);
+                self.extend_route(net);
+                self.route_dirty = true;
+                self.rebuild_path(net);
+                return;
+            }
+        }
+    }
+}
+
+/// Turns are at intersections reached from streets (not freeway ramps'
+/// forks): the approach lane's limit is at most 70 km/h.
+pub fn is_turn_junction(net: &RoadNet, approach_lane: usize, j: &crate::network::Junction) -> bool {
+    j.is_intersection() && net.lanes[approach_lane].speed_ms <= 70.0 / 3.6 + 1e-9
+}

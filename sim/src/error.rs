@@ -1,0 +1,35 @@
+//! Errors of a simulated run; each displays as one line.
+
+use crate::scenario::ScenarioError;
+use crate::sumo::SumoError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Sumo(#[from] SumoError),
+    /// The network could not be made or read.
+    #[error("network: {0}")]
+    Network(String),
+    /// The ego's route is not drivable on the network.
+    #[error("ego route: {0}")]
+    Route(String),
+    /// SUMO removed the ego (or never let it in).
+    #[error("SUMO removed the ego at {time_s:.2} s: {reason}")]
+    EgoRemoved { time_s: f64, reason: String },
+    #[error("recording: {0}")]
+    Record(String),
+    #[error("{what}: {message}")]
+    Io { what: String, message: String },
+}
+
+impl SimError {
+    pub(crate) fn io(what: impl Into<String>, e: std::io::Error) -> SimError {
+        SimError::Io { what: what.into(), message: e.to_string() }
+    }
+}
+
+pub(crate) fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}

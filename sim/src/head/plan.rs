@@ -1,0 +1,216 @@
+//! Gaze plans: the timeline of what the driver looks at. Cues come from the
+//! ego's intentions ([`CuePlanner`]), distraction glances from a Poisson
+//! process ([`DistractionProcess`]); the head model follows the plan.
+
+use anticipator::Maneuver;
+use serde::{Deserialize, Serialize};
+
+use super::profile::{Direction, DriverProfile};
+use super::sample::{self, exponential};
+use super::target::GazeTarget;
+use crate::rng::Rng;
+
+/// What the head-model input needs of an intention of the ego; an adapter
+/// from the simulator's own intention type fills it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CueIntention {
+    pub maneuver: Maneuver,
+    /// When the driver decided; no cue comes before it.
+    pub intention_time_s: f64,
+    /// When the maneuver starts (the label's start).
+    pub maneuver_start_s: f64,
+}
+
+/// Why a fixation is in the plan.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum FixationCause {
+    /// Cue `cue_index` of the sequence before intention `intention`.
+    Cue { intention: usize, maneuver: Maneuver, cue_index: usize },
+    Distraction,
+}
+
+/// One glance away from the road: from `start_s` (the head starts to turn)
+/// to `end_s` (it starts back).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Fixation {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub target: GazeTarget,
+    /// The direction drawn for this glance (target plus scatter).
+    pub direction: Direction,
+    pub cause: FixationCause,
+}
+
+/// Glances in time order, not overlapping; between them the driver looks
+/// at the road.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct GazePlan {
+    pub road: Option<Direction>,
+    pub fixations: Vec<Fixation>,
+}
+
+impl GazePlan {
+    /// Where the driver looks at time `t_s`.
+    pub fn direction_at(&self, t_s: f64) -> Direction {
+        let i = self.fixations.partition_point(|f| f.start_s <= t_s);
+        match i.checked_sub(1).map(|k| &self.fixations[k]) {
+            Some(f) if t_s < f.end_s => f.direction,
+            _ => self.road.unwrap_or(Direction { yaw_rad: 0.0, pitch_rad: 0.0 }),
+        }
+    }
+
+    /// Total time looking at the road within `[0, duration_s)`.
+    pub fn road_time_s(&self, duration_s: f64) -> f64 {
+        let away: f64 = self.fixations.iter().map(|f| (f.end_s.min(duration_s) - f.start_s.max(0.0)).max(0.0)).sum();
+        duration_s - away
+    }
+}
+
+/// Onset of the first cue and the drawn lead time, for each intention the
+/// planner gave cues (tests and reports read these).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CueOnset {
+    pub intention: usize,
+    pub lead_time_s: f64,
+    pub onset_s: f64,
+}
+
+/// Turns intentions into cue fixations.
+pub struct CuePlanner<'p> {
+    pub profile: &'p DriverProfile,
+}
+
+impl CuePlanner<'_> {
+    /// Cue fixations of every intention, in time order, and the drawn lead
+    /// times. A cue sequence starts `lead_time` before the maneuver (never
+    /// before the intention, nor before the previous maneuver's start) and
+    /// is cut at the maneuver start.
+    pub fn plan(&self, intentions: &[CueIntention], rng: &mut Rng) -> (Vec<Fixation>, Vec<CueOnset>) {
+        let mut order: Vec<usize> = (0..intentions.len()).collect();
+        order.sort_by(|&a, &b| intentions[a].maneuver_start_s.total_cmp(&intentions[b].maneuver_start_s));
+        let mut out = Vec::new();
+        let mut onsets = Vec::new();
+        let mut busy_until_s = f64::NEG_INFINITY;
+        for i in order {
+            let it = intentions[i];
+            let Some(spec) = self.profile.cues.for_maneuver(it.maneuver) else { continue };
+            // Draw everything first, so an omitted cue changes no other draw.
+            let lead_s = spec.lead_time.sample(rng);
+            let kept: Vec<bool> = spec.sequence.iter().map(|_| rng.uniform() >= spec.omit_probability).collect();
+            let durations: Vec<(f64, f64)> = spec.sequence.iter().map(|_| (spec.fixation.sample(rng), spec.gap.sample(rng))).collect();
+            let scatter: Vec<(f64, f64)> = spec.sequence.iter().map(|_| (sample::normal(rng), sample::normal(rng))).collect();
+            let onset_s = (it.maneuver_start_s - lead_s).max(it.intention_time_s).max(busy_until_s);
+            let mut t = onset_s;
+            let mut any = false;
+            for (k, &target) in spec.sequence.iter().enumerate() {
+                let (fix_s, gap_s) = durations[k];
+                if !kept[k] {
+                    continue;
+                }
+                if t >= it.maneuver_start_s {
+                    break;
+                }
+                let end_s = (t + fix_s).min(it.maneuver_start_s);
+                out.push(Fixation {
+                    start_s: t,
+                    end_s,
+                    target,
+                    direction: self.scattered(target, scatter[k]),
+                    cause: FixationCause::Cue { intention: i, maneuver: it.maneuver, cue_index: k },
+                });
+                any = true;
+                t = end_s + gap_s;
+            }
+            if any {
+                onsets.push(CueOnset { intention: i, lead_time_s: it.maneuver_start_s - onset_s, onset_s });
+            }
+            busy_until_s = busy_until_s.max(it.maneuver_start_s);
+        }
+        (out, onsets)
+    }
+
+    fn scattered(&self, target: GazeTarget, (zy, zp): (f64, f64)) -> Direction {
+        let t = &self.profile.targets;
+        let d = t.direction(target);
+        Direction { yaw_rad: d.yaw_rad + t.yaw_sd_rad * zy, pitch_rad: d.pitch_rad + t.pitch_sd_rad * zp }
+    }
+}
+
+/// Glances not followed by a maneuver: onsets are a Poisson process with
+/// `rate_per_min` on the eyes-on-road clock (after each glance the next gap
+/// is exponential), so over a drive the count is Poisson with mean
+/// `rate * road time` whatever the glance durations.
+pub struct DistractionProcess<'p> {
+    pub profile: &'p DriverProfile,
+}
+
+impl DistractionProcess<'_> {
+    /// Distraction glances over `[0, duration_s)`, skipping the windows in
+    /// `blocked` (cue sequences: the driver is busy with the maneuver).
+    pub fn plan(&self, duration_s: f64, blocked: &[(f64, f64)], rng: &mut Rng) -> Vec<Fixation> {
+        let d = &self.profile.distraction;
+        let mut out = Vec::new();
+        if d.rate_per_min <= 0.0 {
+            return out;
+        }
+        let weights = d.mix.weights();
+        let total: f64 = weights.iter().map(|(_, w)| w).sum();
+        if total <= 0.0 {
+            return out;
+        }
+        let mean_gap_s = 60.0 / d.rate_per_min;
+        let mut t = exponential(rng, mean_gap_s);
+        while t < duration_s {
+            let dur_s = d.duration.sample(rng);
+            let mut pick = rng.uniform() * total;
+            let mut target = weights[0].0;
+            for (g, w) in weights {
+                if pick < w {
+                    target = g;
+                    break;
+                }
+                pick -= w;
+            }
+            let (zy, zp) = (sample::normal(rng), sample::normal(rng));
+            let end_s = t + dur_s;
+            // A glance that would run into a cue window is not started; the
+            // road clock goes on from the end of the window.
+            if let Some(&(_, b_end)) = blocked.iter().find(|&&(b0, b1)| t < b1 && end_s > b0) {
+                t = b_end + exponential(rng, mean_gap_s);
+                continue;
+            }
+            let tg = &self.profile.targets;
+            let base = tg.direction(target);
+            out.push(Fixation {
+                start_s: t,
+                end_s,
+                target,
+                direction: Direction { yaw_rad: base.yaw_rad + tg.yaw_sd_rad * zy, pitch_rad: base.pitch_rad + tg.pitch_sd_rad * zp },
+                cause: FixationCause::Distraction,
+            });
+            t = end_s + exponential(rng, mean_gap_s);
+        }
+        out
+    }
+}
+
+/// The whole plan of a drive: cues, then distraction glances around them.
+pub fn plan_drive(
+    profile: &DriverProfile,
+    duration_s: f64,
+    intentions: &[CueIntention],
+    rng: &mut Rng,
+) -> (GazePlan, Vec<CueOnset>) {
+    let (cues, onsets) = CuePlanner { profile }.plan(intentions, rng);
+    // Cue windows, padded so a distraction glance does not merge into one.
+    let mut blocked: Vec<(f64, f64)> = onsets
+        .iter()
+        .map(|o| (o.onset_s - 1.0, intentions[o.intention].maneuver_start_s + 1.0))
+        .collect();
+    blocked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let distraction = DistractionProcess { profile }.plan(duration_s, &blocked, rng);
+    let mut fixations: Vec<Fixation> = cues.into_iter().chain(distraction).collect();
+    fixations.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+    (GazePlan { road: Some(profile.targets.road), fixations }, onsets)
+}

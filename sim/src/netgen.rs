@@ -1,0 +1,290 @@
+//! Road networks generated from a scenario's parameters with SUMO's own
+//! `netconvert` (from plain node/edge XML written here), cached by a hash
+//! of everything that goes into them so repeated runs do not regenerate.
+//!
+//! Layouts (coordinates in metres, x east, y north, driving on the right):
+//! - `freeway`: one eastbound carriageway `fw0..fwN` along y = 0, with
+//!   one-lane off-ramps `off1..` to the south ending in sinks;
+//! - `grid`: n x n two-way streets named like netgenerate's (`A0B0`),
+//!   junctions signalised or priority;
+//! - `mixed`: the freeway with an off-ramp `off1` into the grid south of
+//!   it, an on-ramp `on1` back, and a second off-ramp `off2` into the grid
+//!   again, so a drive alternates freeway and city.
+
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+
+use crate::error::SimError;
+use crate::scenario::{NetworkKind, NetworkSpec};
+use crate::sumo::{SumoTools, LIBSUMO_VERSION};
+
+/// Bump when the generated layout changes, so caches are not reused.
+const GENERATOR_VERSION: u32 = 3;
+
+/// Geographic origin of generated networks (network point 0, 0): they have
+/// no projection of their own (the eclipse-sumo wheel ships no proj.db), so
+/// latitude and longitude come from a local tangent plane at this point.
+pub const GEO_ORIGIN_DEG: (f64, f64) = (48.137, 11.575);
+
+/// Latitude and longitude (degrees) of a generated network's point, on the
+/// tangent plane at [`GEO_ORIGIN_DEG`] (error under a metre over 10 km).
+pub fn local_lat_lon(xy: [f64; 2]) -> (f64, f64) {
+    const EARTH_RADIUS_M: f64 = 6_378_137.0;
+    let (lat0, lon0) = GEO_ORIGIN_DEG;
+    let lat = lat0 + (xy[1] / EARTH_RADIUS_M).to_degrees();
+    let lon = lon0 + (xy[0] / (EARTH_RADIUS_M * lat0.to_radians().cos())).to_degrees();
+    (lat, lon)
+}
+
+struct Node {
+    id: String,
+    x: f64,
+    y: f64,
+    tls: bool,
+}
+
+struct Edge {
+    id: String,
+    from: String,
+    to: String,
+    lanes: u32,
+    speed_ms: f64,
+    priority: i32,
+}
+
+#[derive(Default)]
+struct Plain {
+    nodes: Vec<Node>,
+    edges: Vec<Edge>,
+}
+
+impl Plain {
+    fn node(&mut self, id: impl Into<String>, x: f64, y: f64, tls: bool) {
+        self.nodes.push(Node { id: id.into(), x, y, tls });
+    }
+    fn edge(&mut self, id: impl Into<String>, from: &str, to: &str, lanes: u32, speed_kmh: f64, priority: i32) {
+        self.edges.push(Edge {
+            id: id.into(),
+            from: from.into(),
+            to: to.into(),
+            lanes,
+            speed_ms: speed_kmh / 3.6,
+            priority,
+        });
+    }
+
+    fn nodes_xml(&self) -> String {
+        let mut s = String::from("<nodes>\n");
+        for n in &self.nodes {
+            let kind = if n.tls { "traffic_light" } else { "priority" };
+            let _ = writeln!(s, "  <node id=\"{}\" x=\"{:.2}\" y=\"{:.2}\" type=\"{kind}\"/>", n.id, n.x, n.y);
+        }
+        s.push_str("</nodes>\n");
+        s
+    }
+
+    fn edges_xml(&self) -> String {
+        let mut s = String::from("<edges>\n");
+        for e in &self.edges {
+            let _ = writeln!(
+                s,
+                "  <edge id=\"{}\" from=\"{}\" to=\"{}\" numLanes=\"{}\" speed=\"{:.3}\" priority=\"{}\"/>",
+                e.id, e.from, e.to, e.lanes, e.speed_ms, e.priority
+            );
+        }
+        s.push_str("</edges>\n");
+        s
+    }
+}
+
+fn freeway(p: &mut Plain, spec: &NetworkSpec, ramp_points: &[f64]) -> Vec<String> {
+    let mut xs: Vec<f64> = (0..)
+        .map(|i| f64::from(i) * 500.0)
+        .take_while(|x| *x < spec.freeway_length_m - 100.0)
+        .collect();
+    xs.push(spec.freeway_length_m);
+    for &r in ramp_points {
+        if !xs.iter().any(|x| (x - r).abs() < 1.0) {
+            xs.push(r);
+        }
+    }
+    xs.sort_by(f64::total_cmp);
+    let mut ids = Vec::new();
+    for (i, x) in xs.iter().enumerate() {
+        let id = format!("fw{i}");
+        p.node(&id, *x, 0.0, false);
+        ids.push(id);
+    }
+    for i in 0..xs.len() - 1 {
+        p.edge(format!("fw{i}"), &ids[i], &ids[i + 1], spec.freeway_lanes, spec.freeway_speed_kmh, 10);
+    }
+    // Node ids at each ramp point, in ramp order.
+    ramp_points
+        .iter()
+        .map(|r| {
+            let i = xs.iter().position(|x| (x - r).abs() < 1.0).unwrap_or(0);
+            ids[i].clone()
+        })
+        .collect()
+}
+
+fn grid_name(i: u32, j: u32) -> String {
+    format!("{}{j}", char::from(b'A' + i as u8))
+}
+
+fn grid(p: &mut Plain, spec: &NetworkSpec, x0: f64, y0: f64, down: bool) {
+    let n = spec.grid_size;
+    let b = spec.grid_block_m;
+    for i in 0..n {
+        for j in 0..n {
+            let y = if down { y0 - f64::from(j) * b } else { y0 + f64::from(j) * b };
+            p.node(grid_name(i, j), x0 + f64::from(i) * b, y, spec.grid_traffic_lights);
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            let here = grid_name(i, j);
+            let mut link = |a: &str, c: &str| {
+                p.edge(format!("{a}{c}"), a, c, spec.grid_lanes, spec.grid_speed_kmh, 5);
+                p.edge(format!("{c}{a}"), c, a, spec.grid_lanes, spec.grid_speed_kmh, 5);
+            };
+            if i + 1 < n {
+                link(&here, &grid_name(i + 1, j));
+            }
+            if j + 1 < n {
+                link(&here, &grid_name(i, j + 1));
+            }
+        }
+    }
+}
+
+fn build(spec: &NetworkSpec) -> Plain {
+    let mut p = Plain::default();
+    match spec.kind {
+        NetworkKind::Freeway => {
+            let k = spec.freeway_exits;
+            let points: Vec<f64> = (1..=k)
+                .map(|e| (spec.freeway_length_m * f64::from(e) / f64::from(k + 1) / 10.0).round() * 10.0)
+                .collect();
+            let at = freeway(&mut p, spec, &points);
+            for (e, (node, x)) in at.iter().zip(&points).enumerate() {
+                let sink = format!("exit{}", e + 1);
+                p.node(&sink, x + 300.0, -120.0, false);
+                p.edge(format!("off{}", e + 1), node, &sink, 1, 60.0, 3);
+            }
+        }
+        NetworkKind::Grid => grid(&mut p, spec, 0.0, 0.0, false),
+        NetworkKind::Mixed => {
+            let n = spec.grid_size;
+            let b = spec.grid_block_m;
+            let len = spec.freeway_length_m;
+            let gx0 = (len * 0.4 / 10.0).round() * 10.0;
+            let gx1 = gx0 + f64::from(n - 1) * b;
+            let top = -150.0;
+            let off1 = gx0 - 300.0;
+            let on1 = gx1 + 300.0;
+            let off2 = (gx1 + 1500.0).min(len - 400.0).max(on1 + 300.0);
+            let at = freeway(&mut p, spec, &[off1, on1, off2]);
+            grid(&mut p, spec, gx0, top, true);
+            let ramp = 60.0;
+            p.edge("off1", &at[0], &grid_name(0, 0), 1, ramp, 3);
+            p.edge("on1", &grid_name(n - 1, 0), &at[1], 1, ramp, 3);
+            p.edge("off2", &at[2], &grid_name(n - 1, 1), 1, ramp, 3);
+        }
+        NetworkKind::File => {}
+    }
+    p
+}
+
+/// What the cache key hashes: the spec, the generator and SUMO versions.
+fn cache_key(spec: &NetworkSpec, plain: &Plain) -> String {
+    let mut h = Sha256::new();
+    h.update(format!("b4c-netgen/{GENERATOR_VERSION} sumo/{LIBSUMO_VERSION}\n"));
+    h.update(plain.nodes_xml());
+    h.update(plain.edges_xml());
+    h.update(format!("{spec:?}"));
+    let digest = h.finalize();
+    digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+/// The network file for `spec`: the user's, or a cached generated one
+/// under `work_dir`.
+pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> Result<PathBuf, SimError> {
+    if spec.kind == NetworkKind::File {
+        let file = spec.file.clone().ok_or_else(|| SimError::Network("no network file given".into()))?;
+        if !file.is_file() {
+            return Err(SimError::Network(format!("network file {} does not exist", file.display())));
+        }
+        return Ok(file);
+    }
+    let plain = build(spec);
+    let key = cache_key(spec, &plain);
+    let dir = work_dir.join("networks");
+    let net = dir.join(format!("{}-{key}.net.xml", spec.kind));
+    if net.is_file() {
+        return Ok(net);
+    }
+    fs::create_dir_all(&dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
+    let stem = dir.join(format!(".{}-{key}.{}", spec.kind, std::process::id()));
+    let nod = stem.with_extension("nod.xml");
+    let edg = stem.with_extension("edg.xml");
+    let tmp = stem.with_extension("net.xml");
+    fs::write(&nod, plain.nodes_xml()).map_err(|e| SimError::io(format!("cannot write {}", nod.display()), e))?;
+    fs::write(&edg, plain.edges_xml()).map_err(|e| SimError::io(format!("cannot write {}", edg.display()), e))?;
+    let out = tools
+        .command(tools.netconvert())
+        .arg("--node-files")
+        .arg(&nod)
+        .arg("--edge-files")
+        .arg(&edg)
+        .args([
+            "--no-turnarounds",
+            "true",
+            "--offset.disable-normalization",
+            "true",
+            "--tls.default-type",
+            "static",
+            "--junctions.corner-detail",
+            "8",
+            "--no-warnings",
+            "true",
+            "-o",
+        ])
+        .arg(&tmp)
+        .output()
+        .map_err(|e| SimError::io(format!("cannot run {}", tools.netconvert().display()), e))?;
+    let _ = fs::remove_file(&nod);
+    let _ = fs::remove_file(&edg);
+    if !out.status.success() {
+        let _ = fs::remove_file(&tmp);
+        return Err(SimError::Network(format!(
+            "netconvert failed: {}",
+            crate::error::one_line(&String::from_utf8_lossy(&out.stderr))
+        )));
+    }
+    fs::rename(&tmp, &net).map_err(|e| SimError::io(format!("cannot rename into {}", net.display()), e))?;
+    Ok(net)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mixed_layout_has_ramps_into_the_grid() {
+        let spec = NetworkSpec::default();
+        let p = build(&spec);
+        for id in ["off1", "on1", "off2", "A0B0", "fw0"] {
+            assert!(p.edges.iter().any(|e| e.id == id), "{id}");
+        }
+        // Deterministic key, and it changes with the parameters.
+        let k1 = cache_key(&spec, &p);
+        assert_eq!(k1, cache_key(&spec, &build(&spec)));
+        let mut other = spec.clone();
+        other.grid_lanes = 1;
+        assert_ne!(k1, cache_key(&other, &build(&other)));
+    }
+}

@@ -1,0 +1,401 @@
+//! The run file: one MCAP holding the continuous drive, the driver's
+//! intentions, the ground truth and the cut episodes.
+//!
+//! Channels (JSON messages, JSON Schema; log times in ns from the run's
+//! start, non-decreasing through the file):
+//!
+//! | topic | schema | when |
+//! |---|---|---|
+//! | `/episode`, `/inside`, `/outside` | `b4c.Episode`, `b4c.InsideFrame`, `b4c.OutsideFrame` (anticipator's episode layout) | the continuous drive as one episode, every frame |
+//! | `/ego/state` | `b4c.EgoState` | every frame |
+//! | `/ego/pose` | `foxglove.PoseInFrame` | every frame, frame `map` |
+//! | `/tf` | `foxglove.FrameTransform` | every frame, `map` to `ego` |
+//! | `/ego/location` | `foxglove.LocationFix` | every frame |
+//! | `/scene/traffic` | `foxglove.SceneUpdate` | every frame: the ego and its neighbours |
+//! | `/scene/roads` | `foxglove.SceneUpdate` | once at 0: every lane's centre line |
+//! | `/intentions` | `b4c.Intention` | at the intention's time |
+//! | `/ground_truth` | `b4c.GroundTruth` | at the maneuver's start |
+//! | `/episodes` | `b4c.EpisodeRef` | at the cut episode's last frame |
+//!
+//! Each cut episode is also an attachment `episodes/<id>.mcap`: a complete
+//! episode file as `anticipator::episode_mcap` writes it, so
+//! `read_episode_from_bytes` reads it. The file as a whole reads with
+//! `anticipator::episode_mcap::read_episode` as the continuous drive.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Cursor, Write};
+use std::path::Path;
+
+use anticipator::episode_mcap::{self, schema};
+use anticipator::{Episode, InsideFrame, OutsideFrame};
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, Compression, WriteOptions};
+use serde::Serialize;
+use serde_json::{json, Value};
+
+use crate::driver::Intention;
+use crate::error::SimError;
+use crate::labels::GroundTruth;
+
+/// What one frame of the drive recorded, beyond the outside stream.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EgoFrame {
+    pub time_s: f64,
+    /// Centre of mass, network coordinates (m).
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Heading, radians counter-clockwise from east.
+    pub heading_rad: f64,
+    pub speed_ms: f64,
+    pub yaw_rate: f64,
+    pub steer_rad: f64,
+    pub latitude: Option<f64>,
+    pub longitude: Option<f64>,
+    /// Matched lane (SUMO id), lane numbers from the right.
+    pub lane_id: String,
+    pub lane_no: u32,
+    pub total_lanes: u32,
+    pub left_lane: bool,
+    pub right_lane: bool,
+    /// Offset from the matched lane's centre (m, left positive).
+    pub lateral_m: f64,
+    pub junction_distance_m: Option<f64>,
+    pub intersection: bool,
+    /// SUMO's target speed for the ego (m/s).
+    pub target_speed_ms: f64,
+    /// SUMO's position of the ego (front bumper) and its distance to the
+    /// body's front bumper.
+    pub sumo_x_m: f64,
+    pub sumo_y_m: f64,
+    pub coupling_error_m: f64,
+    pub leader: Option<Neighbour>,
+    pub left_leader: Option<Neighbour>,
+    pub left_follower: Option<Neighbour>,
+    pub right_leader: Option<Neighbour>,
+    pub right_follower: Option<Neighbour>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Neighbour {
+    pub id: String,
+    /// Gap along the lane (m).
+    pub gap_m: f64,
+    /// Its front bumper, network coordinates.
+    pub x_m: f64,
+    pub y_m: f64,
+}
+
+/// Everything a run writes.
+pub struct RunRecord<'a> {
+    pub scenario_name: &'a str,
+    pub seed: u64,
+    pub scenario_toml: &'a str,
+    pub sumo_version: &'a str,
+    pub frames: &'a [EgoFrame],
+    pub drive: &'a Episode,
+    pub intentions: &'a [Intention],
+    pub ground_truth: &'a [GroundTruth],
+    pub episodes: &'a [Episode],
+    /// Lane centre lines for the road scene.
+    pub roads: Vec<(String, Vec<[f64; 2]>)>,
+    pub car_length_m: f64,
+    pub car_width_m: f64,
+}
+
+const EGO_STATE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EgoState","description":"The ego car at one frame: body state (network coordinates, metres, radians counter-clockwise from east), matched lane numbered from the right, SUMO's target speed and position, and the nearest vehicles ahead and beside.","type":"object"}"#;
+const INTENTION_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.Intention","description":"A maneuver the driver decided on: kind (lchange, rchange, lturn, rturn), time_s, cause (route, script, sumo_strategic, sumo_speed_gain, sumo_keep_right), executed_s (when b4c began executing it) and abandoned.","type":"object","properties":{"id":{"type":"integer"},"maneuver":{"type":"string"},"time_s":{"type":"number"},"cause":{"type":"string"},"executed_s":{"type":["number","null"]},"abandoned":{"type":"boolean"}}}"#;
+const GROUND_TRUTH_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.GroundTruth","description":"A maneuver as the ego's motion shows it (or a sampled straight-driving event, end_action): start_frame and start_s of the drive, end_frame, and the intention it carried out.","type":"object","properties":{"maneuver":{"type":"string"},"start_frame":{"type":"integer"},"start_s":{"type":"number"},"end_frame":{"type":"integer"},"intention":{"type":["integer","null"]}}}"#;
+const EPISODE_REF_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EpisodeRef","description":"A cut episode: its id, maneuver, the drive frames it spans and the attachment holding it as a b4c episode MCAP file.","type":"object","properties":{"id":{"type":"string"},"maneuver":{"type":"string"},"first_frame":{"type":"integer"},"last_frame":{"type":"integer"},"attachment":{"type":"string"}}}"#;
+
+const TIME_DEF: &str = r#"{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}}"#;
+fn vec3_def() -> &'static str {
+    r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#
+}
+fn quat_def() -> &'static str {
+    r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#
+}
+
+fn foxglove_schema(name: &str) -> String {
+    let pose = format!(r#"{{"type":"object","properties":{{"position":{},"orientation":{}}}}}"#, vec3_def(), quat_def());
+    let color = r#"{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#;
+    let body = match name {
+        "foxglove.PoseInFrame" => format!(
+            r#""properties":{{"timestamp":{TIME_DEF},"frame_id":{{"type":"string"}},"pose":{pose}}}"#
+        ),
+        "foxglove.FrameTransform" => format!(
+            r#""properties":{{"timestamp":{TIME_DEF},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{},"rotation":{}}}"#,
+            vec3_def(),
+            quat_def()
+        ),
+        "foxglove.LocationFix" => format!(
+            r#""properties":{{"timestamp":{TIME_DEF},"frame_id":{{"type":"string"}},"latitude":{{"type":"number"}},"longitude":{{"type":"number"}},"altitude":{{"type":"number"}},"position_covariance":{{"type":"array","items":{{"type":"number"}}}},"position_covariance_type":{{"type":"integer"}}}}"#
+        ),
+        _ => format!(
+            r#""properties":{{"deletions":{{"type":"array"}},"entities":{{"type":"array","items":{{"type":"object","properties":{{"timestamp":{TIME_DEF},"frame_id":{{"type":"string"}},"id":{{"type":"string"}},"lifetime":{TIME_DEF},"frame_locked":{{"type":"boolean"}},"cubes":{{"type":"array","items":{{"type":"object","properties":{{"pose":{pose},"size":{},"color":{color}}}}}}},"lines":{{"type":"array","items":{{"type":"object","properties":{{"type":{{"type":"integer"}},"pose":{pose},"thickness":{{"type":"number"}},"scale_invariant":{{"type":"boolean"}},"points":{{"type":"array","items":{}}},"color":{color}}}}}}}}}}}}}}}"#,
+            vec3_def(),
+            vec3_def()
+        ),
+    };
+    format!(r#"{{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"{name}","type":"object",{body}}}"#)
+}
+
+fn stamp(ns: u64) -> Value {
+    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+fn quat_z(yaw: f64) -> Value {
+    json!({"x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos()})
+}
+
+fn pose(x: f64, y: f64, yaw: f64) -> Value {
+    json!({"position": {"x": x, "y": y, "z": 0.0}, "orientation": quat_z(yaw)})
+}
+
+fn ns_of(t: f64) -> u64 {
+    (t.max(0.0) * 1e9).round() as u64
+}
+
+/// Topic, schema name, schema text of every channel, in channel-id order.
+fn channels() -> Vec<(&'static str, &'static str, Cow<'static, str>)> {
+    vec![
+        (schema::EPISODE_TOPIC, schema::EPISODE.schema_name, Cow::Borrowed(schema::EPISODE.schema)),
+        (schema::INSIDE_TOPIC, schema::INSIDE.schema_name, Cow::Borrowed(schema::INSIDE.schema)),
+        (schema::OUTSIDE_TOPIC, schema::OUTSIDE.schema_name, Cow::Borrowed(schema::OUTSIDE.schema)),
+        ("/ego/state", "b4c.EgoState", Cow::Borrowed(EGO_STATE_SCHEMA)),
+        ("/ego/pose", "foxglove.PoseInFrame", Cow::Owned(foxglove_schema("foxglove.PoseInFrame"))),
+        ("/tf", "foxglove.FrameTransform", Cow::Owned(foxglove_schema("foxglove.FrameTransform"))),
+        ("/ego/location", "foxglove.LocationFix", Cow::Owned(foxglove_schema("foxglove.LocationFix"))),
+        ("/scene/traffic", "foxglove.SceneUpdate", Cow::Owned(foxglove_schema("foxglove.SceneUpdate"))),
+        ("/scene/roads", "foxglove.SceneUpdate", Cow::Owned(foxglove_schema("foxglove.SceneUpdate"))),
+        ("/intentions", "b4c.Intention", Cow::Borrowed(INTENTION_SCHEMA)),
+        ("/ground_truth", "b4c.GroundTruth", Cow::Borrowed(GROUND_TRUTH_SCHEMA)),
+        ("/episodes", "b4c.EpisodeRef", Cow::Borrowed(EPISODE_REF_SCHEMA)),
+    ]
+}
+
+const CH_EPISODE: usize = 0;
+const CH_INSIDE: usize = 1;
+const CH_OUTSIDE: usize = 2;
+const CH_STATE: usize = 3;
+const CH_POSE: usize = 4;
+const CH_TF: usize = 5;
+const CH_LOCATION: usize = 6;
+const CH_TRAFFIC: usize = 7;
+const CH_ROADS: usize = 8;
+const CH_INTENTIONS: usize = 9;
+const CH_GT: usize = 10;
+const CH_EPISODES: usize = 11;
+
+/// The anticipator's episode message bodies, by the same field names (its
+/// message structs are private; its JSON Schemas are the contract).
+fn header_json(ep: &Episode) -> Value {
+    json!({
+        "format_version": schema::FORMAT_VERSION,
+        "id": ep.id,
+        "source": ep.source,
+        "maneuver": ep.maneuver,
+        "frame_rate_hz": ep.frame_rate_hz,
+        "first_tracked_frame": ep.first_tracked_frame,
+        "maneuver_start_frame": ep.maneuver_start_frame,
+        "frame_count": ep.frame_count(),
+    })
+}
+
+fn inside_json(f: &InsideFrame) -> Value {
+    serde_json::to_value(f).unwrap_or(Value::Null)
+}
+
+fn outside_json(f: &OutsideFrame) -> Value {
+    serde_json::to_value(f).unwrap_or(Value::Null)
+}
+
+fn attachment_name(ep: &Episode) -> String {
+    format!("episodes/{}.mcap", ep.id)
+}
+
+struct Msg {
+    time_ns: u64,
+    channel: usize,
+    sequence: u32,
+    body: Vec<u8>,
+}
+
+fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
+    let mut out = Vec::new();
+    let mut push = |time_ns: u64, channel: usize, sequence: u32, v: &Value| -> Result<(), SimError> {
+        let body = serde_json::to_vec(v).map_err(|e| SimError::Record(e.to_string()))?;
+        out.push(Msg { time_ns, channel, sequence, body });
+        Ok(())
+    };
+    push(0, CH_EPISODE, 0, &header_json(r.drive))?;
+    let lines: Vec<Value> = r
+        .roads
+        .iter()
+        .map(|(_, pts)| {
+            json!({"type": 0, "pose": pose(0.0, 0.0, 0.0), "thickness": 0.15, "scale_invariant": false,
+                   "points": pts.iter().map(|p| json!({"x": p[0], "y": p[1], "z": 0.0})).collect::<Vec<_>>(),
+                   "color": {"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0}})
+        })
+        .collect();
+    push(0, CH_ROADS, 0, &json!({"deletions": [], "entities": [{"timestamp": stamp(0), "frame_id": "map", "id": "roads",
+        "lifetime": stamp(0), "frame_locked": false, "cubes": [], "lines": lines}]}))?;
+    for (i, f) in r.frames.iter().enumerate() {
+        let seq = i as u32;
+        let ns = schema::frame_time_ns(i as u64, 1.0 / crate::scenario::STEP_S)
+            .ok_or_else(|| SimError::Record(format!("frame {i} has no log time")))?;
+        push(ns, CH_INSIDE, seq, &inside_json(&r.drive.inside[i]))?;
+        push(ns, CH_OUTSIDE, seq, &outside_json(&r.drive.outside[i]))?;
+        push(ns, CH_STATE, seq, &serde_json::to_value(f).map_err(|e| SimError::Record(e.to_string()))?)?;
+        push(ns, CH_POSE, seq, &json!({"timestamp": stamp(ns), "frame_id": "map", "pose": pose(f.x_m, f.y_m, f.heading_rad)}))?;
+        push(ns, CH_TF, seq, &json!({"timestamp": stamp(ns), "parent_frame_id": "map", "child_frame_id": "ego",
+            "translation": {"x": f.x_m, "y": f.y_m, "z": 0.0}, "rotation": quat_z(f.heading_rad)}))?;
+        if let (Some(lat), Some(lon)) = (f.latitude, f.longitude) {
+            push(ns, CH_LOCATION, seq, &json!({"timestamp": stamp(ns), "frame_id": "ego", "latitude": lat, "longitude": lon,
+                "altitude": 0.0, "position_covariance": vec![0.0f64; 9], "position_covariance_type": 0}))?;
+        }
+        let cube = |x: f64, y: f64, yaw: f64, rgb: [f64; 3]| {
+            json!({"pose": {"position": {"x": x, "y": y, "z": 0.75}, "orientation": quat_z(yaw)},
+                   "size": {"x": r.car_length_m, "y": r.car_width_m, "z": 1.5},
+                   "color": {"r": rgb[0], "g": rgb[1], "b": rgb[2], "a": 0.9}})
+        };
+        let mut cubes = vec![cube(f.x_m, f.y_m, f.heading_rad, [0.1, 0.5, 1.0])];
+        for n in [&f.leader, &f.left_leader, &f.left_follower, &f.right_leader, &f.right_follower].into_iter().flatten() {
+            // Neighbours' centres, half a car behind their front bumpers.
+            let (c, s) = (f.heading_rad.cos(), f.heading_rad.sin());
+            let d = r.car_length_m / 2.0;
+            cubes.push(cube(n.x_m - d * c, n.y_m - d * s, f.heading_rad, [0.9, 0.4, 0.1]));
+        }
+        push(ns, CH_TRAFFIC, seq, &json!({"deletions": [], "entities": [{"timestamp": stamp(ns), "frame_id": "map",
+            "id": "traffic", "lifetime": stamp(80_000_000), "frame_locked": false, "cubes": cubes, "lines": []}]}))?;
+    }
+    for (k, i) in r.intentions.iter().enumerate() {
+        push(ns_of(i.time_s), CH_INTENTIONS, k as u32, &serde_json::to_value(i).map_err(|e| SimError::Record(e.to_string()))?)?;
+    }
+    for (k, g) in r.ground_truth.iter().enumerate() {
+        push(ns_of(g.start_s), CH_GT, k as u32, &serde_json::to_value(g).map_err(|e| SimError::Record(e.to_string()))?)?;
+    }
+    let drive_prefix = format!("{}_", crate::labels::drive_id(r.scenario_name, r.seed));
+    for (k, ep) in r.episodes.iter().enumerate() {
+        let range = ep.id.strip_prefix(&drive_prefix).unwrap_or("");
+        let mut it = range.split('_').map(|v| v.parse::<usize>().unwrap_or(0));
+        let (first, last) = (it.next().unwrap_or(0), it.next().unwrap_or(0));
+        push(ns_of(last as f64 * crate::scenario::STEP_S), CH_EPISODES, k as u32, &json!({"id": ep.id, "maneuver": ep.maneuver,
+            "first_frame": first, "last_frame": last, "attachment": attachment_name(ep)}))?;
+    }
+    // Stable: equal times keep channel order (inside before outside, as
+    // the episode reader expects of a frame).
+    out.sort_by_key(|m| m.time_ns);
+    Ok(out)
+}
+
+/// Write the run to `path` through a temporary file renamed into place
+/// once complete: a failed run leaves no file behind.
+pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
+    let messages = msgs(r)?;
+    let mut attachments = Vec::new();
+    for ep in r.episodes {
+        let mut buf = Cursor::new(Vec::new());
+        episode_mcap::write_episode_to(&mut buf, ep).map_err(|e| SimError::Record(e.to_string()))?;
+        attachments.push((ep, buf.into_inner()));
+    }
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".b4c-run.")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(|e| SimError::io(format!("cannot create a temporary file in {}", dir.display()), e))?;
+    {
+        let rec = |e: mcap::McapError| SimError::Record(e.to_string());
+        let options = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_threads(0)
+            .library(format!("b4c-sim/{}", env!("CARGO_PKG_VERSION")));
+        let mut w = options.create(BufWriter::new(tmp.as_file())).map_err(rec)?;
+        w.write_metadata(&Metadata {
+            name: schema::METADATA_NAME.into(),
+            metadata: BTreeMap::from([(schema::METADATA_FORMAT_VERSION_KEY.into(), schema::FORMAT_VERSION.to_string())]),
+        })
+        .map_err(rec)?;
+        w.write_metadata(&Metadata {
+            name: "b4c.run".into(),
+            metadata: BTreeMap::from([
+                ("scenario".into(), r.scenario_name.to_string()),
+                ("seed".into(), r.seed.to_string()),
+                ("sumo".into(), r.sumo_version.to_string()),
+                ("scenario_toml".into(), r.scenario_toml.to_string()),
+            ]),
+        })
+        .map_err(rec)?;
+        let mut ids = Vec::new();
+        for (topic, name, text) in channels() {
+            let schema_id = w.add_schema(name, schema::SCHEMA_ENCODING, text.as_bytes()).map_err(rec)?;
+            ids.push(w.add_channel(schema_id, topic, schema::MESSAGE_ENCODING, &BTreeMap::new()).map_err(rec)?);
+        }
+        for m in &messages {
+            let header = MessageHeader {
+                channel_id: ids[m.channel],
+                sequence: m.sequence,
+                log_time: m.time_ns,
+                publish_time: m.time_ns,
+            };
+            w.write_to_known_channel(&header, &m.body).map_err(rec)?;
+        }
+        for (ep, data) in &attachments {
+            let last = ep.frame_count().saturating_sub(1);
+            w.attach(&Attachment {
+                log_time: messages.last().map_or(0, |m| m.time_ns),
+                create_time: 0,
+                name: attachment_name(ep),
+                media_type: "application/x-mcap; profile=b4c.episode".into(),
+                data: Cow::Borrowed(data),
+            })
+            .map_err(rec)?;
+            let _ = last;
+        }
+        w.finish().map_err(rec)?;
+        w.into_inner().flush().map_err(|e| SimError::io("flushing the run file", e))?;
+    }
+    tmp.as_file().sync_all().map_err(|e| SimError::io("syncing the run file", e))?;
+    tmp.persist(path).map_err(|e| SimError::io(format!("cannot write {}", path.display()), e.error))?;
+    Ok(())
+}
+
+/// A run file read back.
+#[derive(Debug, Clone)]
+pub struct RunFile {
+    /// The continuous drive.
+    pub drive: Episode,
+    /// The cut episodes, in the order written.
+    pub episodes: Vec<Episode>,
+    pub intentions: Vec<Value>,
+    pub ground_truth: Vec<Value>,
+    pub ego: Vec<Value>,
+}
+
+pub fn read_run(path: &Path) -> Result<RunFile, SimError> {
+    let bytes = std::fs::read(path).map_err(|e| SimError::io(format!("cannot read {}", path.display()), e))?;
+    let drive = episode_mcap::read_episode_from_bytes(&bytes).map_err(|e| SimError::Record(e.to_string()))?;
+    let rec = |e: mcap::McapError| SimError::Record(format!("{}: {e}", path.display()));
+    let mut intentions = Vec::new();
+    let mut ground_truth = Vec::new();
+    let mut ego = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).map_err(rec)? {
+        let m = m.map_err(rec)?;
+        let target = match m.channel.topic.as_str() {
+            "/intentions" => &mut intentions,
+            "/ground_truth" => &mut ground_truth,
+            "/ego/state" => &mut ego,
+            _ => continue,
+        };
+        target.push(serde_json::from_slice(&m.data).map_err(|e| SimError::Record(e.to_string()))?);
+    }
+    let summary = mcap::Summary::read(&bytes).map_err(rec)?.ok_or_else(|| SimError::Record("no summary".into()))?;
+    let mut episodes = Vec::new();
+    for index in &summary.attachment_indexes {
+        let a = mcap::read::attachment(&bytes, index).map_err(rec)?;
+        episodes.push(episode_mcap::read_episode_from_bytes(&a.data).map_err(|e| SimError::Record(e.to_string()))?);
+    }
+    Ok(RunFile { drive, episodes, intentions, ground_truth, ego })
+}

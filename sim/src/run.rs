@@ -1,0 +1,667 @@
+//! One simulated run: SUMO traffic drives around the ego; the ego is a
+//! rapier body following SUMO's lanes toward SUMO's target speed.
+//!
+//! Coupling: the body leads, SUMO follows. Every frame b4c places SUMO's
+//! ego at the body's front bumper (`moveToXY`, keepRoute 2, which keeps the
+//! exact position, lateral offset included), so traffic reacts to where the
+//! car physically is; SUMO in turn gives the body its target speed
+//! (`getSpeedWithoutTraCI`: car following, signals, speed limits) and its
+//! lane-change wishes. Why this way: the lateral motion of a lane change and
+//! the yaw of a turn must be physical, and SUMO's own lane changes are
+//! instantaneous; a body chasing SUMO's ego would lag it by speed x latency.
+//!
+//! A frame is the list of stages of [`Stage`], each timed:
+//! `sumo_read` (SUMO's view of the ego), `driver` (decisions), `physics`
+//! (controller and rapier), `couple` (moveToXY), `sumo_step`, `observe`
+//! (outside stream), and after the loop `label` and `record`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anticipator::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};
+use serde::Serialize;
+
+use crate::demand::{self, EGO_TYPE};
+use crate::driver::Driver;
+use crate::ego::{CarParams, Controller, EgoBody, Reference};
+use crate::error::SimError;
+use crate::labels::{self, GroundTruth, Motion};
+use crate::netgen;
+use crate::network::RoadNet;
+use crate::python_env::PythonEnv;
+use crate::record::{self, EgoFrame, Neighbour, RunRecord};
+use crate::scenario::{Scenario, STEP_S};
+use crate::sumo::{Sumo, SumoError, SumoTools, VehicleSpec, XY};
+
+pub const EGO_ID: &str = "ego";
+
+/// Distance to a junction under which the intersection flag is set.
+pub const INTERSECTION_RADIUS_M: f64 = 15.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    SumoRead,
+    Driver,
+    Physics,
+    Couple,
+    SumoStep,
+    Observe,
+    Label,
+    Record,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 8] = [
+        Stage::SumoRead,
+        Stage::Driver,
+        Stage::Physics,
+        Stage::Couple,
+        Stage::SumoStep,
+        Stage::Observe,
+        Stage::Label,
+        Stage::Record,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::SumoRead => "sumo_read",
+            Stage::Driver => "driver",
+            Stage::Physics => "physics",
+            Stage::Couple => "couple",
+            Stage::SumoStep => "sumo_step",
+            Stage::Observe => "observe",
+            Stage::Label => "label",
+            Stage::Record => "record",
+        }
+    }
+}
+
+/// Wall time per stage.
+#[derive(Debug, Clone, Default)]
+pub struct Timers([f64; 8]);
+
+impl Timers {
+    fn time<R>(&mut self, s: Stage, f: impl FnOnce() -> R) -> R {
+        let t0 = Instant::now();
+        let r = f();
+        self.0[s as usize] += t0.elapsed().as_secs_f64();
+        r
+    }
+}
+
+/// Options of a run beyond the scenario.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Generated networks and per-run SUMO inputs go here.
+    pub work_dir: PathBuf,
+    /// Where the recording goes (written only on success).
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ManeuverCounts {
+    pub lchange: usize,
+    pub rchange: usize,
+    pub lturn: usize,
+    pub rturn: usize,
+    pub end_action: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub seed: u64,
+    pub simulated_s: f64,
+    pub wall_s: f64,
+    pub real_time_factor: f64,
+    /// Vehicles that drove in the run, the ego included.
+    pub vehicles: i64,
+    /// Ground-truth maneuvers by kind (end_action: sampled straight events).
+    pub maneuvers: ManeuverCounts,
+    pub intentions: usize,
+    pub episodes: usize,
+    pub max_coupling_error_m: f64,
+    pub ego_collisions: usize,
+    /// Seconds of wall time by stage.
+    pub stages_s: std::collections::BTreeMap<String, f64>,
+    pub out: Option<String>,
+}
+
+/// What a run produced (also what tests look at).
+pub struct RunOutput {
+    pub summary: Summary,
+    pub frames: Vec<EgoFrame>,
+    pub motions: Vec<Motion>,
+    pub intentions: Vec<crate::driver::Intention>,
+    pub maneuvers: Vec<GroundTruth>,
+    pub straight: Vec<GroundTruth>,
+    pub episodes: Vec<Episode>,
+    pub net: RoadNet,
+}
+
+/// The SUMO inputs of a scenario: network file, route file, arguments.
+pub struct Prepared {
+    pub net_file: PathBuf,
+    pub net: RoadNet,
+    pub routes_file: PathBuf,
+    pub args: Vec<String>,
+    pub route: Vec<usize>,
+    pub start_lane: usize,
+}
+
+/// Generate (or reuse) the network, check the ego's route, write the demand.
+pub fn prepare(sc: &Scenario, tools: &SumoTools, work_dir: &Path, params: &CarParams) -> Result<Prepared, SimError> {
+    let net_file = netgen::network_file(tools, &sc.network, work_dir)?;
+    let net = RoadNet::load(&net_file)?;
+    let mut route = Vec::new();
+    for id in &sc.ego.route {
+        let e = net
+            .edge_id(id)
+            .filter(|&e| !net.edges[e].internal)
+            .ok_or_else(|| SimError::Route(format!("edge {id:?} is not in the network")))?;
+        if let Some(&prev) = route.last() {
+            if !net.next_edges(prev).iter().any(|&(n, _)| n == e) {
+                return Err(SimError::Route(format!(
+                    "edge {id:?} cannot be reached from {:?}: the route is unreachable",
+                    net.edges[prev].id
+                )));
+            }
+        }
+        route.push(e);
+    }
+    if route.is_empty() {
+        let live = net.live_edges();
+        let first = (0..net.edges.len())
+            .find(|&e| live[e])
+            .or_else(|| (0..net.edges.len()).find(|&e| !net.edges[e].internal))
+            .ok_or_else(|| SimError::Network("no road to start on".into()))?;
+        route.push(first);
+    }
+    let first = &net.edges[route[0]];
+    let start_lane = *first.lanes.get(sc.ego.start_lane as usize).ok_or_else(|| {
+        SimError::Route(format!("edge {} has {} lanes, no lane {}", first.id, first.lanes.len(), sc.ego.start_lane))
+    })?;
+    if sc.ego.start_pos_m + 10.0 > net.lanes[start_lane].shape.length() {
+        return Err(SimError::Route(format!("start_pos_m {} is past the end of edge {}", sc.ego.start_pos_m, first.id)));
+    }
+    let dir = work_dir.join("runs");
+    std::fs::create_dir_all(&dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
+    let routes_file = dir.join(format!("{}-{}-{}.rou.xml", sc.name, sc.seed, std::process::id()));
+    let xml = demand::routes_xml(sc, &net, params.length_m, params.width_m)?;
+    std::fs::write(&routes_file, xml).map_err(|e| SimError::io(format!("cannot write {}", routes_file.display()), e))?;
+    let args = vec![
+        "-n".into(),
+        net_file.display().to_string(),
+        "-r".into(),
+        routes_file.display().to_string(),
+        "--step-length".into(),
+        format!("{STEP_S}"),
+        "--seed".into(),
+        sc.seed.to_string(),
+        "--begin".into(),
+        "0".into(),
+        "--end".into(),
+        format!("{}", sc.duration_s + 10.0),
+        // Traffic decides every 0.2 s (a human reaction time) and moves
+        // every step; the ego's type decides every step. A third of the
+        // cost of deciding every 0.04 s.
+        "--default.action-step-length".into(),
+        "0.2".into(),
+        "--time-to-teleport".into(),
+        "-1".into(),
+        "--collision.action".into(),
+        "warn".into(),
+        "--ignore-route-errors".into(),
+        "true".into(),
+        "--no-step-log".into(),
+        "true".into(),
+        "--no-warnings".into(),
+        "true".into(),
+        "--log".into(),
+        routes_file.with_extension("log").display().to_string(),
+    ];
+    Ok(Prepared { net_file, net, routes_file, args, route, start_lane })
+}
+
+fn removed(t: f64, e: SumoError) -> SimError {
+    match e {
+        SumoError::TraCI { message } if message.contains("not known") => SimError::EgoRemoved {
+            time_s: t,
+            reason: format!("{message} (it left the network or SUMO dropped it)"),
+        },
+        other => SimError::Sumo(other),
+    }
+}
+
+fn sumo_angle(heading_rad: f64) -> f64 {
+    // SUMO: degrees clockwise from north.
+    (90.0 - heading_rad.to_degrees()).rem_euclid(360.0)
+}
+
+/// Run the scenario; writes the recording (if `out`) only when it all worked.
+pub fn run(env: &PythonEnv, sc: &Scenario, opts: &RunOptions) -> Result<RunOutput, SimError> {
+    let wall = Instant::now();
+    let tools = SumoTools::locate(env)?;
+    let params = CarParams::default();
+    let prep = prepare(sc, &tools, &opts.work_dir, &params)?;
+    let result = drive(env, sc, opts, &prep, params, wall);
+    if std::env::var_os("B4C_KEEP_INPUTS").is_none() {
+        let _ = std::fs::remove_file(&prep.routes_file);
+        let _ = std::fs::remove_file(prep.routes_file.with_extension("log"));
+    }
+    result
+}
+
+fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, params: CarParams, wall: Instant) -> Result<RunOutput, SimError> {
+    let net = &prep.net;
+    let mut sumo = Sumo::start(env, &prep.args)?;
+    let sumo_version = sumo.version_label().to_string();
+    let mut timers = Timers::default();
+    let mut driver = Driver::new(&sc.ego, net, prep.route.clone(), prep.start_lane, sc.seed);
+
+    // The ego enters as a SUMO vehicle on the driver's route.
+    let route_ids = driver.sumo_route(net);
+    sumo.add_route("ego_route", &route_ids)?;
+    let mut spec = VehicleSpec::new(EGO_ID, "ego_route");
+    spec.type_id = EGO_TYPE.into();
+    spec.depart_lane = sc.ego.start_lane.to_string();
+    spec.depart_pos = format!("{}", sc.ego.start_pos_m + params.length_m);
+    spec.depart_speed = format!("{}", sc.ego.start_speed_kmh / 3.6);
+    sumo.add_vehicle(&spec)?;
+    let mut departed = 0i64;
+    let mut inserted = false;
+    for _ in 0..250 {
+        sumo.step()?;
+        departed += sumo.departed_number()?;
+        if sumo.vehicle_road_id(EGO_ID).is_ok() {
+            inserted = true;
+            break;
+        }
+    }
+    if !inserted {
+        return Err(SimError::EgoRemoved { time_s: 0.0, reason: "SUMO could not insert the ego within 10 s (its start is blocked)".into() });
+    }
+    sumo.set_lane_change_mode(EGO_ID, 0)?;
+    let front = sumo.vehicle_position(EGO_ID)?;
+    let heading = (90.0 - sumo.vehicle_angle(EGO_ID)?).to_radians();
+    let half = params.length_m / 2.0;
+    let centre = [front.x - half * heading.cos(), front.y - half * heading.sin()];
+    let mut body = EgoBody::new(params, centre, heading, sumo.vehicle_speed(EGO_ID)?);
+    let controller = Controller::default();
+
+    let n_frames = (sc.duration_s / STEP_S).round() as usize;
+    let mut frames: Vec<EgoFrame> = Vec::with_capacity(n_frames + 1);
+    let mut motions: Vec<Motion> = Vec::with_capacity(n_frames + 1);
+    let mut outside: Vec<OutsideFrame> = Vec::with_capacity(n_frames + 1);
+    let mut observer = Observer::default();
+    let mut target_speed = sumo.vehicle_speed(EGO_ID)?;
+    let mut max_err: f64 = 0.0;
+    let mut collisions = 0usize;
+    let geo = net.projection != "!";
+    let mut last_cmd_front = front;
+
+    for k in 0..=n_frames {
+        let t = k as f64 * STEP_S;
+        // Observe the state at t (after the previous frame's SUMO step).
+        let st = body.state();
+        let (frame, motion, out) = timers.time(Stage::Observe, || {
+            observer.observe(net, &driver, &mut sumo, &st, &params, t, target_speed, last_cmd_front, geo)
+        });
+        let (frame, motion, out) = (frame.map_err(|e| removed(t, e))?, motion, out);
+        max_err = max_err.max(frame.coupling_error_m);
+        frames.push(frame);
+        motions.push(motion);
+        outside.push(out);
+        if k == n_frames || driver.route_ended {
+            break;
+        }
+
+        // SUMO's view: target speed and lane-change wishes.
+        let on_lane = driver.segment_at(driver.path.project(st.front_xy(&params)).s).dir.is_none();
+        let (ts, wish) = timers.time(Stage::SumoRead, || -> Result<(f64, Option<(i32, i32)>), SumoError> {
+            let ts = sumo.vehicle_speed_without_traci(EGO_ID)?;
+            let wish = if on_lane {
+                Some((sumo.lane_change_state(EGO_ID, 1)?.0, sumo.lane_change_state(EGO_ID, -1)?.0))
+            } else {
+                None
+            };
+            Ok((ts, wish))
+        })
+        .map_err(|e| removed(t, e))?;
+        target_speed = ts;
+
+        // The driver decides.
+        timers.time(Stage::Driver, || {
+            let front_axle = [st.xy[0] + params.lf_m * st.heading_rad.cos(), st.xy[1] + params.lf_m * st.heading_rad.sin()];
+            let s_front = driver.path.project(front_axle).s;
+            driver.step(net, t, s_front, st.speed_ms, wish);
+        });
+        if driver.route_dirty {
+            let road = sumo.vehicle_road_id(EGO_ID).map_err(|e| removed(t, e))?;
+            if net.edge_id(&road) == Some(driver.route[driver.cur]) {
+                let ids = driver.sumo_route(net);
+                match sumo.set_route(EGO_ID, &ids) {
+                    Ok(()) => driver.route_dirty = false,
+                    Err(e) if std::env::var_os("B4C_DEBUG").is_some() => eprintln!("t={t:.2} setRoute {ids:?}: {e}"),
+                    Err(_) => {}
+                }
+            } else if std::env::var_os("B4C_DEBUG").is_some() && k % 25 == 0 {
+                eprintln!("t={t:.2} route dirty; SUMO on {road}, driver on {}", net.edges[driver.route[driver.cur]].id);
+            }
+        }
+
+        // Physics: the controller and the body, to t + dt.
+        timers.time(Stage::Physics, || {
+            let (offset, rate) = driver.offset(t);
+            let reference = Reference { path: &driver.path, offset_m: offset, offset_rate_ms: rate, target_speed_ms: target_speed };
+            let cmd = controller.command(&st, &params, &reference);
+            body.step(cmd);
+        });
+
+        // Coupling: SUMO's ego goes where the body is.
+        let next = body.state();
+        let f = next.front_xy(&params);
+        timers.time(Stage::Couple, || {
+            let lane = &net.lanes[driver.lane];
+            let edge = &net.edges[lane.edge].id;
+            sumo.move_to_xy(EGO_ID, edge, lane.index as i32, XY { x: f[0], y: f[1] }, Some(sumo_angle(next.heading_rad)), 2)
+        })
+        .map_err(|e| removed(t, e))?;
+        last_cmd_front = XY { x: f[0], y: f[1] };
+
+        timers.time(Stage::SumoStep, || -> Result<(), SumoError> {
+            sumo.step()?;
+            departed += sumo.departed_number()?;
+            if sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
+                collisions += 1;
+            }
+            Ok(())
+        })?;
+    }
+    sumo.close()?;
+
+    let simulated_s = (frames.len() - 1) as f64 * STEP_S;
+    let (maneuvers, straight, episodes) = timers.time(Stage::Label, || {
+        let maneuvers = labels::label_maneuvers(&motions, &driver.intentions);
+        let straight = labels::sample_straight(motions.len(), &maneuvers, &driver.intentions);
+        let inside = vec![InsideFrame::default(); outside.len()];
+        let mut events: Vec<GroundTruth> = maneuvers.iter().chain(&straight).cloned().collect();
+        events.sort_by_key(|g| g.start_frame);
+        let episodes = labels::cut_episodes(&sc.name, sc.seed, &inside, &outside, &events);
+        (maneuvers, straight, episodes)
+    });
+    let drive_ep = Episode {
+        id: format!("{}_drive", labels::drive_id(&sc.name, sc.seed)),
+        source: Source::Synthetic { scenario: sc.name.clone(), seed: sc.seed },
+        maneuver: Maneuver::EndAction,
+        frame_rate_hz: 1.0 / STEP_S,
+        first_tracked_frame: outside.len() - 1,
+        maneuver_start_frame: outside.len() - 1,
+        inside: vec![InsideFrame::default(); outside.len()],
+        outside,
+    };
+    let mut all_gt: Vec<GroundTruth> = maneuvers.iter().chain(&straight).cloned().collect();
+    all_gt.sort_by_key(|g| g.start_frame);
+    if let Some(out) = &opts.out {
+        let toml = sc.to_toml();
+        let roads = net
+            .lanes
+            .iter()
+            .filter(|l| !net.edges[l.edge].internal)
+            .map(|l| (l.id.clone(), l.shape.points.clone()))
+            .collect();
+        let rec = RunRecord {
+            scenario_name: &sc.name,
+            seed: sc.seed,
+            scenario_toml: &toml,
+            sumo_version: &sumo_version,
+            frames: &frames,
+            drive: &drive_ep,
+            intentions: &driver.intentions,
+            ground_truth: &all_gt,
+            episodes: &episodes,
+            roads,
+            car_length_m: params.length_m,
+            car_width_m: params.width_m,
+        };
+        timers.time(Stage::Record, || record::write_run(out, &rec))?;
+    }
+    let count = |m: Maneuver| all_gt.iter().filter(|g| g.maneuver == m).count();
+    let wall_s = wall.elapsed().as_secs_f64();
+    let summary = Summary {
+        scenario: sc.name.clone(),
+        seed: sc.seed,
+        simulated_s,
+        wall_s,
+        real_time_factor: simulated_s / wall_s.max(1e-9),
+        vehicles: departed,
+        maneuvers: ManeuverCounts {
+            lchange: count(Maneuver::LChange),
+            rchange: count(Maneuver::RChange),
+            lturn: count(Maneuver::LTurn),
+            rturn: count(Maneuver::RTurn),
+            end_action: count(Maneuver::EndAction),
+        },
+        intentions: driver.intentions.len(),
+        episodes: episodes.len(),
+        max_coupling_error_m: max_err,
+        ego_collisions: collisions,
+        stages_s: Stage::ALL.iter().map(|s| (s.name().to_string(), timers.0[*s as usize])).collect(),
+        out: opts.out.as_ref().map(|p| p.display().to_string()),
+    };
+    Ok(RunOutput {
+        summary,
+        frames,
+        motions,
+        intentions: driver.intentions,
+        maneuvers,
+        straight,
+        episodes,
+        net: prep.net.clone(),
+    })
+}
+
+/// SUMO alone on the same network and demand for the same time, no ego and
+/// no b4c stages: the benchmark's reference. Returns wall seconds.
+pub fn sumo_alone(env: &PythonEnv, sc: &Scenario, work_dir: &Path) -> Result<f64, SimError> {
+    let tools = SumoTools::locate(env)?;
+    let prep = prepare(sc, &tools, work_dir, &CarParams::default())?;
+    let wall = Instant::now();
+    let result = (|| -> Result<(), SimError> {
+        let mut sumo = Sumo::start(env, &prep.args)?;
+        let n = (sc.duration_s / STEP_S).round() as usize;
+        for _ in 0..n {
+            sumo.step()?;
+        }
+        sumo.close()?;
+        Ok(())
+    })();
+    let _ = std::fs::remove_file(&prep.routes_file);
+    let _ = std::fs::remove_file(prep.routes_file.with_extension("log"));
+    result.map(|()| wall.elapsed().as_secs_f64())
+}
+
+/// The outside stream: reads the network, the driver's path and SUMO's
+/// neighbours; changes nothing.
+#[derive(Default)]
+struct Observer {
+    last_matched: Option<usize>,
+    last_lane_pos: Option<(u32, u32)>,
+    last_lane_yaw_rate: f64,
+    since_junction_m: f64,
+    odometer_m: f64,
+    last_t: f64,
+}
+
+impl Observer {
+    #[allow(clippy::too_many_arguments)]
+    fn observe(
+        &mut self,
+        net: &RoadNet,
+        driver: &Driver,
+        sumo: &mut Sumo,
+        st: &crate::ego::EgoState,
+        params: &CarParams,
+        t: f64,
+        target_speed: f64,
+        commanded_front: XY,
+        geo: bool,
+    ) -> (Result<EgoFrame, SumoError>, Motion, OutsideFrame) {
+        let dt = t - self.last_t;
+        self.last_t = t;
+        self.odometer_m += st.speed_ms.max(0.0) * dt;
+        let proj = driver.path.project(st.xy);
+        let seg = driver.segment_at(proj.s);
+        let lane = &net.lanes[seg.lane];
+        let edge = &net.edges[lane.edge];
+        let speed = st.speed_ms.max(0.0);
+        // Map matching: the lane of the edge whose centre is nearest, with
+        // 0.3 m of hysteresis so the match does not flicker on a marking.
+        let (matched, lateral) = if edge.internal {
+            (seg.lane, lane.shape.project(st.xy).lateral_m)
+        } else {
+            let lat = |l: usize| net.lanes[l].shape.project(st.xy).lateral_m;
+            let best = edge.lanes
+                .iter()
+                .map(|&l| (l, lat(l)))
+                .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                .unwrap_or((seg.lane, proj.lateral_m));
+            match self.last_matched.filter(|l| edge.lanes.contains(l)) {
+                Some(prev) if prev != best.0 && lat(prev).abs() < best.1.abs() + 0.3 => (prev, lat(prev)),
+                _ => best,
+            }
+        };
+        self.last_matched = Some(matched);
+        let mlane = &net.lanes[matched];
+        let mut turn_dir = None;
+        let (lane_no, total) = if edge.internal {
+            let j = net.junction(&junction_of_internal(&edge.id));
+            let approach = driver.segments.iter().rev().find(|g| g.s0 <= seg.s0 && g.dir.is_none()).map(|g| g.lane);
+            if matches!(seg.dir, Some('l' | 'r')) && j.zip(approach).is_some_and(|(j, a)| crate::driver::is_turn_junction(net, a, j)) {
+                turn_dir = seg.dir;
+            }
+            self.last_lane_pos.unwrap_or((1, 1))
+        } else {
+            let p = (mlane.index + 1, edge.lanes.len() as u32);
+            self.last_lane_pos = Some(p);
+            let s_on = mlane.shape.project(st.xy).s;
+            self.last_lane_yaw_rate = mlane.shape.curvature(s_on, 2.0) * speed;
+            p
+        };
+        // Distance to the next intersection along the path.
+        let mut junction_distance = None;
+        let mut inside_junction = false;
+        if edge.internal {
+            let j = net.junction(&junction_of_internal(&edge.id));
+            if j.is_some_and(|j| j.is_intersection()) {
+                junction_distance = Some(0.0);
+                inside_junction = true;
+                self.since_junction_m = 0.0;
+            }
+        }
+        if junction_distance.is_none() {
+            let i0 = driver.segments.iter().position(|g| g.s0 > proj.s).unwrap_or(driver.segments.len());
+            let start = proj.s;
+            let mut seg_i = i0.saturating_sub(1);
+            loop {
+                let g = driver.segments[seg_i];
+                let l = &net.lanes[g.lane];
+                let e = &net.edges[l.edge];
+                let end = g.s0 + l.shape.length();
+                if !e.internal && net.junction(&e.to).is_some_and(|j| j.is_intersection()) {
+                    junction_distance = Some((end - start).max(0.0));
+                    break;
+                }
+                seg_i += 1;
+                if seg_i >= driver.segments.len() {
+                    break;
+                }
+            }
+        }
+        if !inside_junction {
+            self.since_junction_m += speed * dt;
+        }
+        let intersection = inside_junction
+            || junction_distance.is_some_and(|d| d <= INTERSECTION_RADIUS_M)
+            || self.since_junction_m <= INTERSECTION_RADIUS_M;
+        let motion = Motion {
+            edge: (!edge.internal).then_some(lane.edge),
+            lane_index: mlane.index,
+            lateral_m: lateral,
+            yaw_rate: st.yaw_rate,
+            lane_yaw_rate: self.last_lane_yaw_rate,
+            turn_dir,
+        };
+        let out = OutsideFrame {
+            speed_kmh: Some(speed * 3.6),
+            lane: Some(LanePosition { lane_no, total_lanes: total }),
+            intersection: Some(intersection),
+            junction_distance_m: junction_distance,
+        };
+        let frame = (|| -> Result<EgoFrame, SumoError> {
+            let sp = sumo.vehicle_position(EGO_ID)?;
+            // The network's own projection where it has one, else the
+            // tangent plane of generated networks.
+            let (lat, lon) = if geo {
+                let g = sumo.xy_to_lon_lat(XY { x: st.xy[0], y: st.xy[1] })?;
+                (g.lat, g.lon)
+            } else {
+                crate::netgen::local_lat_lon(st.xy)
+            };
+            let neighbour = |v: Option<(String, f64)>, sumo: &mut Sumo| -> Result<Option<Neighbour>, SumoError> {
+                match v {
+                    Some((id, gap)) => {
+                        let p = sumo.vehicle_position(&id)?;
+                        Ok(Some(Neighbour { id, gap_m: gap, x_m: p.x, y_m: p.y }))
+                    }
+                    None => Ok(None),
+                }
+            };
+            let first = |v: Vec<(String, f64)>| v.into_iter().min_by(|a, b| a.1.total_cmp(&b.1));
+            let leader = sumo.vehicle_leader(EGO_ID, 150.0)?;
+            let leader = neighbour(leader, sumo)?;
+            let ll = first(sumo.vehicle_neighbors(EGO_ID, 3)?);
+            let lf = first(sumo.vehicle_neighbors(EGO_ID, 1)?);
+            let rl = first(sumo.vehicle_neighbors(EGO_ID, 2)?);
+            let rf = first(sumo.vehicle_neighbors(EGO_ID, 0)?);
+            let _ = params;
+            Ok(EgoFrame {
+                time_s: t,
+                x_m: st.xy[0],
+                y_m: st.xy[1],
+                heading_rad: st.heading_rad,
+                speed_ms: speed,
+                yaw_rate: st.yaw_rate,
+                steer_rad: st.steer_rad,
+                latitude: Some(lat),
+                longitude: Some(lon),
+                lane_id: mlane.id.clone(),
+                lane_no,
+                total_lanes: total,
+                left_lane: lane_no < total,
+                right_lane: lane_no > 1,
+                lateral_m: lateral,
+                junction_distance_m: junction_distance,
+                intersection,
+                target_speed_ms: target_speed,
+                sumo_x_m: sp.x,
+                sumo_y_m: sp.y,
+                coupling_error_m: ((sp.x - commanded_front.x).powi(2) + (sp.y - commanded_front.y).powi(2)).sqrt(),
+                leader,
+                left_leader: neighbour(ll, sumo)?,
+                left_follower: neighbour(lf, sumo)?,
+                right_leader: neighbour(rl, sumo)?,
+                right_follower: neighbour(rf, sumo)?,
+            })
+        })();
+        (frame, motion, out)
+    }
+}
+
+/// `:J3_0` (an internal edge id) -> `J3`.
+fn junction_of_internal(edge_id: &str) -> String {
+    let s = edge_id.strip_prefix(':').unwrap_or(edge_id);
+    match s.rfind('_') {
+        Some(i) => s[..i].to_string(),
+        None => s.to_string(),
+    }
+}

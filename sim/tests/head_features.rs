@@ -1,0 +1,91 @@
+//! The synthetic inside stream goes through the one feature extractor
+//! (`anticipator::features::extract`) and has the real frames' form.
+
+use anticipator::features::{extract, FeatureLayout};
+use anticipator::{Maneuver, OutsideFrame};
+use sim::cabin::{inside_stream, synthetic_episode};
+use sim::head::{CueIntention, DriverProfile};
+
+fn quiet() -> DriverProfile {
+    DriverProfile::fitted_default()
+        .unwrap()
+        .with_overrides(&[
+            ("distraction.rate_per_min".into(), "0".into()),
+            ("cues.lchange.omit_probability".into(), "0".into()),
+        ])
+        .unwrap()
+}
+
+fn episode(maneuver: Maneuver, seed: u64, profile: &DriverProfile) -> anticipator::Episode {
+    // 150 frames ending at the maneuver start, as the real events.
+    let start_frame = 149;
+    let intentions = if maneuver.is_maneuver() {
+        vec![CueIntention { maneuver, intention_time_s: 0.0, maneuver_start_s: start_frame as f64 / 25.0 }]
+    } else {
+        Vec::new()
+    };
+    let inside = inside_stream(150, &intentions, profile, seed);
+    let outside = vec![OutsideFrame { speed_kmh: Some(100.0), ..OutsideFrame::default() }; 150];
+    synthetic_episode("test", seed, maneuver, start_frame, inside, outside).unwrap()
+}
+
+/// Share of the per-frame mean horizontal motions in the outer bins
+/// (|m| >= 2 px) of the window's motion histogram.
+fn outer_motion(features: &[f64]) -> f64 {
+    // HeadPose16: 3 pose, then the 4-bin motion histogram (L2-normalised).
+    let h = &features[3..7];
+    (h[0] * h[0] + h[3] * h[3]) / h.iter().map(|x| x * x).sum::<f64>()
+}
+
+#[test]
+fn extractor_gives_finite_16_dim_features_with_the_glance_visible() {
+    let profile = quiet();
+    let mut glance_windows = 0;
+    for seed in 0..10 {
+        let ep = episode(Maneuver::LChange, seed, &profile);
+        let f = extract(&ep, FeatureLayout::HeadPose16);
+        assert_eq!(f.len(), 7, "150 frames give 7 windows");
+        assert!(f.iter().all(|w| w.len() == 16 && w.iter().all(|x| x.is_finite())));
+        if f.iter().any(|w| outer_motion(w) > 0.0) {
+            glance_windows += 1;
+        }
+        // The head-pose dims carry the glance: the yaw (dim 1) of some
+        // window drops below the first window's (looking left lowers it).
+        let min_yaw = f.iter().map(|w| w[1]).fold(f64::INFINITY, f64::min);
+        assert!(min_yaw < f[0][1] - 0.02, "seed {seed}: yaw dims {:?}", f.iter().map(|w| w[1]).collect::<Vec<_>>());
+    }
+    assert!(glance_windows >= 9, "only {glance_windows}/10 lane changes moved the face by 2 px/frame");
+    // Straight driving without distraction keeps the face still.
+    for seed in 0..5 {
+        let ep = episode(Maneuver::EndAction, seed, &profile);
+        let f = extract(&ep, FeatureLayout::HeadPose16);
+        assert!(f.iter().all(|w| outer_motion(w) == 0.0), "seed {seed}: {f:?}");
+    }
+}
+
+#[test]
+fn frames_have_the_real_form_and_pixel_scale() {
+    let profile = DriverProfile::fitted_default().unwrap();
+    let ep = episode(Maneuver::RChange, 3, &profile);
+    for f in &ep.inside {
+        if f.landmarks_px.is_empty() {
+            assert!(f.match_prev_px.is_empty() && f.match_next_px.is_empty() && f.head_euler_rad.is_none());
+            continue;
+        }
+        assert_eq!(f.landmarks_px.len(), 68);
+        assert_eq!(f.match_prev_px, f.landmarks_px);
+        assert_eq!(f.match_next_px, f.landmarks_px);
+        let b = f.face_box_px.unwrap();
+        let min_x = f.landmarks_px.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+        assert_eq!(b[0], min_x, "the box is the landmarks' bounding box");
+        assert!(f.head_euler_rad.is_some() && f.likelihood.is_some());
+    }
+    // At rest the face is where and as big as the real one (fitted numbers).
+    let rest = &ep.inside[0];
+    let b = rest.face_box_px.unwrap();
+    let c = profile.camera.face_centre_px;
+    assert!((b[0] + b[2] / 2.0 - c[0]).abs() < 40.0 && (b[1] + b[3] / 2.0 - c[1]).abs() < 60.0, "box {b:?}, centre {c:?}");
+    assert!(b[2] > 250.0 && b[2] < 450.0, "face width {} px", b[2]);
+    let e = rest.head_euler_rad.unwrap();
+    assert!((e[1] - profile.camera.azimuth_rad).abs() < 0.1, "rest yaw {e:?}");
+}

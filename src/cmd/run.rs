@@ -1,0 +1,95 @@
+//! `b4c run`: one simulated drive, SUMO traffic around a physical ego, and
+//! its recording (continuous drive, intentions, ground truth, cut episodes).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use sim::run::{self, RunOptions};
+use sim::Scenario;
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML); the embedded default scenario when omitted
+    scenario: Option<PathBuf>,
+    /// Where to write the recording (MCAP); written only if the run succeeds
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override the scenario's seed
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override the scenario's duration (simulated seconds)
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Cache of generated networks and per-run SUMO inputs
+    /// [default: $B4C_WORK_DIR, else $XDG_CACHE_HOME/b4c or ~/.cache/b4c]
+    #[arg(long)]
+    work_dir: Option<PathBuf>,
+    /// Also time SUMO alone on the same scenario and print a benchmark JSON
+    /// (real-time factor, full run / SUMO alone)
+    #[arg(long)]
+    bench: bool,
+}
+
+fn work_dir(arg: Option<PathBuf>) -> PathBuf {
+    let var = |n: &str| std::env::var_os(n).filter(|v| !v.is_empty()).map(PathBuf::from);
+    arg.or_else(|| var("B4C_WORK_DIR"))
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("b4c")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache").join("b4c")))
+        .unwrap_or_else(|| std::env::temp_dir().join("b4c"))
+}
+
+pub fn run(a: RunArgs) -> Result<ExitCode> {
+    // Parse and validate everything before starting anything.
+    let mut sc = match &a.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::default_scenario(),
+    };
+    if let Some(seed) = a.seed {
+        sc.seed = seed;
+    }
+    if let Some(d) = a.duration_s {
+        anyhow::ensure!(d.is_finite() && (1.0..=86_400.0).contains(&d), "--duration-s must be between 1 and 86400");
+        sc.duration_s = d;
+    }
+    let env = sim::python_env::find()?;
+    let opts = RunOptions { work_dir: work_dir(a.work_dir), out: a.out };
+    let output = run::run(&env, &sc, &opts)?;
+    let summary = &output.summary;
+    // Debugging aid: every frame and intention as JSON lines.
+    if let Some(path) = std::env::var_os("B4C_DUMP_FRAMES") {
+        let mut text = String::new();
+        for i in &output.intentions {
+            text += &serde_json::to_string(i)?;
+            text.push('\n');
+        }
+        for g in &output.maneuvers {
+            text += &serde_json::to_string(g)?;
+            text.push('\n');
+        }
+        for f in &output.frames {
+            text += &serde_json::to_string(f)?;
+            text.push('\n');
+        }
+        std::fs::write(path, text)?;
+    }
+    if a.bench {
+        let alone = run::sumo_alone(&env, &sc, &opts.work_dir).context("timing SUMO alone")?;
+        let bench = serde_json::json!({
+            "scenario": sc.name,
+            "simulated_s": summary.simulated_s,
+            "wall_s": summary.wall_s,
+            "real_time_factor": summary.real_time_factor,
+            "sumo_alone_wall_s": alone,
+            "sumo_alone_real_time_factor": sc.duration_s / alone.max(1e-9),
+            "full_over_sumo_alone": summary.wall_s / alone.max(1e-9),
+            "stages_s": summary.stages_s,
+            "targets": {"real_time_factor_min": 40.0, "full_over_sumo_alone_max": 1.5},
+        });
+        println!("{}", serde_json::to_string_pretty(&bench)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
