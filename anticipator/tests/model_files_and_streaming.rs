@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anticipator::features::FeatureLayout;
 use anticipator::import::fold_pickle::LabelledSequence;
 use anticipator::model::net::Trace;
-use anticipator::model::rng::SplitMix64;
+use anticipator::rng::SplitMix64;
 use anticipator::model::{load, save, Model, ModelError, ModelKind};
 use anticipator::scoring::{score, Setting};
 use anticipator::sequence_model::SequenceModel;
@@ -28,8 +28,8 @@ fn synthetic(n: usize, seed: u64) -> Vec<LabelledSequence> {
             };
             let features = (0..len)
                 .map(|t| {
-                    let mut f: Vec<f32> = (0..13).map(|_| rng.next_f64() as f32 * 0.2).collect();
-                    f[8] = sign * (t as f32 + 1.0) * 0.5 + (rng.next_f64() as f32 - 0.5) * 0.3;
+                    let mut f: Vec<f32> = (0..13).map(|_| rng.uniform() as f32 * 0.2).collect();
+                    f[8] = sign * (t as f32 + 1.0) * 0.5 + (rng.uniform() as f32 - 0.5) * 0.3;
                     f
                 })
                 .collect();

@@ -4,7 +4,7 @@
 
 use anticipator::import::fold_pickle::LabelledSequence;
 use anticipator::model::net::{Arch, Net, Shape};
-use anticipator::model::rng::SplitMix64;
+use anticipator::rng::SplitMix64;
 use anticipator::scoring::Setting;
 use anticipator::train::loss_and_gradient;
 
@@ -20,7 +20,7 @@ fn sequences(d: usize, n: usize, t: usize, seed: u64) -> Vec<LabelledSequence> {
                     if k < pad {
                         vec![0.0; d]
                     } else {
-                        (0..d).map(|_| (rng.next_f64() * 2.0 - 1.0) as f32).collect()
+                        (0..d).map(|_| (rng.uniform() * 2.0 - 1.0) as f32).collect()
                     }
                 })
                 .collect();
