@@ -13,6 +13,12 @@ fn every_command_has_help() {
         vec!["features", "check", "--help"],
         vec!["features", "extract", "--help"],
         vec!["split", "--help"],
+        vec!["run", "--help"],
+        vec!["train", "--help"],
+        vec!["eval", "--help"],
+        vec!["paper", "--help"],
+        vec!["bench", "--help"],
+        vec!["calibrate", "--help"],
     ] {
         let o = run(&args);
         assert!(o.status.success(), "{args:?}: {}", stderr(&o));
