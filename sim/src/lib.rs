@@ -24,5 +24,6 @@ pub mod sumo;
 pub use error::SimError;
 pub use scenario::Scenario;
 pub mod head;
+pub mod knobs;
 pub mod cabin;
 pub mod calibrate;
