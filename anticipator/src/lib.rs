@@ -2,6 +2,7 @@
 //! models, training and scoring. Knows nothing of SUMO or Python.
 
 pub mod episode;
+pub mod episode_eval;
 pub mod episode_mcap;
 pub mod features;
 pub mod import;

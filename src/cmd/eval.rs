@@ -1,5 +1,7 @@
 //! `b4c eval`: a saved model on a published test fold, at its own
-//! threshold (and the best threshold of the reference grid, for reference).
+//! threshold (and the best threshold of the reference grid, for reference);
+//! or on episodes (imported, generated, or cut from a simulated run), run
+//! online window by window and scored against their labels.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -11,7 +13,9 @@ use anticipator::train::events_from_split;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
+use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
 use crate::data_dir;
+use anticipator::episode_eval::evaluate_episodes;
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -24,11 +28,28 @@ pub struct EvalArgs {
     /// The published folds folder [default: <data>/folds]
     #[arg(long)]
     pub folds: Option<PathBuf>,
+    /// Score episodes instead of a published fold: a folder of episode
+    /// MCAP files (`b4c import`, `b4c generate`), searched recursively
+    #[arg(long, conflicts_with_all = ["run", "params"])]
+    pub episodes: Option<PathBuf>,
+    /// Score the real events of a Brain4Cars params/ folder, through the
+    /// extractor (the same path as synthetic episodes)
+    #[arg(long, conflicts_with = "run")]
+    pub params: Option<PathBuf>,
+    /// Score the episodes cut from a simulated run (`b4c run --out`)
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Threshold for episode scoring [default: the model's own]
+    #[arg(long)]
+    pub threshold: Option<f32>,
 }
 
 pub fn run(a: EvalArgs) -> Result<ExitCode> {
-    let path = a.model.unwrap_or_else(default_model_path);
+    let path = a.model.clone().unwrap_or_else(default_model_path);
     let model = load(&path).with_context(|| format!("cannot load the model {}", path.display()))?;
+    if a.episodes.is_some() || a.params.is_some() || a.run.is_some() {
+        return eval_episodes(&a, &path, &model);
+    }
     let setting = model.card().setting;
     let folds = data_dir::or_default(a.folds, "folds")?;
     let dir = folds.join(setting.name()).join(format!("fold_{}", a.fold));
@@ -64,6 +85,43 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
         "ttm_s": at_own.ttm_s, "fpp": at_own.fpp,
         "pr_micro": at_own.pr_micro, "re_micro": at_own.re_micro,
         "best_on_test": {"threshold": best.threshold, "f1": best.f1_macro, "pr": best.pr_macro, "re": best.re_macro},
+    });
+    println!("{out}");
+    Ok(ExitCode::SUCCESS)
+}
+
+fn eval_episodes(a: &EvalArgs, path: &std::path::Path, model: &anticipator::model::Model) -> Result<ExitCode> {
+    if let Some(t) = a.threshold {
+        anyhow::ensure!(t.is_finite() && (0.0..=1.0).contains(&t), "--threshold must be in [0, 1], got {t}");
+    }
+    let (episodes, source) = if let Some(run) = &a.run {
+        let file = sim::record::read_run(run).with_context(|| format!("cannot read the run {}", run.display()))?;
+        (file.episodes, run.display().to_string())
+    } else {
+        let src = SourceArgs { params: a.params.clone(), episodes: a.episodes.clone() };
+        let (episodes, failures) = load_episodes(&src)?;
+        report_failures(&failures);
+        if !failures.is_empty() {
+            bail!("{} episode file(s) could not be read", failures.len());
+        }
+        let shown = a.episodes.as_ref().or(a.params.as_ref()).map(|p| p.display().to_string()).unwrap_or_default();
+        (episodes, shown)
+    };
+    let eval = evaluate_episodes(model, &episodes, a.threshold)?;
+    let r = &eval.report;
+    let out = serde_json::json!({
+        "model": path.display().to_string(),
+        "name": model.card().name,
+        "source": source,
+        "episodes": episodes.len(),
+        "events": r.events,
+        "too_short": eval.too_short,
+        "other_class": eval.other_class,
+        "threshold": r.threshold,
+        "pr": r.pr_macro, "re": r.re_macro, "f1": r.f1_macro,
+        "ttm_s": r.ttm_s, "fpp": r.fpp,
+        "pr_micro": r.pr_micro, "re_micro": r.re_micro,
+        "per_class": r.per_class,
     });
     println!("{out}");
     Ok(ExitCode::SUCCESS)

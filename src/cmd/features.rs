@@ -35,10 +35,10 @@ pub enum FeaturesCommand {
 pub struct SourceArgs {
     /// Brain4Cars params/ folder to read events from [default: <data>/params]
     #[arg(long, conflicts_with = "episodes")]
-    params: Option<PathBuf>,
+    pub params: Option<PathBuf>,
     /// A folder of episodes written by `b4c import` (searched recursively for .mcap)
     #[arg(long)]
-    episodes: Option<PathBuf>,
+    pub episodes: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -231,7 +231,7 @@ fn collect_mcap(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
-fn report_failures(failures: &[ImportError]) {
+pub fn report_failures(failures: &[ImportError]) {
     if failures.is_empty() {
         return;
     }

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::data::{carve_validation, Event};
 use crate::import::fold_pickle::LabelledSequence;
-use crate::scoring::{reference_threshold_grid, score, sweep_threshold, Report, ScoreError, Setting};
+use crate::scoring::{reference_threshold_grid, score, sweep_threshold, ConfusionMatrix, Report, ScoreError, Setting, SweepPoint};
 use crate::sequence_model::SequenceModel;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -90,6 +90,13 @@ pub struct FoldScore {
     /// The F1 that picked it, on the selection set.
     pub selection_f1: f64,
     pub test_events: u64,
+    /// The picked candidate's macro F1 on the test fold at every threshold
+    /// of the grid (the paper's F1-threshold figure).
+    #[serde(default)]
+    pub test_curve: Vec<SweepPoint>,
+    /// The test fold's confusion matrix at the picked threshold.
+    #[serde(default)]
+    pub confusion: Option<ConfusionMatrix>,
 }
 
 /// One row of a table: a model, a setting, a protocol, over folds.
@@ -159,6 +166,7 @@ struct Best {
     selection_f1: f64,
     threshold: f32,
     test: Report,
+    test_curve: Vec<SweepPoint>,
 }
 
 /// Trains and scores `fitter` on each fold under `protocol`; one row.
@@ -189,11 +197,9 @@ pub fn evaluate(
         let mut best: Option<Best> = None;
         let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<(), PaperError> {
             let test_probs = probs_of(model, &fold.test);
+            let test_sweep = sweep_threshold(&test_probs, classes, &grid)?;
             let (sel_f1, threshold, test) = match &selection {
-                None => {
-                    let s = sweep_threshold(&test_probs, classes, &grid)?;
-                    (s.best.f1_macro, s.best.threshold, s.best)
-                }
+                None => (test_sweep.best.f1_macro, test_sweep.best.threshold, test_sweep.best),
                 Some(val) => {
                     let s = sweep_threshold(&probs_of(model, val), classes, &grid)?;
                     let test = score(&test_probs, classes, s.best.threshold)?;
@@ -201,7 +207,8 @@ pub fn evaluate(
                 }
             };
             if best.as_ref().is_none_or(|b| sel_f1 > b.selection_f1) {
-                best = Some(Best { candidate: label.to_string(), selection_f1: sel_f1, threshold, test });
+                let test_curve = test_sweep.curve;
+                best = Some(Best { candidate: label.to_string(), selection_f1: sel_f1, threshold, test, test_curve });
             }
             Ok(())
         };
@@ -220,6 +227,8 @@ pub fn evaluate(
             candidate: b.candidate,
             selection_f1: b.selection_f1,
             test_events: b.test.events,
+            test_curve: b.test_curve,
+            confusion: Some(b.test.confusion),
         });
     }
     Ok(PaperRow::from_folds(table, setting.name(), &fitter.name(), protocol, per_fold))

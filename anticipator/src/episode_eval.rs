@@ -1,0 +1,78 @@
+//! A trained anticipator run over episodes, real or synthetic, and scored
+//! against their labels: the one path from episodes to figures that
+//! `b4c eval --episodes`, the demo, the stress sweeps and the suites share.
+//!
+//! Each episode goes through the one feature extractor
+//! ([`crate::features::extract`]) and the model's streaming `step`, one
+//! 0.8 s window at a time, exactly as online; the scorer then applies the
+//! paper's rule (the first step above the threshold is the prediction).
+
+use serde::Serialize;
+
+use crate::features::extract;
+use crate::model::{Model, ModelError};
+use crate::scoring::{score, Report, ScoreError};
+use crate::{Episode, Maneuver};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("episode {id}: {source}")]
+    Model { id: String, source: ModelError },
+    #[error(transparent)]
+    Score(#[from] ScoreError),
+    #[error("no episode could be scored ({too_short} too short for a window, {other_class} of classes the model does not predict)")]
+    Nothing { too_short: usize, other_class: usize },
+}
+
+/// What the model said about one episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeProbs {
+    pub id: String,
+    pub actual: Maneuver,
+    /// Per window, in time order: the model's `K + 1` outputs.
+    pub step_probs: Vec<Vec<f32>>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeEval {
+    pub report: Report,
+    pub scored: Vec<EpisodeProbs>,
+    /// Episodes with no complete window before their maneuver.
+    pub too_short: usize,
+    /// Episodes of a class outside the model's setting (a turn for a lane
+    /// model): left out, as the paper's per-setting tables do.
+    pub other_class: usize,
+}
+
+/// Runs `model` over every episode and scores it at `threshold` (the
+/// model's own when `None`).
+pub fn evaluate_episodes(model: &Model, episodes: &[Episode], threshold: Option<f32>) -> Result<EpisodeEval, EvalError> {
+    let classes = model.classes();
+    let layout = model.layout();
+    let (mut too_short, mut other_class) = (0, 0);
+    let mut scored = Vec::with_capacity(episodes.len());
+    for ep in episodes {
+        if !classes.contains(&ep.maneuver) {
+            other_class += 1;
+            continue;
+        }
+        let features: Vec<Vec<f32>> = extract(ep, layout)
+            .into_iter()
+            .map(|w| w.into_iter().map(|v| v as f32).collect())
+            .collect();
+        if features.is_empty() {
+            too_short += 1;
+            continue;
+        }
+        let step_probs = model
+            .sequence_probs(&features)
+            .map_err(|source| EvalError::Model { id: ep.id.clone(), source })?;
+        scored.push(EpisodeProbs { id: ep.id.clone(), actual: ep.maneuver, step_probs });
+    }
+    if scored.is_empty() {
+        return Err(EvalError::Nothing { too_short, other_class });
+    }
+    let events: Vec<(Vec<Vec<f32>>, Maneuver)> = scored.iter().map(|e| (e.step_probs.clone(), e.actual)).collect();
+    let report = score(&events, classes, threshold.unwrap_or_else(|| model.threshold()))?;
+    Ok(EpisodeEval { report, scored, too_short, other_class })
+}
