@@ -68,6 +68,13 @@ pub struct PaperArgs {
     /// Skip the baselines
     #[arg(long)]
     pub no_baselines: bool,
+    /// Published settings the baselines run on (the paper's Tables I-II
+    /// have no baselines on all_new_features)
+    #[arg(long, value_delimiter = ',', default_value = "lane,turns,all")]
+    pub baseline_settings: Vec<Setting>,
+    /// Also run the baselines on the drive-grouped table
+    #[arg(long)]
+    pub grouped_baselines: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -85,19 +92,37 @@ impl From<ProtocolArg> for Protocol {
     }
 }
 
+/// A model family of the report, and whether it is a baseline (which
+/// runs on fewer settings, see `--baseline-settings`).
+struct Family<'a> {
+    fitter: Box<dyn Fitter + 'a>,
+    baseline: bool,
+}
+
+impl Family<'_> {
+    fn runs_on(&self, a: &PaperArgs, table: &str, setting: Setting) -> bool {
+        if !self.baseline {
+            return true;
+        }
+        match table {
+            "grouped" => a.grouped_baselines,
+            _ => a.baseline_settings.contains(&setting),
+        }
+    }
+}
+
 /// Every model family of the report, given the epoch hook.
-fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Box<dyn Fitter + 'a>> {
-    let mut out: Vec<Box<dyn Fitter + 'a>> = Vec::new();
+fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Family<'a>> {
+    let mut out: Vec<Family<'a>> = Vec::new();
     for &kind in &a.models {
         let cfg = super::train::config(kind, Setting::All, a.epochs, None, a.seed, a.threads);
-        out.push(Box::new(RnnFitter { cfg, on_epoch }));
+        out.push(Family { fitter: Box::new(RnnFitter { cfg, on_epoch }), baseline: false });
     }
-    // Baselines: push their Fitter here, one line each.
-    // --- baselines (issue 4) ---
     if !a.no_baselines {
         let config = anticipator::baselines::BaselineConfig { seed: a.seed, ..Default::default() };
         for &kind in &a.baselines {
-            out.push(Box::new(anticipator::baselines::BaselineFitter::new(kind, config.clone())));
+            let fitter = Box::new(anticipator::baselines::BaselineFitter::new(kind, config.clone()));
+            out.push(Family { fitter, baseline: true });
         }
     }
     out
@@ -151,11 +176,20 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let protocols: Vec<Protocol> = a.protocols.iter().map(|&p| p.into()).collect();
     let grouped_settings: Vec<Setting> = if a.no_grouped { Vec::new() } else { a.settings.clone() };
     let published_settings: Vec<Setting> = if a.no_published { Vec::new() } else { a.settings.clone() };
-    rows_bar.set_length((fitters.len() * (published_settings.len() * protocols.len() + grouped_settings.len())) as u64);
+    let row_count: usize = fitters
+        .iter()
+        .map(|f| {
+            let published = published_settings.iter().filter(|&&s| f.runs_on(&a, "published", s)).count();
+            let grouped = grouped_settings.iter().filter(|&&s| f.runs_on(&a, "grouped", s)).count();
+            published * protocols.len() + grouped
+        })
+        .sum();
+    rows_bar.set_length(row_count as u64);
     let mut rows: Vec<PaperRow> = Vec::new();
     for &setting in &published_settings {
         let folds = published_folds(&root, setting, max_folds)?;
-        for f in &fitters {
+        for family in fitters.iter().filter(|f| f.runs_on(&a, "published", setting)) {
+            let f = &family.fitter;
             for &protocol in &protocols {
                 rows_bar.set_message(format!("published {setting} {} {}", f.name(), protocol.name()));
                 let row = evaluate(f.as_ref(), setting, "published", &folds, protocol, a.validation_fraction, a.seed)?;
@@ -171,7 +205,8 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
         split_note = note;
         for &setting in &grouped_settings {
             let folds: Vec<FoldData> = grouped_folds(&episodes, setting, &split).into_iter().take(max_folds).collect();
-            for f in &fitters {
+            for family in fitters.iter().filter(|f| f.runs_on(&a, "grouped", setting)) {
+                let f = &family.fitter;
                 rows_bar.set_message(format!("grouped {setting} {}", f.name()));
                 let row = evaluate(f.as_ref(), setting, "grouped", &folds, Protocol::Validation, a.validation_fraction, a.seed)?;
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
