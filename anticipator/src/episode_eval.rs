@@ -9,7 +9,7 @@
 
 use serde::Serialize;
 
-use crate::features::extract;
+use crate::features::extract_f32;
 use crate::model::{Model, ModelError};
 use crate::scoring::{score, Report, ScoreError};
 use crate::{Episode, Maneuver};
@@ -56,10 +56,7 @@ pub fn evaluate_episodes(model: &Model, episodes: &[Episode], threshold: Option<
             other_class += 1;
             continue;
         }
-        let features: Vec<Vec<f32>> = extract(ep, layout)
-            .into_iter()
-            .map(|w| w.into_iter().map(|v| v as f32).collect())
-            .collect();
+        let features = extract_f32(ep, layout);
         if features.is_empty() {
             too_short += 1;
             continue;

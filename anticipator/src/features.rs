@@ -92,6 +92,11 @@ pub fn extract(ep: &Episode, layout: FeatureLayout) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// [`extract`] in the models' precision.
+pub fn extract_f32(ep: &Episode, layout: FeatureLayout) -> Vec<Vec<f32>> {
+    extract(ep, layout).into_iter().map(|w| w.into_iter().map(|v| v as f32).collect()).collect()
+}
+
 /// One window's feature vector, or `None` when the frames given do not
 /// cover the window (the window placement guarantees they do for an
 /// episode; an online caller may hold fewer frames).

@@ -7,6 +7,7 @@ pub mod episode_mcap;
 pub mod features;
 pub mod import;
 pub mod model;
+pub mod realism;
 pub mod reference_check;
 pub mod rng;
 pub mod scoring;
@@ -16,3 +17,4 @@ pub mod train;
 
 pub use episode::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};
 pub mod baselines;
+pub mod dataset;

@@ -327,37 +327,47 @@ pub fn grouped_folds(
     for ep in episodes {
         let Some(k) = classes.iter().position(|&c| c == ep.maneuver) else { continue };
         let Some(&fold) = fold_of.get(ep.id.as_str()) else { continue };
-        let feats: Vec<Vec<f32>> = crate::features::extract(ep, layout)
-            .into_iter()
-            .map(|w| w.into_iter().map(|v| v as f32).collect())
-            .collect();
+        let feats = crate::features::extract_f32(ep, layout);
         if !feats.is_empty() {
             events.push((fold, (k + 1) as u8, feats));
         }
     }
-    let count = |label: u8, fold: usize| events.iter().filter(|e| e.1 == label && e.0 != fold).count();
     (0..split.folds)
         .map(|fold| {
-            let straight = count(1, fold).max(1);
-            let mut train = Vec::new();
+            let mut train_events: Vec<(u8, &[Vec<f32>])> = Vec::new();
             let mut test = Vec::new();
             for (f, label, feats) in &events {
                 if *f == fold {
                     test.push(Event { features: feats.clone(), actual: classes[usize::from(*label) - 1] });
-                    continue;
-                }
-                let repeat = ((straight as f64 / count(*label, fold).max(1) as f64).round() as usize).max(1);
-                for _ in 0..repeat {
-                    let min = MIN_PREFIX_WINDOWS.min(feats.len());
-                    for len in (min..=feats.len()).rev() {
-                        train.push(LabelledSequence { features: feats[..len].to_vec(), labels: vec![*label; len] });
-                    }
+                } else {
+                    train_events.push((*label, feats));
                 }
             }
-            FoldData { fold: fold + 1, train, test }
+            FoldData { fold: fold + 1, train: augmented_training_set(&train_events), test }
         })
         .collect()
 }
 
-/// Shortest prefix used as an extra training sequence.
+/// Training sequences from whole events `(output index, windows)`: each
+/// event plus its prefixes of at least `MIN_PREFIX_WINDOWS` windows (the
+/// reference's augmentation keeps the first window too), the maneuver
+/// classes repeated to about the end_action count (output 1), as the
+/// reference balances them. Shared by the grouped folds and by training on
+/// synthetic episodes, so both domains are trained alike.
+pub fn augmented_training_set(events: &[(u8, &[Vec<f32>])]) -> Vec<LabelledSequence> {
+    let count = |label: u8| events.iter().filter(|e| e.0 == label).count();
+    let straight = count(1).max(1);
+    let mut train = Vec::new();
+    for &(label, feats) in events {
+        let repeat = ((straight as f64 / count(label).max(1) as f64).round() as usize).max(1);
+        for _ in 0..repeat {
+            let min = MIN_PREFIX_WINDOWS.min(feats.len());
+            for len in (min..=feats.len()).rev() {
+                train.push(LabelledSequence { features: feats[..len].to_vec(), labels: vec![label; len] });
+            }
+        }
+    }
+    train
+}
+
 pub const MIN_PREFIX_WINDOWS: usize = 4;
