@@ -31,3 +31,27 @@ fn paper_writes_rows_under_both_protocols() {
     assert!(md.contains("| turns | f-rnn-el |"), "{md}");
     assert!(md.contains("`reference`") && md.contains("`validation`"));
 }
+
+#[test]
+fn paper_merges_earlier_reports_without_training() {
+    let Some(data) = data_root() else { return };
+    let (a, b, merged) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for (dir, setting) in [(&a, "turns"), (&b, "lane")] {
+        let o = run(&[
+            "paper", "--data", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--models", "f-rnn-el",
+            "--settings", setting, "--protocols", "reference", "--epochs", "2", "--max-folds", "1", "--no-grouped", "--no-baselines",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = run(&["paper", "--from", a.path().to_str().unwrap(), "--from", b.path().to_str().unwrap(), "--out", merged.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(merged.path().join("paper.json")).unwrap()).unwrap();
+    let settings: Vec<&str> = json["rows"].as_array().unwrap().iter().map(|r| r["setting"].as_str().unwrap()).collect();
+    assert_eq!(settings, ["turns", "lane"]);
+    assert_eq!(json["meta"]["merged_from"].as_array().unwrap().len(), 2);
+    // A folder without a report is an error naming the file.
+    let o = run(&["paper", "--from", merged.path().join("nothing").to_str().unwrap(), "--out", merged.path().to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("paper.json"), "{}", stderr(&o));
+}

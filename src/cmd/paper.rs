@@ -75,6 +75,11 @@ pub struct PaperArgs {
     /// Also run the baselines on the drive-grouped table
     #[arg(long)]
     pub grouped_baselines: bool,
+    /// Train nothing: merge the rows of earlier reports (folders holding a
+    /// paper.json, e.g. a published and a grouped run made side by side)
+    /// into one report in --out; repeatable
+    #[arg(long = "from", conflicts_with_all = ["no_published", "no_grouped"])]
+    pub from: Vec<PathBuf>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -144,7 +149,54 @@ fn published_folds(root: &std::path::Path, setting: Setting, max: usize) -> Resu
         .collect()
 }
 
+/// `--from`: the rows of earlier reports, in the order given, as one.
+fn merge(a: &PaperArgs) -> Result<ExitCode> {
+    let mut rows: Vec<PaperRow> = Vec::new();
+    let mut commands = Vec::new();
+    let mut elapsed_s = 0.0;
+    let mut first_meta: Option<serde_json::Value> = None;
+    for dir in &a.from {
+        let path = dir.join("paper.json");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+        let part: Vec<PaperRow> = serde_json::from_value(v["rows"].clone())
+            .with_context(|| format!("{}: `rows` is not a list of paper rows", path.display()))?;
+        rows.extend(part);
+        commands.push(v["meta"]["command"].as_str().unwrap_or("").to_string());
+        elapsed_s += v["meta"]["elapsed_s"].as_f64().unwrap_or(0.0);
+        first_meta.get_or_insert(v["meta"].clone());
+    }
+    let mut meta = first_meta.unwrap_or_else(|| serde_json::json!({}));
+    meta["command"] = serde_json::Value::String(commands.join("` + `"));
+    meta["elapsed_s"] = serde_json::json!(elapsed_s);
+    meta["merged_from"] = serde_json::json!(a.from.iter().map(|d| d.display().to_string()).collect::<Vec<_>>());
+    write_report(a, &rows, &meta)
+}
+
+fn write_report(a: &PaperArgs, rows: &[PaperRow], meta: &serde_json::Value) -> Result<ExitCode> {
+    save_report(&a.out, rows, meta)?;
+    println!("{} rows; wrote {}/paper.json and paper.md", rows.len(), a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes paper.json and paper.md, each through a temporary file renamed
+/// over the old one: called after every row, so an interrupted run keeps
+/// every finished row and never leaves a half-written file.
+fn save_report(out: &std::path::Path, rows: &[PaperRow], meta: &serde_json::Value) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let json = serde_json::json!({"meta": meta, "rows": rows});
+    for (name, text) in [("paper.json", serde_json::to_string_pretty(&json)? + "\n"), ("paper.md", render(rows, meta))] {
+        let mut tmp = tempfile::NamedTempFile::new_in(out).with_context(|| format!("cannot write in {}", out.display()))?;
+        std::io::Write::write_all(&mut tmp, text.as_bytes())?;
+        tmp.persist(out.join(name)).with_context(|| format!("cannot write {}", out.join(name).display()))?;
+    }
+    Ok(())
+}
+
 pub fn run(a: PaperArgs) -> Result<ExitCode> {
+    if !a.from.is_empty() {
+        return merge(&a);
+    }
     let root = match &a.data {
         Some(d) => d.clone(),
         None => data_dir::brain4cars_root()?,
@@ -173,6 +225,20 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let epochs_per_run = a.epochs.unwrap_or(TrainConfigDefaults::epochs());
     epoch_bar.set_length(epochs_per_run as u64);
     let fitters = fitters(&a, &on_epoch);
+    let meta = |split_note: &str, complete: bool| {
+        serde_json::json!({
+            "command": super::train::command_line(),
+            "data": root.display().to_string(),
+            "seed": a.seed,
+            "epochs": epochs_per_run,
+            "validation_fraction": a.validation_fraction,
+            "threads": a.threads,
+            "elapsed_s": started.elapsed().as_secs_f64(),
+            "b4c_version": env!("CARGO_PKG_VERSION"),
+            "grouped_split": split_note,
+            "complete": complete,
+        })
+    };
     let protocols: Vec<Protocol> = a.protocols.iter().map(|&p| p.into()).collect();
     let grouped_settings: Vec<Setting> = if a.no_grouped { Vec::new() } else { a.settings.clone() };
     let published_settings: Vec<Setting> = if a.no_published { Vec::new() } else { a.settings.clone() };
@@ -195,6 +261,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 let row = evaluate(f.as_ref(), setting, "published", &folds, protocol, a.validation_fraction, a.seed)?;
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
+                save_report(&a.out, &rows, &meta("", false))?;
                 rows_bar.inc(1);
             }
         }
@@ -211,29 +278,14 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 let row = evaluate(f.as_ref(), setting, "grouped", &folds, Protocol::Validation, a.validation_fraction, a.seed)?;
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
+                save_report(&a.out, &rows, &meta(&split_note, false))?;
                 rows_bar.inc(1);
             }
         }
     }
     epoch_bar.finish_and_clear();
     rows_bar.finish_and_clear();
-    let elapsed_s = started.elapsed().as_secs_f64();
-    let meta = serde_json::json!({
-        "command": super::train::command_line(),
-        "data": root.display().to_string(),
-        "seed": a.seed,
-        "epochs": epochs_per_run,
-        "validation_fraction": a.validation_fraction,
-        "threads": a.threads,
-        "elapsed_s": elapsed_s,
-        "b4c_version": env!("CARGO_PKG_VERSION"),
-        "grouped_split": split_note,
-    });
-    let json = serde_json::json!({"meta": meta, "rows": rows});
-    std::fs::write(a.out.join("paper.json"), serde_json::to_string_pretty(&json)? + "\n")?;
-    std::fs::write(a.out.join("paper.md"), render(&rows, &meta))?;
-    println!("{} rows in {elapsed_s:.0} s; wrote {}/paper.json and paper.md", rows.len(), a.out.display());
-    Ok(ExitCode::SUCCESS)
+    write_report(&a, &rows, &meta(&split_note, true))
 }
 
 /// Default epochs of the RNN models (for the progress bar).
