@@ -87,6 +87,9 @@ pub struct Driver {
     pending_change: Option<(usize, i32, f64)>,
     /// Pending turn: (intention index, route index of the edge after the junction).
     pending_turn: Option<(usize, usize)>,
+    /// Route index of the junction exit the last turn intention was for:
+    /// one intention per junction, also once it is being executed.
+    last_turn_for: Option<usize>,
     /// Scripted turn waiting for a junction: (script time, left?).
     script_turn: Option<(f64, bool)>,
     script_done: Vec<bool>,
@@ -114,6 +117,7 @@ impl Driver {
             lane_change: None,
             pending_change: None,
             pending_turn: None,
+            last_turn_for: None,
             script_turn: None,
             script_done: vec![false; spec.script.len()],
             wish_since: None,
@@ -201,17 +205,21 @@ impl Driver {
         self.segments[i.min(self.segments.len() - 1)]
     }
 
-    /// Lateral reference offset and its rate at time `t`.
-    pub fn offset(&self, t: f64) -> (f64, f64) {
+    /// Lateral reference offset (m), its rate (m/s) and acceleration
+    /// (m/s^2) at time `t`: a cosine from the old lane's centre to the new
+    /// one's, so the lateral speed and the steering start from zero.
+    pub fn offset(&self, t: f64) -> (f64, f64, f64) {
         match self.lane_change {
             Some(lc) => {
                 let tau = ((t - lc.start_s) / lc.duration_s).clamp(0.0, 1.0);
                 let pi = std::f64::consts::PI;
+                let moving = tau < 1.0;
                 let off = lc.offset0_m * 0.5 * (1.0 + (pi * tau).cos());
-                let rate = if tau < 1.0 { -lc.offset0_m * 0.5 * pi * (pi * tau).sin() / lc.duration_s } else { 0.0 };
-                (off, rate)
+                let rate = if moving { -lc.offset0_m * 0.5 * pi * (pi * tau).sin() / lc.duration_s } else { 0.0 };
+                let accel = if moving { -lc.offset0_m * 0.5 * pi * pi * (pi * tau).cos() / (lc.duration_s * lc.duration_s) } else { 0.0 };
+                (off, rate, accel)
             }
-            None => (0.0, 0.0),
+            None => (0.0, 0.0, 0.0),
         }
     }
 
@@ -226,9 +234,10 @@ impl Driver {
     }
 
     /// One decision step at time `t`, with the front axle at path arc length
-    /// `s_front` and the centre at `s_centre`; `wish` is SUMO's
+    /// `s_front`; `s_steer` is how far along the path the controller's
+    /// steering already looks (its curvature feed-forward); `wish` is SUMO's
     /// lane-change state (left, right) for the ego, if read.
-    pub fn step(&mut self, net: &RoadNet, t: f64, s_front: f64, speed: f64, wish: Option<(i32, i32)>) {
+    pub fn step(&mut self, net: &RoadNet, t: f64, s_front: f64, s_steer: f64, speed: f64, wish: Option<(i32, i32)>) {
         // Advance along the path: the body is on the segment under its front axle.
         let seg = self.segment_at(s_front);
         if seg.dir.is_none() && seg.lane != self.lane {
@@ -251,7 +260,7 @@ impl Driver {
         let to_end = if on_lane { lane_len - (s_front - seg.s0) } else { 0.0 };
 
         // Turn at the junction ahead: intention a lead time before it.
-        if on_lane && self.pending_turn.is_none() {
+        if on_lane && self.pending_turn.is_none() && self.last_turn_for != Some(self.cur + 1) {
             if let Some(&next) = self.route.get(self.cur + 1) {
                 if let Some(c) = net.connection_to_edge(self.lane, next) {
                     let at = net.junction(&net.edges[net.lanes[self.lane].edge].to);
@@ -266,14 +275,19 @@ impl Driver {
                             self.script_turn = None;
                             let i = self.intend(m, t, cause);
                             self.pending_turn = Some((i, self.cur + 1));
+                            self.last_turn_for = Some(self.cur + 1);
                         }
                     }
                 }
             }
         }
-        // The turn starts when the front axle enters the junction's lane.
+        // b4c starts executing the turn when the controller's steering
+        // begins to look into the junction's lane (the body yaws from then
+        // on, a little before its front axle gets there).
         if let Some((i, ri)) = self.pending_turn {
-            if seg.dir.is_some() && seg.route_index == ri {
+            let steer_seg = self.segment_at(s_steer);
+            let reached = |g: Segment| g.dir.is_some() && g.route_index == ri;
+            if (reached(seg) || reached(steer_seg)) && t > self.intentions[i].time_s {
                 self.intentions[i].executed_s = Some(t);
                 self.pending_turn = None;
             } else if self.cur >= ri {
@@ -335,9 +349,6 @@ impl Driver {
         // SUMO's wishes become intentions (sumo policy).
         if self.spec.policy == Policy::Sumo && on_lane && self.pending_change.is_none() && self.lane_change.is_none() {
             if let Some((left, right)) = wish {
-                if std::env::var_os("B4C_DEBUG_WISH").is_some() && (left | right) & lca::STRATEGIC != 0 {
-                    eprintln!("t={t:.2} lane={} wish l={left} r={right} to_end={to_end:.0}", net.lanes[self.lane].id);
-                }
                 let want = if left & lca::LEFT != 0 && left & (lca::STRATEGIC | lca::SPEEDGAIN | lca::KEEPRIGHT) != 0 {
                     Some((1, left))
                 } else if right & lca::RIGHT != 0 && right & (lca::STRATEGIC | lca::SPEEDGAIN | lca::KEEPRIGHT) != 0 {
@@ -404,9 +415,6 @@ impl Driver {
                         self.rebuild_path(net);
                     }
                     _ if t - due > 10.0 || target.is_none() => {
-                        if std::env::var_os("B4C_DEBUG").is_some() {
-                            eprintln!("abandon t={t:.2} target={target:?} room={room} to_end={to_end:.1} blocked={blocked} wish={wish:?}");
-                        }
                         self.intentions[i].abandoned = true;
                         self.pending_change = None;
                     }

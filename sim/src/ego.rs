@@ -3,9 +3,11 @@
 //! along SUMO's lanes, with throttle and brake toward SUMO's target speed.
 //!
 //! The body moves in a plane (translation along z and roll/pitch locked, no
-//! gravity): the tyres' lateral forces, from a linear slip-angle model
-//! saturated by friction, make the lateral motion of a lane change and the
-//! yaw of a turn. Rapier works in f32 in a frame centred on the ego's start;
+//! gravity): the tyres' lateral forces, linear in the slip angle and
+//! saturating within the friction circle left by the drive or brake force,
+//! make the lateral motion of a lane change and the yaw of a turn. The
+//! net force and the yaw moment about the centre of mass are computed here
+//! and handed to rapier, which integrates them. Rapier works in f32 in a frame centred on the ego's start;
 //! everything outside this module is f64 network coordinates.
 
 use rapier3d::prelude::*;
@@ -135,20 +137,15 @@ impl EgoBody {
     pub fn step(&mut self, cmd: Command) {
         let p = self.params;
         let dt = crate::scenario::STEP_S / SUBSTEPS as f64;
+        let g = 9.81;
+        let fz_f = p.mass_kg * g * p.lr_m / (p.lf_m + p.lr_m);
+        let fz_r = p.mass_kg * g * p.lf_m / (p.lf_m + p.lr_m);
         for _ in 0..SUBSTEPS {
             let max_d = p.max_steer_rate * dt;
             self.steer += (cmd.steer_rad.clamp(-p.max_steer_rad, p.max_steer_rad) - self.steer).clamp(-max_d, max_d);
             let st = self.state();
             let (c, s) = (st.heading_rad.cos(), st.heading_rad.sin());
             let (vx, vy, r) = (st.speed_ms, st.lateral_speed_ms, st.yaw_rate);
-            let g = 9.81;
-            let fz_f = p.mass_kg * g * p.lr_m / (p.lf_m + p.lr_m);
-            let fz_r = p.mass_kg * g * p.lf_m / (p.lf_m + p.lr_m);
-            // Below walking pace the slip angles are ill-conditioned; a floor
-            // on the forward speed keeps the tyre forces damped.
-            let vx_eff = vx.max(2.0);
-            let alpha_f = (vy + p.lf_m * r).atan2(vx_eff) - self.steer;
-            let alpha_r = (vy - p.lr_m * r).atan2(vx_eff);
             let mut fx = p.mass_kg * cmd.accel.clamp(-p.max_decel, p.max_accel);
             // Brakes stop the car, they never drive it backwards.
             if fx < 0.0 {
@@ -156,19 +153,27 @@ impl EgoBody {
             }
             // Drive on the rear axle; braking on both by static load.
             let (fx_f, fx_r) = if fx < 0.0 { (fx * fz_f / (fz_f + fz_r), fx * fz_r / (fz_f + fz_r)) } else { (0.0, fx) };
-            let fy_f = (-p.cornering_front * alpha_f).clamp(-p.friction * fz_f, p.friction * fz_f);
-            let fy_r = (-p.cornering_rear * alpha_r).clamp(-p.friction * fz_r, p.friction * fz_r);
-            // Body-frame forces: the front wheels' forces turned by the steering.
+            // Each axle's contact-point velocity, in its wheel frame.
             let (sd, cd) = (self.steer.sin(), self.steer.cos());
+            let (vfx, vfy) = (vx * cd + (vy + p.lf_m * r) * sd, -vx * sd + (vy + p.lf_m * r) * cd);
+            let (vrx, vry) = (vx, vy - p.lr_m * r);
+            let fy_f = tyre_lateral(vfx, vfy, fx_f, fz_f, p.cornering_front, p.friction, p.mass_kg * p.lr_m / (p.lf_m + p.lr_m), dt);
+            let fy_r = tyre_lateral(vrx, vry, fx_r, fz_r, p.cornering_rear, p.friction, p.mass_kg * p.lf_m / (p.lf_m + p.lr_m), dt);
+            // Body-frame forces: the front wheels' forces turned by the steering.
             let front = [fx_f * cd - fy_f * sd, fx_f * sd + fy_f * cd];
             let rear = [fx_r, fy_r];
-            let world = |f: [f64; 2]| Vector::new((f[0] * c - f[1] * s) as f32, (f[0] * s + f[1] * c) as f32, 0.0);
-            let t = self.world.bodies[self.handle].translation();
-            let at = |d: f64| Vector::new(t.x + (d * c) as f32, t.y + (d * s) as f32, 0.0);
+            // Net force and yaw moment about the centre of mass, computed
+            // here: rapier's add_force_at_point takes the lever arm from its
+            // cached world centre of mass, which lags a moving body and made
+            // a spurious yaw moment that grew with speed.
+            let fx_b = front[0] + rear[0];
+            let fy_b = front[1] + rear[1];
+            let yaw_moment = p.lf_m * front[1] - p.lr_m * rear[1];
             let body = &mut self.world.bodies[self.handle];
             body.reset_forces(false);
-            body.add_force_at_point(world(front), at(p.lf_m), true);
-            body.add_force_at_point(world(rear), at(-p.lr_m), true);
+            body.reset_torques(false);
+            body.add_force(Vector::new((fx_b * c - fy_b * s) as f32, (fx_b * s + fy_b * c) as f32, 0.0), true);
+            body.add_torque(Vector::new(0.0, 0.0, yaw_moment as f32), true);
             self.world.step();
             // No reversing: a stopped car stays stopped.
             let body = &mut self.world.bodies[self.handle];
@@ -182,57 +187,165 @@ impl EgoBody {
     }
 }
 
+/// Lateral force (N, wheel frame, left positive) of one axle whose contact
+/// point moves at (`vx`, `vy`) in the wheel's frame.
+///
+/// Linear in the slip angle with stiffness
+/// `cornering` for small slip, saturating smoothly (tanh) at the friction
+/// left over by the longitudinal force `fx` (friction circle, mu Fz). At
+/// walking pace the slip angle is ill-conditioned and an explicit step would
+/// overshoot; there the force is capped at what stops the axle's sideways
+/// sliding within one sub-step (`axle_mass_kg` the mass it carries), the way
+/// static friction holds a slow wheel.
+#[allow(clippy::too_many_arguments)]
+fn tyre_lateral(vx: f64, vy: f64, fx: f64, fz: f64, cornering: f64, mu: f64, axle_mass_kg: f64, dt: f64) -> f64 {
+    let grip = ((mu * fz).powi(2) - fx * fx).max(0.0).sqrt().max(0.05 * mu * fz);
+    let alpha = vy.atan2(vx.abs().max(0.5));
+    let f = -grip * (cornering * alpha / grip).tanh();
+    let stop = axle_mass_kg * vy.abs() / dt;
+    f.clamp(-stop, stop)
+}
+
 fn yaw_of(q: &Rotation) -> f64 {
     // Rotations are about z only (x and y are locked).
     wrap_angle(2.0 * f64::from(q.z).atan2(f64::from(q.w)))
 }
 
-/// Stanley-type path follower at the front axle with curvature feed-forward,
-/// and a proportional speed controller.
+/// Path follower with speed-scheduled gains, and a proportional speed
+/// controller.
+///
+/// Steering = feed-forward of the reference's curvature (the lane's,
+/// looked up `preview_s` ahead to cover the steering and yaw lag, plus the
+/// lateral offset's own curvature during a lane change) and feedback on
+/// the centre's lateral error as a lateral acceleration,
+/// `-(w^2 e + 2 zeta w e')`, turned into curvature by dividing by v^2.
+/// The error dynamics are thereby the same second-order loop at every speed
+/// (w in rad/s of time, not of distance): plain Stanley or pure pursuit
+/// gains fixed in distance get faster with speed and ring against the tyres'
+/// lag at freeway speed. An understeer term makes the feed-forward exact in
+/// steady cornering. The feed-forward acts from the reference's own start,
+/// so a lane change's lateral motion starts when the plan says, not earlier
+/// (as a look-ahead point would make it) nor lagging (as feedback alone).
 #[derive(Debug, Clone, Copy)]
 pub struct Controller {
-    pub gain_lateral: f64,
-    pub gain_speed: f64,
-    /// Steering (rad) per rad/s of yaw-rate error.
+    /// Natural frequency of the lateral-error loop (rad/s).
+    pub lateral_omega_rad_s: f64,
+    pub lateral_damping: f64,
+    /// How far ahead (s) the lane's curvature is taken.
+    pub preview_s: f64,
+    /// Steering (rad) per rad/s of yaw-rate error against the commanded
+    /// yaw rate: damps the yaw mode at speed.
     pub gain_yaw: f64,
-    /// Weight of the heading error.
-    pub gain_heading: f64,
+    /// Acceleration (m/s^2) per m/s of speed error.
+    pub gain_speed: f64,
+    /// Seconds, per m/s of speed, that the offset's acceleration is fed
+    /// forward ahead of time.
+    pub lateral_lead_s_per_ms: f64,
+    /// Lateral acceleration the driver accepts in bends (m/s^2).
+    pub max_lateral_accel_ms2: f64,
+    /// Deceleration used to slow for a bend ahead (m/s^2).
+    pub comfort_decel_ms2: f64,
 }
 
 impl Default for Controller {
     fn default() -> Self {
-        Controller { gain_lateral: 0.5, gain_speed: 2.0, gain_yaw: 0.0, gain_heading: 0.5 }
+        Controller {
+            lateral_omega_rad_s: 1.2,
+            lateral_damping: 1.0,
+            preview_s: 0.2,
+            gain_yaw: 0.02,
+            gain_speed: 2.0,
+            lateral_lead_s_per_ms: 0.005,
+            max_lateral_accel_ms2: 3.0,
+            comfort_decel_ms2: 2.5,
+        }
     }
 }
 
 /// What the controller follows: a path, a lateral offset from it (used
-/// during a lane change) and its rate, and a target speed.
+/// during a lane change) and a target speed.
 pub struct Reference<'a> {
     pub path: &'a Polyline,
-    pub offset_m: f64,
-    pub offset_rate_ms: f64,
+    /// The planned offset (m, left positive), its rate (m/s) and
+    /// acceleration (m/s^2), `dt_s` seconds from now.
+    pub offset: &'a dyn Fn(f64) -> (f64, f64, f64),
     pub target_speed_ms: f64,
 }
 
+/// No lane change: zero offset.
+pub fn no_offset(_dt_s: f64) -> (f64, f64, f64) {
+    (0.0, 0.0, 0.0)
+}
+
+/// The lane's curvature is its heading change over this much either side.
+pub const CURVATURE_HALF_WINDOW_M: f64 = 2.0;
+
+/// Below this speed the curvature feedback's 1/v^2 is held.
+const MIN_CONTROL_SPEED_MS: f64 = 3.0;
+
 impl Controller {
     pub fn command(&self, st: &EgoState, p: &CarParams, r: &Reference<'_>) -> Command {
-        let (c, s) = (st.heading_rad.cos(), st.heading_rad.sin());
-        let front = [st.xy[0] + p.lf_m * c, st.xy[1] + p.lf_m * s];
-        let proj = r.path.project(front);
+        let proj = r.path.project(st.xy);
         let v = st.speed_ms.max(0.0);
-        let e = proj.lateral_m - r.offset_m;
-        let path_heading = proj.heading_rad + (r.offset_rate_ms / v.max(1.0)).atan();
-        let heading_err = wrap_angle(path_heading - st.heading_rad);
-        let kappa = r.path.curvature(proj.s + 1.0, 2.0);
+        let v_eff = v.max(MIN_CONTROL_SPEED_MS);
+        // The path's heading here, smoothed over a metre each side so the
+        // polyline's vertices do not kick the steering.
+        let (a, _) = r.path.at(proj.s - 1.0);
+        let (b, _) = r.path.at(proj.s + 1.0);
+        let path_heading = (b[1] - a[1]).atan2(b[0] - a[0]);
+        let dpsi = wrap_angle(st.heading_rad - path_heading);
+        // Lateral velocity across the path (the body's sideslip included).
+        let lateral_speed = v * dpsi.sin() + st.lateral_speed_ms * dpsi.cos();
+        let (offset, offset_rate, _) = (r.offset)(0.0);
+        // The offset's acceleration is fed forward early by the lag of the
+        // lateral force behind the steering (tyre slip builds up over a
+        // distance, so the lag grows with speed).
+        let (_, _, offset_accel) = (r.offset)(self.lateral_lead_s_per_ms * v);
+        let e = proj.lateral_m - offset;
+        let e_rate = lateral_speed - offset_rate;
+        let w = self.lateral_omega_rad_s;
+        let accel_fb = -(w * w * e + 2.0 * self.lateral_damping * w * e_rate);
+        let kappa_lane = r.path.curvature(proj.s + v * self.preview_s, CURVATURE_HALF_WINDOW_M);
+        let kappa = kappa_lane + (offset_accel + accel_fb) / (v_eff * v_eff);
         let wheelbase = p.lf_m + p.lr_m;
-        // Yaw damping against the path's own yaw rate keeps the loop from
-        // ringing at speed (plain Stanley is kinematic).
+        // Understeer gradient (rad per m/s^2 of lateral acceleration).
+        let k_us = p.mass_kg / wheelbase * (p.lr_m / p.cornering_front - p.lf_m / p.cornering_rear);
         let yaw_damping = self.gain_yaw * (kappa * v - st.yaw_rate);
-        let steer = (wheelbase * kappa).atan() + self.gain_heading * heading_err - (self.gain_lateral * e / (v + 1.5)).atan() + yaw_damping;
-        let accel = self.gain_speed * (r.target_speed_ms - v);
+        let steer = (wheelbase * kappa).atan() + k_us * v * v * kappa + yaw_damping;
+        let target = r.target_speed_ms.min(self.curve_speed_limit(r.path, proj.s));
+        let accel = self.gain_speed * (target - v);
         Command { steer_rad: steer, accel }
     }
+
+    /// How far past the centre (m, along the path) the steering looks at
+    /// speed `v`: where a bend begins to turn the wheels.
+    pub fn steering_reach_m(&self, v: f64) -> f64 {
+        v.max(0.0) * self.preview_s + CURVATURE_HALF_WINDOW_M
+    }
+
+    /// The speed a driver allows at path arc length `s`: every bend within
+    /// reach taken at no more than `max_lateral_accel_ms2`, braking for it
+    /// at `comfort_decel_ms2`. SUMO's target speed knows the junction's
+    /// speed limit but not the body's grip, and a turn decided late (a
+    /// script's) leaves SUMO no time; without this the body slid wide.
+    pub fn curve_speed_limit(&self, path: &Polyline, s: f64) -> f64 {
+        let mut limit = f64::INFINITY;
+        let mut d = 0.0;
+        while d <= CURVE_LOOKAHEAD_M {
+            let kappa = path.curvature(s + d, 2.0).abs();
+            if kappa > 1e-4 {
+                let v_curve = (self.max_lateral_accel_ms2 / kappa).sqrt();
+                limit = limit.min((v_curve * v_curve + 2.0 * self.comfort_decel_ms2 * d).sqrt());
+            }
+            d += 2.0;
+        }
+        limit
+    }
 }
+
+/// How far ahead bends are looked for (m): braking from 40 m/s at the
+/// comfortable deceleration takes about this long.
+const CURVE_LOOKAHEAD_M: f64 = 120.0;
 
 #[cfg(test)]
 mod tests {
@@ -248,7 +361,7 @@ mod tests {
             let cmd = ctl.command(
                 &st,
                 &body.params,
-                &Reference { path: &path, offset_m: 0.0, offset_rate_ms: 0.0, target_speed_ms: 25.0 },
+                &Reference { path: &path, offset: &no_offset, target_speed_ms: 25.0 },
             );
             body.step(cmd);
         }
@@ -265,7 +378,7 @@ mod tests {
             let mut body = EgoBody::new(CarParams::default(), [0.0, 0.0], 0.0, 8.0);
             for _ in 0..300 {
                 let st = body.state();
-                let r = Reference { path: &path, offset_m: 0.0, offset_rate_ms: 0.0, target_speed_ms: 8.0 };
+                let r = Reference { path: &path, offset: &no_offset, target_speed_ms: 8.0 };
                 body.step(Controller::default().command(&st, &body.params, &r));
             }
             body.state()
@@ -278,37 +391,120 @@ mod tests {
 mod lane_change_tests {
     use super::*;
 
-    /// A 3.2 m cosine lane change at `v` m/s stays smooth: heading within
-    /// 0.1 rad of the lane's and the offset reached.
-    fn lane_change(v: f64) -> (f64, f64) {
+    /// Cosine lane-change offset of `amp` m over `dur` s from `t0`: offset,
+    /// rate and acceleration at `t` (the driver's profile).
+    fn cosine(t: f64, t0: f64, dur: f64, amp: f64) -> (f64, f64, f64) {
+        let pi = std::f64::consts::PI;
+        let tau = ((t - t0) / dur).clamp(0.0, 1.0);
+        let inside = t > t0 && tau < 1.0;
+        let off = amp * 0.5 * (1.0 + (pi * tau).cos());
+        let rate = if inside { -amp * 0.5 * pi * (pi * tau).sin() / dur } else { 0.0 };
+        let accel = if inside { -amp * 0.5 * pi * pi * (pi * tau).cos() / (dur * dur) } else { 0.0 };
+        (off, rate, accel)
+    }
+
+    struct Trace {
+        max_heading_rad: f64,
+        final_lateral_m: f64,
+        /// Largest distance from the planned lateral position.
+        max_tracking_error_m: f64,
+        /// First time the centre moves toward the new lane faster than 0.03 m/s.
+        motion_start_s: f64,
+    }
+
+    /// A 3.2 m cosine lane change at `v` m/s starting at 2 s (the reference
+    /// starts 3.2 m off, in the old lane, and goes to 0).
+    fn lane_change(v: f64) -> Trace {
         let path = Polyline::new(vec![[0.0, 0.0], [5000.0, 0.0]]);
         let mut body = EgoBody::new(CarParams::default(), [10.0, 3.2], 0.0, v);
         let ctl = Controller::default();
-        let mut max_heading: f64 = 0.0;
+        let mut tr = Trace { max_heading_rad: 0.0, final_lateral_m: 0.0, max_tracking_error_m: 0.0, motion_start_s: f64::NAN };
+        let mut last_y = 3.2;
         for k in 0..500 {
             let t = k as f64 * 0.04;
-            let tau = (t / 4.0).min(1.0);
-            let pi = std::f64::consts::PI;
-            let off = 3.2 * 0.5 * (1.0 + (pi * tau).cos());
-            let rate = if tau < 1.0 { -3.2 * 0.5 * pi * (pi * tau).sin() / 4.0 } else { 0.0 };
+            let (off, _, _) = cosine(t, 2.0, 4.0, 3.2);
+            let plan = |dt: f64| cosine(t + dt, 2.0, 4.0, 3.2);
             let st = body.state();
-            max_heading = max_heading.max(st.heading_rad.abs());
-            let r = Reference { path: &path, offset_m: off, offset_rate_ms: rate, target_speed_ms: v };
+            tr.max_heading_rad = tr.max_heading_rad.max(st.heading_rad.abs());
+            tr.max_tracking_error_m = tr.max_tracking_error_m.max((st.xy[1] - off).abs());
+            if tr.motion_start_s.is_nan() && (last_y - st.xy[1]) / 0.04 > 0.03 {
+                tr.motion_start_s = t - 0.04;
+            }
+            last_y = st.xy[1];
+            let r = Reference { path: &path, offset: &plan, target_speed_ms: v };
             body.step(ctl.command(&st, &body.params, &r));
         }
-        (max_heading, body.state().xy[1])
+        tr.final_lateral_m = body.state().xy[1];
+        tr
     }
 
-    // Known defect (issue 5, open): the body/controller loop goes unstable
-    // at freeway speeds (it spins at 33 m/s); passes at 8-14 m/s.
     #[test]
-    #[ignore = "ego loop unstable at 33 m/s: open defect"]
     fn lane_changes_are_smooth_at_city_and_freeway_speeds() {
-        for v in [8.0, 14.0, 25.0, 33.0] {
-            let (h, y) = lane_change(v);
+        for v in [8.0, 14.0, 25.0, 33.0, 40.0] {
+            let tr = lane_change(v);
             let needed = 3.2 * std::f64::consts::PI / 8.0 / v;
-            assert!(h < 2.0 * needed + 0.05, "{v} m/s: heading {h}, needs {needed}");
-            assert!(y.abs() < 0.1, "{v} m/s: ends {y} m off");
+            assert!(tr.max_heading_rad < 1.3 * needed + 0.01, "{v} m/s: heading {}, needs {needed}", tr.max_heading_rad);
+            assert!(tr.final_lateral_m.abs() < 0.05, "{v} m/s: ends {} m off", tr.final_lateral_m);
+            assert!(tr.max_tracking_error_m < 0.1, "{v} m/s: {} m off the plan", tr.max_tracking_error_m);
+            // The lateral motion starts with the plan (the labels depend on it).
+            assert!((tr.motion_start_s - 2.0).abs() <= 0.08, "{v} m/s: moves at {} s, planned 2 s", tr.motion_start_s);
+        }
+    }
+
+    /// Straight, a quarter circle of radius `radius` to the left or right,
+    /// straight again: the body keeps to it at `v` and leaves it aligned.
+    fn turn(radius: f64, v: f64, left: bool) -> (f64, f64) {
+        let sign = if left { 1.0 } else { -1.0 };
+        let mut pts = vec![[-100.0, 0.0], [0.0, 0.0]];
+        for i in 1..=30 {
+            let a = std::f64::consts::FRAC_PI_2 * f64::from(i) / 30.0;
+            pts.push([radius * a.sin(), sign * radius * (1.0 - a.cos())]);
+        }
+        pts.push([radius, sign * (radius + 200.0)]);
+        let path = Polyline::new(pts);
+        let mut body = EgoBody::new(CarParams::default(), [-60.0, 0.0], 0.0, v);
+        let ctl = Controller::default();
+        let mut max_err: f64 = 0.0;
+        for _ in 0..1250 {
+            let st = body.state();
+            max_err = max_err.max(path.project(st.xy).lateral_m.abs());
+            let r = Reference { path: &path, offset: &no_offset, target_speed_ms: v };
+            body.step(ctl.command(&st, &body.params, &r));
+        }
+        let st = body.state();
+        (max_err, wrap_angle(st.heading_rad - sign * std::f64::consts::FRAC_PI_2).abs() + st.yaw_rate.abs())
+    }
+
+    #[test]
+    fn tight_turns_stay_on_the_lane() {
+        for (radius, v) in [(6.0, 4.0), (8.0, 6.0), (12.0, 8.0), (20.0, 11.0), (60.0, 14.0), (500.0, 33.0)] {
+            for left in [true, false] {
+                let (err, settle) = turn(radius, v, left);
+                assert!(err < 0.45, "R {radius} m at {v} m/s (left {left}): {err} m off the lane");
+                assert!(settle < 0.02, "R {radius} m at {v} m/s (left {left}): still turning, {settle}");
+            }
+        }
+    }
+
+    /// Full braking and pulling away in a tight turn: no spin, no reversing.
+    #[test]
+    fn stop_and_go_in_a_turn_is_stable() {
+        let mut pts = vec![[-50.0, 0.0], [0.0, 0.0]];
+        for i in 1..=30 {
+            let a = std::f64::consts::FRAC_PI_2 * f64::from(i) / 30.0;
+            pts.push([7.0 * a.sin(), 7.0 * (1.0 - a.cos())]);
+        }
+        pts.push([7.0, 300.0]);
+        let path = Polyline::new(pts);
+        let mut body = EgoBody::new(CarParams::default(), [-10.0, 0.0], 0.0, 6.0);
+        let ctl = Controller::default();
+        for k in 0..1000 {
+            let target = if (100..200).contains(&k) { 0.0 } else { 6.0 };
+            let st = body.state();
+            assert!(path.project(st.xy).lateral_m.abs() < 0.5, "frame {k}: {st:?}");
+            assert!(st.yaw_rate.abs() < 1.5 && st.speed_ms > -0.1, "frame {k}: {st:?}");
+            let r = Reference { path: &path, offset: &no_offset, target_speed_ms: target };
+            body.step(ctl.command(&st, &body.params, &r));
         }
     }
 }

@@ -18,6 +18,12 @@ pub enum SimError {
     /// SUMO removed the ego (or never let it in).
     #[error("SUMO removed the ego at {time_s:.2} s: {reason}")]
     EgoRemoved { time_s: f64, reason: String },
+    /// The driver profile could not be found, read or overridden.
+    #[error("driver profile: {0}")]
+    Profile(String),
+    /// A stress knob could not be applied.
+    #[error("knob: {0}")]
+    Knob(#[from] crate::knobs::KnobError),
     #[error("recording: {0}")]
     Record(String),
     #[error("{what}: {message}")]

@@ -155,10 +155,12 @@ impl FromStr for KnobSetting {
 /// A lead-time distribution moved to `mean_s`, its spread kept and its
 /// bounds following the mean, so a sweep shifts the glances without
 /// reshaping them.
-fn shifted(d: DurationDist, mean_s: f64) -> DurationDist {
+/// `floor_s` is the least the profile accepts (one frame for a glance).
+fn shifted(d: DurationDist, mean_s: f64, floor_s: f64) -> DurationDist {
     let below = (d.mean_s - d.min_s).max(0.0);
     let above = (d.max_s - d.mean_s).max(0.0);
-    DurationDist { mean_s, sd_s: d.sd_s, min_s: (mean_s - below).max(0.0), max_s: mean_s + above }
+    let mean_s = mean_s.max(floor_s);
+    DurationDist { mean_s, sd_s: d.sd_s, min_s: (mean_s - below).max(floor_s), max_s: mean_s + above }
 }
 
 /// Applies `settings` in order (a later setting of the same knob wins):
@@ -171,7 +173,7 @@ pub fn apply(settings: &[KnobSetting], scenario: &mut Scenario, profile: &Driver
         match s.knob {
             Knob::CueLeadS => {
                 for c in [&mut p.cues.lchange, &mut p.cues.rchange, &mut p.cues.lturn, &mut p.cues.rturn] {
-                    c.lead_time = shifted(c.lead_time, v);
+                    c.lead_time = shifted(c.lead_time, v, 0.0);
                 }
             }
             Knob::CueOmitP => {
@@ -180,7 +182,7 @@ pub fn apply(settings: &[KnobSetting], scenario: &mut Scenario, profile: &Driver
                 }
             }
             Knob::DistractionRatePerMin => p.distraction.rate_per_min = v,
-            Knob::DistractionDurationS => p.distraction.duration = shifted(p.distraction.duration, v.max(0.04)),
+            Knob::DistractionDurationS => p.distraction.duration = shifted(p.distraction.duration, v, 0.04),
             Knob::TrackerNoise => {
                 // Relative to the fitted profile, not compounding across
                 // repeated settings: scale the caller's values.
@@ -244,6 +246,11 @@ mod tests {
         assert_eq!(p.distraction.rate_per_min, 6.0);
         assert_eq!(p.tracker.landmark_jitter_px, 2.0 * profile.tracker.landmark_jitter_px);
         assert_eq!(sc.traffic.random_trips_per_hour, 0.5 * trips_before);
+        // Short glances keep their one-frame floor.
+        let short = [KnobSetting::new(Knob::DistractionDurationS, 0.5).unwrap()];
+        let p = apply(&short, &mut Scenario::default_scenario(), &profile).unwrap();
+        assert_eq!(p.distraction.duration.mean_s, 0.5);
+        assert!(p.distraction.duration.min_s >= 0.04);
         // Repeating a factor knob does not compound.
         let twice = [KnobSetting::new(Knob::TrackerNoise, 3.0).unwrap(), KnobSetting::new(Knob::TrackerNoise, 3.0).unwrap()];
         let p = apply(&twice, &mut Scenario::default_scenario(), &profile).unwrap();

@@ -6,7 +6,7 @@
 //!
 //! | topic | schema | when |
 //! |---|---|---|
-//! | `/episode`, `/inside`, `/outside` | `b4c.Episode`, `b4c.InsideFrame`, `b4c.OutsideFrame` (anticipator's episode layout) | the continuous drive as one episode, every frame |
+//! | `/episode`, `/inside`, `/outside` | `b4c.Episode`, `b4c.InsideFrame`, `b4c.OutsideFrame` (anticipator's episode layout) | the continuous drive as one episode, every frame; `/inside` is the simulated face tracker (68 landmarks, face box, matched points, head Euler angles, likelihood) |
 //! | `/ego/state` | `b4c.EgoState` | every frame |
 //! | `/ego/pose` | `foxglove.PoseInFrame` | every frame, frame `map` |
 //! | `/tf` | `foxglove.FrameTransform` | every frame, `map` to `ego` |
@@ -16,6 +16,7 @@
 //! | `/intentions` | `b4c.Intention` | at the intention's time |
 //! | `/ground_truth` | `b4c.GroundTruth` | at the maneuver's start |
 //! | `/episodes` | `b4c.EpisodeRef` | at the cut episode's last frame |
+//! | `/head/true` | `b4c.HeadPose` | every frame: the head model's true pose |
 //!
 //! Each cut episode is also an attachment `episodes/<id>.mcap`: a complete
 //! episode file as `anticipator::episode_mcap` writes it, so
@@ -28,7 +29,7 @@ use std::io::{BufWriter, Cursor, Write};
 use std::path::Path;
 
 use anticipator::episode_mcap::{self, schema};
-use anticipator::{Episode, InsideFrame, OutsideFrame};
+use anticipator::Episode;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions};
 use serde::Serialize;
@@ -36,6 +37,7 @@ use serde_json::{json, Value};
 
 use crate::driver::Intention;
 use crate::error::SimError;
+use crate::head::HeadPose;
 use crate::labels::GroundTruth;
 
 /// What one frame of the drive recorded, beyond the outside stream.
@@ -91,12 +93,16 @@ pub struct RunRecord<'a> {
     pub scenario_name: &'a str,
     pub seed: u64,
     pub scenario_toml: &'a str,
+    /// The driver profile as used (overrides and knobs applied), TOML.
+    pub profile_toml: &'a str,
     pub sumo_version: &'a str,
     pub frames: &'a [EgoFrame],
     pub drive: &'a Episode,
     pub intentions: &'a [Intention],
     pub ground_truth: &'a [GroundTruth],
     pub episodes: &'a [Episode],
+    /// The head model's true pose per frame (what the tracker estimates).
+    pub head_poses: &'a [HeadPose],
     /// Lane centre lines for the road scene.
     pub roads: Vec<(String, Vec<[f64; 2]>)>,
     pub car_length_m: f64,
@@ -106,6 +112,7 @@ pub struct RunRecord<'a> {
 const EGO_STATE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EgoState","description":"The ego car at one frame: body state (network coordinates, metres, radians counter-clockwise from east), matched lane numbered from the right, SUMO's target speed and position, and the nearest vehicles ahead and beside.","type":"object"}"#;
 const INTENTION_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.Intention","description":"A maneuver the driver decided on: kind (lchange, rchange, lturn, rturn), time_s, cause (route, script, sumo_strategic, sumo_speed_gain, sumo_keep_right), executed_s (when b4c began executing it) and abandoned.","type":"object","properties":{"id":{"type":"integer"},"maneuver":{"type":"string"},"time_s":{"type":"number"},"cause":{"type":"string"},"executed_s":{"type":["number","null"]},"abandoned":{"type":"boolean"}}}"#;
 const GROUND_TRUTH_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.GroundTruth","description":"A maneuver as the ego's motion shows it (or a sampled straight-driving event, end_action): start_frame and start_s of the drive, end_frame, and the intention it carried out.","type":"object","properties":{"maneuver":{"type":"string"},"start_frame":{"type":"integer"},"start_s":{"type":"number"},"end_frame":{"type":"integer"},"intention":{"type":["integer","null"]}}}"#;
+const HEAD_TRUE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.HeadPose","description":"The driver's true head orientation (head model, driver frame: yaw positive left, pitch positive up, roll positive right ear down), radians; /inside carries the tracker's noisy estimate of it.","type":"object","properties":{"yaw_rad":{"type":"number"},"pitch_rad":{"type":"number"},"roll_rad":{"type":"number"}}}"#;
 const EPISODE_REF_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EpisodeRef","description":"A cut episode: its id, maneuver, the drive frames it spans and the attachment holding it as a b4c episode MCAP file.","type":"object","properties":{"id":{"type":"string"},"maneuver":{"type":"string"},"first_frame":{"type":"integer"},"last_frame":{"type":"integer"},"attachment":{"type":"string"}}}"#;
 
 const TIME_DEF: &str = r#"{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}}"#;
@@ -171,6 +178,7 @@ fn channels() -> Vec<(&'static str, &'static str, Cow<'static, str>)> {
         ("/intentions", "b4c.Intention", Cow::Borrowed(INTENTION_SCHEMA)),
         ("/ground_truth", "b4c.GroundTruth", Cow::Borrowed(GROUND_TRUTH_SCHEMA)),
         ("/episodes", "b4c.EpisodeRef", Cow::Borrowed(EPISODE_REF_SCHEMA)),
+        ("/head/true", "b4c.HeadPose", Cow::Borrowed(HEAD_TRUE_SCHEMA)),
     ]
 }
 
@@ -186,6 +194,7 @@ const CH_ROADS: usize = 8;
 const CH_INTENTIONS: usize = 9;
 const CH_GT: usize = 10;
 const CH_EPISODES: usize = 11;
+const CH_HEAD_TRUE: usize = 12;
 
 /// The anticipator's episode message bodies, by the same field names (its
 /// message structs are private; its JSON Schemas are the contract).
@@ -202,14 +211,6 @@ fn header_json(ep: &Episode) -> Value {
     })
 }
 
-fn inside_json(f: &InsideFrame) -> Value {
-    serde_json::to_value(f).unwrap_or(Value::Null)
-}
-
-fn outside_json(f: &OutsideFrame) -> Value {
-    serde_json::to_value(f).unwrap_or(Value::Null)
-}
-
 fn attachment_name(ep: &Episode) -> String {
     format!("episodes/{}.mcap", ep.id)
 }
@@ -222,9 +223,10 @@ struct Msg {
 }
 
 fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
-    let mut out = Vec::new();
-    let mut push = |time_ns: u64, channel: usize, sequence: u32, v: &Value| -> Result<(), SimError> {
-        let body = serde_json::to_vec(v).map_err(|e| SimError::Record(e.to_string()))?;
+    let mut out = Vec::with_capacity(r.frames.len() * 9 + 16);
+    // Serialised straight from the typed value: no intermediate `Value`.
+    let mut push = |time_ns: u64, channel: usize, sequence: u32, v: &dyn erased::Ser| -> Result<(), SimError> {
+        let body = v.to_json().map_err(|e| SimError::Record(e.to_string()))?;
         out.push(Msg { time_ns, channel, sequence, body });
         Ok(())
     };
@@ -244,9 +246,12 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
         let seq = i as u32;
         let ns = schema::frame_time_ns(i as u64, 1.0 / crate::scenario::STEP_S)
             .ok_or_else(|| SimError::Record(format!("frame {i} has no log time")))?;
-        push(ns, CH_INSIDE, seq, &inside_json(&r.drive.inside[i]))?;
-        push(ns, CH_OUTSIDE, seq, &outside_json(&r.drive.outside[i]))?;
-        push(ns, CH_STATE, seq, &serde_json::to_value(f).map_err(|e| SimError::Record(e.to_string()))?)?;
+        push(ns, CH_INSIDE, seq, &r.drive.inside[i])?;
+        push(ns, CH_OUTSIDE, seq, &r.drive.outside[i])?;
+        push(ns, CH_STATE, seq, f)?;
+        if let Some(h) = r.head_poses.get(i) {
+            push(ns, CH_HEAD_TRUE, seq, h)?;
+        }
         push(ns, CH_POSE, seq, &json!({"timestamp": stamp(ns), "frame_id": "map", "pose": pose(f.x_m, f.y_m, f.heading_rad)}))?;
         push(ns, CH_TF, seq, &json!({"timestamp": stamp(ns), "parent_frame_id": "map", "child_frame_id": "ego",
             "translation": {"x": f.x_m, "y": f.y_m, "z": 0.0}, "rotation": quat_z(f.heading_rad)}))?;
@@ -270,10 +275,10 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
             "id": "traffic", "lifetime": stamp(80_000_000), "frame_locked": false, "cubes": cubes, "lines": []}]}))?;
     }
     for (k, i) in r.intentions.iter().enumerate() {
-        push(ns_of(i.time_s), CH_INTENTIONS, k as u32, &serde_json::to_value(i).map_err(|e| SimError::Record(e.to_string()))?)?;
+        push(ns_of(i.time_s), CH_INTENTIONS, k as u32, i)?;
     }
     for (k, g) in r.ground_truth.iter().enumerate() {
-        push(ns_of(g.start_s), CH_GT, k as u32, &serde_json::to_value(g).map_err(|e| SimError::Record(e.to_string()))?)?;
+        push(ns_of(g.start_s), CH_GT, k as u32, g)?;
     }
     let drive_prefix = format!("{}_", crate::labels::drive_id(r.scenario_name, r.seed));
     for (k, ep) in r.episodes.iter().enumerate() {
@@ -287,6 +292,18 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
     // the episode reader expects of a frame).
     out.sort_by_key(|m| m.time_ns);
     Ok(out)
+}
+
+/// Object-safe JSON serialisation for the message list.
+mod erased {
+    pub trait Ser {
+        fn to_json(&self) -> serde_json::Result<Vec<u8>>;
+    }
+    impl<T: serde::Serialize> Ser for T {
+        fn to_json(&self) -> serde_json::Result<Vec<u8>> {
+            serde_json::to_vec(self)
+        }
+    }
 }
 
 /// Write the run to `path` through a temporary file renamed into place
@@ -325,6 +342,7 @@ pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
                 ("seed".into(), r.seed.to_string()),
                 ("sumo".into(), r.sumo_version.to_string()),
                 ("scenario_toml".into(), r.scenario_toml.to_string()),
+                ("driver_profile_toml".into(), r.profile_toml.to_string()),
             ]),
         })
         .map_err(rec)?;

@@ -13,15 +13,20 @@
 //! A frame is the list of stages of [`Stage`], each timed:
 //! `sumo_read` (SUMO's view of the ego), `driver` (decisions), `physics`
 //! (controller and rapier), `couple` (moveToXY), `sumo_step`, `observe`
-//! (outside stream), and after the loop `label` and `record`.
+//! (outside stream), and after the loop `label`, `inside` (the driver's
+//! head, cabin camera and face tracker over the whole drive, cues hung on
+//! the intentions) and `record`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anticipator::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};
+use anticipator::{Episode, LanePosition, Maneuver, OutsideFrame, Source};
 use serde::Serialize;
 
+use crate::cabin::{simulate_inside, InsideTrace};
 use crate::demand::{self, EGO_TYPE};
+use crate::head::{CueIntention, DriverProfile};
+use crate::knobs::{self, KnobSetting};
 use crate::driver::Driver;
 use crate::ego::{CarParams, Controller, EgoBody, Reference};
 use crate::error::SimError;
@@ -47,11 +52,12 @@ pub enum Stage {
     SumoStep,
     Observe,
     Label,
+    Inside,
     Record,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 8] = [
+    pub const ALL: [Stage; 9] = [
         Stage::SumoRead,
         Stage::Driver,
         Stage::Physics,
@@ -59,6 +65,7 @@ impl Stage {
         Stage::SumoStep,
         Stage::Observe,
         Stage::Label,
+        Stage::Inside,
         Stage::Record,
     ];
     pub fn name(self) -> &'static str {
@@ -70,6 +77,7 @@ impl Stage {
             Stage::SumoStep => "sumo_step",
             Stage::Observe => "observe",
             Stage::Label => "label",
+            Stage::Inside => "inside",
             Stage::Record => "record",
         }
     }
@@ -77,7 +85,7 @@ impl Stage {
 
 /// Wall time per stage.
 #[derive(Debug, Clone, Default)]
-pub struct Timers([f64; 8]);
+pub struct Timers([f64; 9]);
 
 impl Timers {
     fn time<R>(&mut self, s: Stage, f: impl FnOnce() -> R) -> R {
@@ -88,13 +96,64 @@ impl Timers {
     }
 }
 
-/// Options of a run beyond the scenario.
+/// Options of a run beyond the scenario. Build with [`RunOptions::new`]
+/// (or `..Default::default()`) so fields added later keep callers compiling.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
     /// Generated networks and per-run SUMO inputs go here.
     pub work_dir: PathBuf,
     /// Where the recording goes (written only on success).
     pub out: Option<PathBuf>,
+    /// The driver profile of the head model; `None`: the scenario's
+    /// `driver_profile` (see [`resolve_profile`]) with its `[driver]`
+    /// overrides.
+    pub profile: Option<DriverProfile>,
+    /// Dotted-key profile overrides applied after the scenario's
+    /// (`b4c run --driver KEY=VALUE`).
+    pub driver_overrides: Vec<(String, String)>,
+    /// Stress knobs (`b4c run --set KNOB=VALUE`), applied last to the
+    /// scenario and the profile.
+    pub knobs: Vec<KnobSetting>,
+    /// Leave the per-run SUMO inputs (route file, SUMO log) in
+    /// `work_dir/runs` instead of deleting them (`b4c run --keep-inputs`).
+    pub keep_inputs: bool,
+}
+
+impl RunOptions {
+    pub fn new(work_dir: impl Into<PathBuf>) -> RunOptions {
+        RunOptions { work_dir: work_dir.into(), out: None, profile: None, driver_overrides: Vec::new(), knobs: Vec::new(), keep_inputs: false }
+    }
+}
+
+impl Default for RunOptions {
+    /// Work dir `$TMPDIR/b4c`, no recording, the scenario's own driver.
+    fn default() -> Self {
+        RunOptions::new(std::env::temp_dir().join("b4c"))
+    }
+}
+
+/// The scenario's driver profile: `drivers/<name>.toml` beside the scenario
+/// file, else `scenarios/drivers/<name>.toml` under the working directory;
+/// `default` falls back to the committed fitted profile (the embedded
+/// scenario has no file). Then the scenario's `[driver]` overrides.
+pub fn resolve_profile(sc: &Scenario) -> Result<DriverProfile, SimError> {
+    let name = &sc.driver_profile;
+    let file = format!("{name}.toml");
+    let candidates: Vec<PathBuf> = sc
+        .dir
+        .iter()
+        .map(|d| d.join("drivers").join(&file))
+        .chain(std::iter::once(Path::new("scenarios").join("drivers").join(&file)))
+        .collect();
+    let base = match candidates.iter().find(|p| p.is_file()) {
+        Some(path) => DriverProfile::load(path).map_err(|e| SimError::Profile(e.to_string()))?,
+        None if name == "default" => DriverProfile::fitted_default().map_err(|e| SimError::Profile(e.to_string()))?,
+        None => {
+            let tried: Vec<String> = candidates.iter().map(|p| p.display().to_string()).collect();
+            return Err(SimError::Profile(format!("no profile {name:?} (looked for {})", tried.join(", "))));
+        }
+    };
+    base.with_overrides(&sc.driver_overrides()).map_err(|e| SimError::Profile(e.to_string()))
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -129,6 +188,12 @@ pub struct Summary {
 /// What a run produced (also what tests look at).
 pub struct RunOutput {
     pub summary: Summary,
+    /// The scenario as run (the knobs applied) and its driver profile.
+    pub scenario: Scenario,
+    pub profile: DriverProfile,
+    /// The head model's ground truth: plan, cue onsets, true head poses
+    /// (one per frame).
+    pub inside: InsideTrace,
     pub frames: Vec<EgoFrame>,
     pub motions: Vec<Motion>,
     pub intentions: Vec<crate::driver::Intention>,
@@ -240,18 +305,35 @@ fn sumo_angle(heading_rad: f64) -> f64 {
 /// Run the scenario; writes the recording (if `out`) only when it all worked.
 pub fn run(env: &PythonEnv, sc: &Scenario, opts: &RunOptions) -> Result<RunOutput, SimError> {
     let wall = Instant::now();
+    // Profile and knobs first: a bad override fails before SUMO starts.
+    let mut sc = sc.clone();
+    let base = match &opts.profile {
+        Some(p) => p.clone(),
+        None => resolve_profile(&sc)?,
+    };
+    let profile = base.with_overrides(&opts.driver_overrides).map_err(|e| SimError::Profile(e.to_string()))?;
+    let profile = knobs::apply(&opts.knobs, &mut sc, &profile)?;
+    let sc = &sc;
     let tools = SumoTools::locate(env)?;
     let params = CarParams::default();
     let prep = prepare(sc, &tools, &opts.work_dir, &params)?;
-    let result = drive(env, sc, opts, &prep, params, wall);
-    if std::env::var_os("B4C_KEEP_INPUTS").is_none() {
+    let result = drive(env, sc, opts, &prep, params, profile, wall);
+    if !opts.keep_inputs {
         let _ = std::fs::remove_file(&prep.routes_file);
         let _ = std::fs::remove_file(prep.routes_file.with_extension("log"));
     }
     result
 }
 
-fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, params: CarParams, wall: Instant) -> Result<RunOutput, SimError> {
+fn drive(
+    env: &PythonEnv,
+    sc: &Scenario,
+    opts: &RunOptions,
+    prep: &Prepared,
+    params: CarParams,
+    profile: DriverProfile,
+    wall: Instant,
+) -> Result<RunOutput, SimError> {
     let net = &prep.net;
     let mut sumo = Sumo::start(env, &prep.args)?;
     let sumo_version = sumo.version_label().to_string();
@@ -333,26 +415,26 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
         timers.time(Stage::Driver, || {
             let front_axle = [st.xy[0] + params.lf_m * st.heading_rad.cos(), st.xy[1] + params.lf_m * st.heading_rad.sin()];
             let s_front = driver.path.project(front_axle).s;
-            driver.step(net, t, s_front, st.speed_ms, wish);
+            let s_steer = driver.path.project(st.xy).s + controller.steering_reach_m(st.speed_ms);
+            driver.step(net, t, s_front, s_steer, st.speed_ms, wish);
         });
         if driver.route_dirty {
             let road = sumo.vehicle_road_id(EGO_ID).map_err(|e| removed(t, e))?;
             if net.edge_id(&road) == Some(driver.route[driver.cur]) {
                 let ids = driver.sumo_route(net);
-                match sumo.set_route(EGO_ID, &ids) {
-                    Ok(()) => driver.route_dirty = false,
-                    Err(e) if std::env::var_os("B4C_DEBUG").is_some() => eprintln!("t={t:.2} setRoute {ids:?}: {e}"),
-                    Err(_) => {}
+                // SUMO refuses a route it cannot take from where its ego
+                // is (mid-junction); the route stays dirty and is sent again
+                // on the next frame.
+                if sumo.set_route(EGO_ID, &ids).is_ok() {
+                    driver.route_dirty = false;
                 }
-            } else if std::env::var_os("B4C_DEBUG").is_some() && k % 25 == 0 {
-                eprintln!("t={t:.2} route dirty; SUMO on {road}, driver on {}", net.edges[driver.route[driver.cur]].id);
             }
         }
 
         // Physics: the controller and the body, to t + dt.
         timers.time(Stage::Physics, || {
-            let (offset, rate) = driver.offset(t);
-            let reference = Reference { path: &driver.path, offset_m: offset, offset_rate_ms: rate, target_speed_ms: target_speed };
+            let plan = |dt_s: f64| driver.offset(t + dt_s);
+            let reference = Reference { path: &driver.path, offset: &plan, target_speed_ms: target_speed };
             let cmd = controller.command(&st, &params, &reference);
             body.step(cmd);
         });
@@ -371,7 +453,8 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
         timers.time(Stage::SumoStep, || -> Result<(), SumoError> {
             sumo.step()?;
             departed += sumo.departed_number()?;
-            if sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
+            // The list only in the rare step with a collision.
+            if sumo.colliding_vehicles_number()? > 0 && sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
                 collisions += 1;
             }
             Ok(())
@@ -380,14 +463,21 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
     sumo.close()?;
 
     let simulated_s = (frames.len() - 1) as f64 * STEP_S;
-    let (maneuvers, straight, episodes) = timers.time(Stage::Label, || {
-        let maneuvers = labels::label_maneuvers(&motions, &driver.intentions);
+    let maneuvers = timers.time(Stage::Label, || labels::label_maneuvers(&motions, &driver.intentions));
+    // The driver's head: cues hang on each carried-out intention, ending at
+    // the maneuver's labelled start (its executed time if no label
+    // matched); abandoned intentions give no cues.
+    let inside = timers.time(Stage::Inside, || {
+        let cues = cue_intentions(&driver.intentions, &maneuvers);
+        simulate_inside(outside.len(), &cues, &profile, sc.seed)
+    });
+    let (straight, episodes) = timers.time(Stage::Label, || {
         let straight = labels::sample_straight(motions.len(), &maneuvers, &driver.intentions);
-        let inside = vec![InsideFrame::default(); outside.len()];
+        let inside = &inside.frames;
         let mut events: Vec<GroundTruth> = maneuvers.iter().chain(&straight).cloned().collect();
         events.sort_by_key(|g| g.start_frame);
-        let episodes = labels::cut_episodes(&sc.name, sc.seed, &inside, &outside, &events);
-        (maneuvers, straight, episodes)
+        let episodes = labels::cut_episodes(&sc.name, sc.seed, inside, &outside, &events);
+        (straight, episodes)
     });
     let drive_ep = Episode {
         id: format!("{}_drive", labels::drive_id(&sc.name, sc.seed)),
@@ -396,13 +486,14 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
         frame_rate_hz: 1.0 / STEP_S,
         first_tracked_frame: outside.len() - 1,
         maneuver_start_frame: outside.len() - 1,
-        inside: vec![InsideFrame::default(); outside.len()],
+        inside: inside.frames.clone(),
         outside,
     };
     let mut all_gt: Vec<GroundTruth> = maneuvers.iter().chain(&straight).cloned().collect();
     all_gt.sort_by_key(|g| g.start_frame);
     if let Some(out) = &opts.out {
         let toml = sc.to_toml();
+        let profile_toml = profile.to_toml().map_err(|e| SimError::Profile(e.to_string()))?;
         let roads = net
             .lanes
             .iter()
@@ -413,12 +504,14 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
             scenario_name: &sc.name,
             seed: sc.seed,
             scenario_toml: &toml,
+            profile_toml: &profile_toml,
             sumo_version: &sumo_version,
             frames: &frames,
             drive: &drive_ep,
             intentions: &driver.intentions,
             ground_truth: &all_gt,
             episodes: &episodes,
+            head_poses: &inside.head_poses,
             roads,
             car_length_m: params.length_m,
             car_width_m: params.width_m,
@@ -450,6 +543,9 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
     };
     Ok(RunOutput {
         summary,
+        scenario: sc.clone(),
+        profile,
+        inside,
         frames,
         motions,
         intentions: driver.intentions,
@@ -458,6 +554,21 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
         episodes,
         net: prep.net.clone(),
     })
+}
+
+/// The head model's view of the driver's intentions: each one carried out
+/// (not abandoned, executed), with the start of the maneuver that carried
+/// it out.
+pub fn cue_intentions(intentions: &[crate::driver::Intention], maneuvers: &[GroundTruth]) -> Vec<CueIntention> {
+    intentions
+        .iter()
+        .filter(|i| !i.abandoned)
+        .filter_map(|i| {
+            let labelled = maneuvers.iter().find(|g| g.intention == Some(i.id)).map(|g| g.start_s);
+            let start = labelled.or(i.executed_s)?;
+            Some(CueIntention { maneuver: i.maneuver, intention_time_s: i.time_s, maneuver_start_s: start.max(i.time_s) })
+        })
+        .collect()
 }
 
 /// SUMO alone on the same network and demand for the same time, no ego and

@@ -48,6 +48,15 @@ pub struct Scenario {
     pub network: NetworkSpec,
     pub traffic: TrafficSpec,
     pub ego: EgoSpec,
+    /// Overrides of the driver profile's values, by the profile's own keys
+    /// (`[driver]` with `distraction.rate_per_min = 4`, or nested tables);
+    /// checked against the profile schema while parsing.
+    #[serde(skip_serializing_if = "toml::Table::is_empty")]
+    pub driver: toml::Table,
+    /// The directory of the scenario file (profiles are looked up in its
+    /// `drivers/`); none for the embedded default.
+    #[serde(skip)]
+    pub dir: Option<PathBuf>,
 }
 
 impl Default for Scenario {
@@ -61,6 +70,8 @@ impl Default for Scenario {
             network: NetworkSpec::default(),
             traffic: TrafficSpec::default(),
             ego: EgoSpec::default(),
+            driver: toml::Table::new(),
+            dir: None,
         }
     }
 }
@@ -271,6 +282,7 @@ impl Scenario {
             }
             sc.network.file = Some(resolved);
         }
+        sc.dir = path.parent().map(Path::to_path_buf);
         Ok(sc)
     }
 
@@ -319,7 +331,40 @@ impl Scenario {
                 return err("from", "a flow needs `from` and `to` edges".into());
             }
         }
+        // Every profile has the default's keys: check the overrides on it.
+        let overrides = self.driver_overrides();
+        if !overrides.is_empty() {
+            let base = crate::head::DriverProfile::fitted_default().map_err(|e| ScenarioError {
+                origin: origin.to_string(),
+                line: 0,
+                column: 0,
+                message: format!("the default driver profile: {e}"),
+            })?;
+            for (key, value) in &overrides {
+                if let Err(e) = base.with_overrides(&[(key.clone(), value.clone())]) {
+                    let last = key.rsplit('.').next().unwrap_or(key);
+                    let at = find_key_after(text, "[driver", last);
+                    return Err(ScenarioError::at(origin, text, at.map(|o| o..o), &format!("[driver] {key}: {}", e.message)));
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// The `[driver]` table as dotted keys and TOML values, in key order.
+    pub fn driver_overrides(&self) -> Vec<(String, String)> {
+        fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<(String, String)>) {
+            for (k, v) in t {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                match v {
+                    toml::Value::Table(inner) => walk(&key, inner, out),
+                    other => out.push((key, other.to_string())),
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk("", &self.driver, &mut out);
+        out
     }
 
     /// The canonical TOML of this scenario (recorded in the run file).
@@ -345,6 +390,23 @@ impl ScenarioError {
         let offset = find_key(text, key);
         ScenarioError::at(origin, text, offset.map(|o| o..o), message)
     }
+}
+
+/// `key` after the first line starting with `section` (else anywhere).
+fn find_key_after(text: &str, section: &str, key: &str) -> Option<usize> {
+    let start = text.lines().scan(0, |o, l| {
+        let here = *o;
+        *o += l.len() + 1;
+        Some((here, l))
+    })
+    .find(|(_, l)| l.trim_start().starts_with(section))
+    .map_or(0, |(o, _)| o);
+    // Dotted keys (`a.b = 1`) end in `key =` too.
+    let rest = &text[start.min(text.len())..];
+    find_key(rest, key)
+        .or_else(|| rest.find(&format!(".{key}")).map(|i| i + 1))
+        .map(|o| o + start)
+        .or_else(|| find_key(text, key))
 }
 
 fn find_key(text: &str, key: &str) -> Option<usize> {
@@ -500,6 +562,17 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!((e.line, e.column), (3, 1), "{e}");
+    }
+
+    #[test]
+    fn driver_overrides_are_checked_with_a_place() {
+        let sc = Scenario::parse("[driver]\ndistraction.rate_per_min = 4\n", "g.toml").unwrap();
+        assert_eq!(sc.driver_overrides(), vec![("distraction.rate_per_min".to_string(), "4".to_string())]);
+        let e = Scenario::parse("name = \"x\"\n[driver]\ndistraction.no_key = 4\n", "h.toml").unwrap_err();
+        assert_eq!(e.line, 3, "{e}");
+        assert!(e.message.contains("no_key"), "{e}");
+        let e = Scenario::parse("[driver]\ndistraction.rate_per_min = \"often\"\n", "i.toml").unwrap_err();
+        assert_eq!(e.line, 2, "{e}");
     }
 
     /// Mutations of the default scenario (every prefix, and every byte

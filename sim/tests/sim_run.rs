@@ -56,25 +56,31 @@ script = [
 
 static SUMO_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Must-show 4's timing: open. The left change is labelled 0.16 s after
-/// its start, the right change 0.72 s after (the body still settles from
-/// the first change), and the match flips lanes at the turn's exit.
+/// Must-show 4's timing: each scripted maneuver is labelled once, within
+/// 0.2 s of when b4c began executing it, with nothing labelled besides.
 #[test]
-#[ignore = "open: right lane change labelled 0.72 s late, spurious change after the turn"]
 fn scripted_maneuvers_are_labelled_within_0_2_s() {
     let Some(env) = env_or_skip() else { return };
     let _lock = SUMO_LOCK.lock().unwrap_or_else(|p| p.into_inner());
     let work = tempfile::tempdir().expect("tempdir");
     let sc = Scenario::parse(SCRIPTED, "scripted.toml").expect("scenario");
-    let r = run::run(&env, &sc, &RunOptions { work_dir: work.path().to_path_buf(), out: None }).expect("run");
+    let r = run::run(&env, &sc, &RunOptions::new(work.path())).expect("run");
     for m in [Maneuver::LChange, Maneuver::RChange, Maneuver::RTurn] {
         let want: Vec<f64> = r.intentions.iter().filter(|i| i.maneuver == m).filter_map(|i| i.executed_s).collect();
         let got: Vec<f64> = r.maneuvers.iter().filter(|g| g.maneuver == m).map(|g| g.start_s).collect();
         assert_eq!((want.len(), got.len()), (1, 1), "{m}: {:?}", r.maneuvers);
         assert!((got[0] - want[0]).abs() <= 0.2, "{m}: labelled at {} s, executed at {} s", got[0], want[0]);
     }
-    for f in &r.frames {
+    assert_eq!(r.maneuvers.len(), 3, "{:?}", r.maneuvers);
+    // On the road, close to the lane through the turn and after it, and
+    // SUMO's ego where the body is.
+    let turn = r.maneuvers.iter().find(|g| g.maneuver == Maneuver::RTurn).expect("turn");
+    for (k, f) in r.frames.iter().enumerate() {
         assert!(f.lateral_m.abs() < 2.0, "off the lane at {} s: {f:?}", f.time_s);
+        if k >= turn.start_frame {
+            assert!(f.lateral_m.abs() < 0.6, "wide of the lane at {} s: {f:?}", f.time_s);
+        }
+        assert!(f.coupling_error_m <= 0.5, "SUMO {} m away at {} s", f.coupling_error_m, f.time_s);
     }
 }
 
@@ -83,7 +89,7 @@ fn simulated_runs() {
     let Some(env) = env_or_skip() else { return };
     let _lock = SUMO_LOCK.lock().unwrap_or_else(|p| p.into_inner());
     let work = tempfile::tempdir().expect("tempdir");
-    let opts = |out: Option<std::path::PathBuf>| RunOptions { work_dir: work.path().to_path_buf(), out };
+    let opts = |out: Option<std::path::PathBuf>| RunOptions { out, ..RunOptions::new(work.path()) };
 
     // Phase 1: scripted maneuvers.
     let sc = Scenario::parse(SCRIPTED, "scripted.toml").expect("scenario");
@@ -106,12 +112,20 @@ fn simulated_runs() {
     }
     // On the road, and SUMO's ego where the body is.
     for f in &r.frames {
-        // Through both lane changes; the turn is the ignored test's (open
-        // defect: the body spins in tight low-speed turns).
-        if f.time_s < 24.0 {
-            assert!(f.lateral_m.abs() < 2.0, "off the lane at {} s: {f:?}", f.time_s);
-        }
+        assert!(f.lateral_m.abs() < 2.0, "off the lane at {} s: {f:?}", f.time_s);
         assert!(f.coupling_error_m <= 0.5, "SUMO {} m away at {} s", f.coupling_error_m, f.time_s);
+    }
+    // The inside stream: one tracker frame per frame, mostly tracked, and
+    // the cut episodes carry the same frames as the drive at their place.
+    assert_eq!(r.inside.frames.len(), r.frames.len());
+    assert_eq!(r.inside.head_poses.len(), r.frames.len());
+    let tracked = r.inside.frames.iter().filter(|f| f.landmarks_px.len() == 68).count();
+    assert!(tracked * 10 > r.frames.len() * 8, "{tracked} of {} frames tracked", r.frames.len());
+    // Every carried-out intention got a cue plan (the default profile omits
+    // a cue rarely, never all of them for all three maneuvers).
+    assert!(!r.inside.cue_onsets.is_empty(), "{:?}", r.inside.cue_onsets);
+    for ep in &r.episodes {
+        assert!(ep.inside.iter().any(|f| !f.landmarks_px.is_empty()), "{}: no face", ep.id);
     }
     // The outside stream against the network: on A0A1 (2 lanes), lane
     // numbers from the right; junction distances shrink toward A1.
@@ -131,6 +145,7 @@ fn simulated_runs() {
     }
     let read = sim::record::read_run(&out1).expect("read run");
     assert_eq!(read.drive.frame_count(), r.frames.len());
+    assert_eq!(read.drive.inside, r.inside.frames);
     assert_eq!(read.episodes.len(), r.episodes.len());
     assert_eq!(read.episodes, r.episodes);
     // The anticipator reads the file as the continuous drive.
@@ -162,6 +177,13 @@ fn simulated_runs() {
     let sc_empty = Scenario::load(&toml_path).expect("parses");
     let e = run::run(&env, &sc_empty, &opts(Some(bad.clone()))).err().expect("empty network");
     assert!(e.to_string().contains("network"), "{e}");
+    // A bad driver override or knob fails before SUMO starts.
+    let mut o = opts(Some(bad.clone()));
+    o.driver_overrides = vec![("distraction.no_such_key".into(), "1".into())];
+    let e = run::run(&env, &sc, &o).err().expect("bad override");
+    assert!(e.to_string().contains("no_such_key"), "{e}");
+    let e = Scenario::parse(&format!("{SCRIPTED}\n[driver]\ndistraction.rate_per_min = -3\n"), "d.toml").err().expect("bad [driver]");
+    assert!(e.line > 20 && e.message.contains("rate_per_min"), "{e}");
     assert!(!bad.exists());
     let leftovers: Vec<_> = std::fs::read_dir(work.path()).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).filter(|n| n.to_string_lossy().contains(".tmp")).collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");

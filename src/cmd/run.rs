@@ -30,6 +30,29 @@ pub struct RunArgs {
     /// (real-time factor, full run / SUMO alone)
     #[arg(long)]
     bench: bool,
+    /// Override a value of the driver profile by its dotted key (TOML
+    /// value), after the scenario's [driver] table; repeatable, e.g.
+    /// --driver distraction.rate_per_min=4
+    #[arg(long = "driver", value_name = "KEY=VALUE", value_parser = parse_override)]
+    driver: Vec<(String, String)>,
+    /// Set a stress knob (cue-lead-s, cue-omit-p, distraction-rate-per-min,
+    /// distraction-duration-s, tracker-noise, traffic-density); repeatable,
+    /// applied after --driver
+    #[arg(long = "set", value_name = "KNOB=VALUE")]
+    set: Vec<sim::knobs::KnobSetting>,
+    /// Keep the per-run SUMO inputs (route file, SUMO log) under
+    /// WORK_DIR/runs for inspection instead of deleting them
+    #[arg(long)]
+    keep_inputs: bool,
+}
+
+fn parse_override(s: &str) -> Result<(String, String), String> {
+    let (k, v) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected KEY=VALUE"))?;
+    let (k, v) = (k.trim(), v.trim());
+    if k.is_empty() || v.is_empty() {
+        return Err(format!("`{s}`: expected KEY=VALUE"));
+    }
+    Ok((k.to_string(), v.to_string()))
 }
 
 fn work_dir(arg: Option<PathBuf>) -> PathBuf {
@@ -54,28 +77,16 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         sc.duration_s = d;
     }
     let env = sim::python_env::find()?;
-    let opts = RunOptions { work_dir: work_dir(a.work_dir), out: a.out };
+    let mut opts = RunOptions::new(work_dir(a.work_dir));
+    opts.out = a.out;
+    opts.driver_overrides = a.driver;
+    opts.knobs = a.set;
+    opts.keep_inputs = a.keep_inputs;
     let output = run::run(&env, &sc, &opts)?;
     let summary = &output.summary;
-    // Debugging aid: every frame and intention as JSON lines.
-    if let Some(path) = std::env::var_os("B4C_DUMP_FRAMES") {
-        let mut text = String::new();
-        for i in &output.intentions {
-            text += &serde_json::to_string(i)?;
-            text.push('\n');
-        }
-        for g in &output.maneuvers {
-            text += &serde_json::to_string(g)?;
-            text.push('\n');
-        }
-        for f in &output.frames {
-            text += &serde_json::to_string(f)?;
-            text.push('\n');
-        }
-        std::fs::write(path, text)?;
-    }
     if a.bench {
-        let alone = run::sumo_alone(&env, &sc, &opts.work_dir).context("timing SUMO alone")?;
+        // SUMO alone on the scenario as run (traffic-density applied).
+        let alone = run::sumo_alone(&env, &output.scenario, &opts.work_dir).context("timing SUMO alone")?;
         let bench = serde_json::json!({
             "scenario": sc.name,
             "simulated_s": summary.simulated_s,

@@ -482,6 +482,17 @@ impl Sumo {
         })
     }
 
+    /// How many vehicles collided in the last step (cheaper than the list:
+    /// no strings cross into Rust).
+    pub fn colliding_vehicles_number(&mut self) -> Result<i64, SumoError> {
+        self.with(|py, lib| {
+            lib.simulation
+                .bind(py)
+                .call_method0("getCollidingVehiclesNumber")?
+                .extract()
+        })
+    }
+
     /// Number of vehicles that have departed so far (all of them, not just
     /// the last step's), via `getDepartedNumber` summed by the caller.
     pub fn departed_number(&mut self) -> Result<i64, SumoError> {
