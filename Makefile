@@ -6,10 +6,15 @@ TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 B4C := $(TARGET_DIR)/release/b4c
 OUT ?= out
 
-.PHONY: setup build demo test bench clean-out
+.PHONY: setup setup-ray build demo test bench clean-out
 
 setup:
 	@bash scripts/setup-venv.sh
+
+# Ray for distributed generation (scripts/ray_generate.py), in its own
+# .venv-ray from the pinned requirements-ray.txt; a no-op once made.
+setup-ray:
+	@bash scripts/setup-ray-venv.sh
 
 build: setup
 	$(CARGO) build --release --locked
@@ -23,12 +28,15 @@ demo: build
 	$(B4C) split --episodes $(OUT)/episodes --out $(OUT)/split.json
 	$(B4C) run --out $(OUT)/run.mcap
 
-test: setup
-	$(CARGO) test --workspace --locked
+# B4C_REQUIRE_RAY: the Ray generation test fails rather than skips without
+# .venv-ray, which setup-ray has just made.
+test: setup setup-ray
+	B4C_REQUIRE_RAY=1 $(CARGO) test --workspace --locked
 
 bench: build
 	$(B4C) bench train
 	$(B4C) bench infer
+	$(B4C) bench generate
 
 clean-out:
 	rm -rf $(OUT)

@@ -27,3 +27,4 @@ pub mod head;
 pub mod knobs;
 pub mod cabin;
 pub mod calibrate;
+pub mod generate;

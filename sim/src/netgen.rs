@@ -228,7 +228,9 @@ pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> R
         return Ok(net);
     }
     fs::create_dir_all(&dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
-    let stem = dir.join(format!(".{}-{key}.{}", spec.kind, std::process::id()));
+    // The pid is part of the stem, not an extension: `with_extension` below
+    // would replace it, and concurrent processes would share a temp file.
+    let stem = dir.join(format!(".{}-{key}-{}", spec.kind, std::process::id()));
     let nod = stem.with_extension("nod.xml");
     let edg = stem.with_extension("edg.xml");
     let tmp = stem.with_extension("net.xml");

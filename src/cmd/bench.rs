@@ -24,6 +24,8 @@ pub enum BenchCommand {
     Infer(InferBench),
     /// Seconds to train each baseline (every candidate it cross-validates over) on all fold 1
     Baselines(BaselinesBench),
+    /// Synthetic data generation: episodes/s with 1 and 2 worker processes, and the time for 700 episodes
+    Generate(super::bench_generate::GenerateBench),
 }
 
 #[derive(Args)]
@@ -52,6 +54,7 @@ pub fn run(c: BenchCommand) -> Result<ExitCode> {
         BenchCommand::Train(a) => bench_train(a),
         BenchCommand::Infer(a) => bench_infer(a),
         BenchCommand::Baselines(a) => bench_baselines(a),
+        BenchCommand::Generate(a) => super::bench_generate::run(a),
     }
 }
 

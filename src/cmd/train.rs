@@ -53,9 +53,15 @@ pub struct TrainArgs {
     pub threads: usize,
     #[arg(long, value_enum, default_value = "validation")]
     pub select: Selection,
-    /// Share of the training fold's events held out for selection
+    /// Share of the training fold's events held out for selection (with
+    /// --data: share of the data set's drives)
     #[arg(long, default_value_t = 0.2)]
     pub validation_fraction: f64,
+    /// Train on a generated data set (`b4c generate --out DIR`) instead of a
+    /// published fold: features from its episodes, read one at a time;
+    /// drives held out for selection; --fold and --folds are not used
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<PathBuf>,
 }
 
 pub fn config(kind: ModelKind, setting: Setting, epochs: Option<usize>, lr: Option<f64>, seed: u64, threads: usize) -> TrainConfig {
@@ -91,6 +97,9 @@ fn put(metrics: &mut std::collections::BTreeMap<String, f64>, set: &str, r: &Rep
 }
 
 pub fn run(a: TrainArgs) -> Result<ExitCode> {
+    if let Some(dir) = &a.data {
+        return super::train_data::run(&a, dir);
+    }
     let folds = data_dir::or_default(a.folds.clone(), "folds")?;
     let dir = folds.join(a.setting.name()).join(format!("fold_{}", a.fold));
     data_dir::require_dir(&dir, "fold")?;

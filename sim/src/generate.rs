@@ -1,0 +1,421 @@
+//! Synthetic data sets at scale: N episodes cut from many short simulated
+//! drives, in fixed-size shards, so that the work splits over processes
+//! (one libsumo per process) or a cluster and survives being killed.
+//!
+//! Determinism: shard `k` always holds episodes `k*S .. (k+1)*S` (S the
+//! shard size) and is made by drives whose seeds derive from the base seed
+//! and `k` alone ([`Plan::drive_seed`]), so episode `i` has the same bytes
+//! whatever the number of workers, their order, or interruptions.
+//!
+//! Cheap episodes: a shard is one short drive (about two simulated minutes
+//! on a small grid for 10 episodes) rather than a slice of a long one, and
+//! with [`Mix::Brain4cars`] the drive is scripted: the generator writes the
+//! ego's lane changes and turns in the Brain4Cars class shares, spaced so
+//! each has its 6 s of history and straight stretches lie between them.
+//! The labels still come from the ego's motion (`labels.rs`), so a
+//! scripted maneuver that SUMO's traffic prevented is simply not there; a
+//! shard drives again (next derived seed) until every class quota is met.
+//!
+//! On disk the layout and durability rules are `anticipator::dataset`'s.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anticipator::dataset::{self, DatasetInfo, ManifestEntry};
+use anticipator::rng::SplitMix64;
+use anticipator::{Episode, Maneuver};
+use serde::{Deserialize, Serialize};
+
+use crate::head::DriverProfile;
+use crate::knobs::{self, KnobSetting};
+use crate::python_env::PythonEnv;
+use crate::run::{self, RunOptions};
+use crate::scenario::{Policy, Scenario, ScriptAction, ScriptStep};
+use crate::SimError;
+
+/// Bumped when the same plan would make different episodes.
+pub const GENERATOR_VERSION: u32 = 1;
+/// `scenarios/generate.toml`, the scenario when none is given.
+pub const GENERATE_SCENARIO: &str = include_str!("../../scenarios/generate.toml");
+pub const DEFAULT_SHARD_SIZE: usize = 10;
+/// Drives one shard may take to fill its quotas before giving up (the
+/// scenario cannot give some class).
+pub const MAX_DRIVES_PER_SHARD: u64 = 8;
+
+/// Brain4Cars' class shares (594 events: 234 end_action, 124 lchange, 123
+/// rchange, 58 lturn, 55 rturn), rounded to 40/20/20/10/10 %.
+pub const BRAIN4CARS_SHARES: [(Maneuver, f64); 5] = [
+    (Maneuver::EndAction, 0.4),
+    (Maneuver::LChange, 0.2),
+    (Maneuver::RChange, 0.2),
+    (Maneuver::LTurn, 0.1),
+    (Maneuver::RTurn, 0.1),
+];
+
+// Script timing. A lane change is intended `lead_time_s` before it starts
+// and takes `lane_change_s`; the gap after it lets the body settle. A turn
+// is decided when scripted and taken at the next junction, up to a block
+// away. A straight slot leaves the 8 s a straight sample needs (6 s of
+// history, 2 s after) plus the sampler's 1 s grid.
+const GAP_AFTER_CHANGE_S: f64 = 2.0;
+const TURN_SLOT_S: f64 = 24.0;
+const STRAIGHT_SLOT_S: f64 = 10.0;
+/// Up to this much random extra per slot, so drives differ in rhythm.
+const JITTER_S: f64 = 2.0;
+const TAIL_S: f64 = 4.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum GenerateError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Dataset(#[from] dataset::DatasetError),
+    #[error(transparent)]
+    Episode(#[from] anticipator::episode_mcap::EpisodeFileError),
+    #[error(transparent)]
+    Knob(#[from] knobs::KnobError),
+    #[error("driver profile: {0}")]
+    Profile(String),
+    #[error("{0}")]
+    Plan(String),
+    #[error("{drives} drives gave {got}, short of {want}; the scenario cannot give these maneuvers often enough (try --mix scenario, or a network with two-lane streets and junctions)")]
+    Shortfall { shard: usize, drives: u64, got: String, want: String },
+}
+
+/// Which maneuvers the drives make.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mix {
+    /// The generator scripts each drive and keeps episodes in the
+    /// Brain4Cars class shares per shard.
+    Brain4cars,
+    /// The scenario's own policy and script, only the seed derived per
+    /// drive; a shard keeps its drives' first episodes in time order.
+    Scenario,
+}
+
+/// Everything that decides a data set's episodes (with the shard size).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub scenario: Scenario,
+    pub base_seed: u64,
+    pub shard_size: usize,
+    pub mix: Mix,
+    pub knobs: Vec<KnobSetting>,
+}
+
+/// The stored form of a [`Plan`] (`dataset.json`'s `generator`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct PlanRecord {
+    generator: String,
+    version: u32,
+    base_seed: u64,
+    mix: Mix,
+    knobs: Vec<String>,
+    /// The scenario as canonical TOML.
+    scenario: String,
+}
+
+impl Plan {
+    pub fn new(scenario: Scenario, base_seed: u64, shard_size: usize, mix: Mix, knobs: Vec<KnobSetting>) -> Result<Plan, GenerateError> {
+        if shard_size == 0 || shard_size > 10_000 {
+            return Err(GenerateError::Plan(format!("the shard size must be between 1 and 10000, got {shard_size}")));
+        }
+        let plan = Plan { scenario, base_seed, shard_size, mix, knobs };
+        // Knobs that make an invalid profile fail here, before any work.
+        plan.check_knobs()?;
+        plan.drive(0, 0)?;
+        Ok(plan)
+    }
+
+    /// The embedded generation scenario.
+    pub fn default_scenario() -> Scenario {
+        // Tested below; a failure is a build defect.
+        Scenario::parse(GENERATE_SCENARIO, "scenarios/generate.toml").unwrap_or_else(|e| panic!("embedded generate scenario: {e}"))
+    }
+
+    pub fn to_json(&self) -> serde_json::Value {
+        let record = PlanRecord {
+            generator: "b4c sim::generate".into(),
+            version: GENERATOR_VERSION,
+            base_seed: self.base_seed,
+            mix: self.mix,
+            knobs: self.knobs.iter().map(KnobSetting::to_string).collect(),
+            scenario: self.scenario.to_toml(),
+        };
+        serde_json::to_value(record).unwrap_or(serde_json::Value::Null)
+    }
+
+    /// The plan of a data set directory's description.
+    pub fn from_info(info: &DatasetInfo) -> Result<Plan, GenerateError> {
+        let record: PlanRecord = serde_json::from_value(info.generator.clone())
+            .map_err(|e| GenerateError::Plan(format!("dataset.json: not made by b4c generate: {e}")))?;
+        if record.version != GENERATOR_VERSION {
+            return Err(GenerateError::Plan(format!(
+                "dataset.json: made by generator version {}, this b4c is version {GENERATOR_VERSION}",
+                record.version
+            )));
+        }
+        let scenario = Scenario::parse(&record.scenario, "dataset.json scenario").map_err(SimError::from)?;
+        let knobs = record.knobs.iter().map(|k| k.parse()).collect::<Result<Vec<KnobSetting>, _>>()?;
+        Plan::new(scenario, record.base_seed, info.shard_size, record.mix, knobs)
+    }
+
+    /// The seed of drive `attempt` of shard `shard`: distinct for every
+    /// (shard, attempt) pair (an odd stride is a bijection modulo 2^31), and
+    /// below 2^31 because SUMO's `--seed` is a 32-bit int.
+    pub fn drive_seed(&self, shard: usize, attempt: u64) -> u64 {
+        const STRIDE: u64 = 0x2545_F491; // odd
+        let offset = SplitMix64::new(self.base_seed).next_u64();
+        let drive = (shard as u64).wrapping_mul(MAX_DRIVES_PER_SHARD).wrapping_add(attempt);
+        offset.wrapping_add(drive.wrapping_mul(STRIDE)) & 0x7FFF_FFFF
+    }
+
+    /// Episodes per class a full shard keeps (largest remainder of the
+    /// shares), for [`Mix::Brain4cars`].
+    pub fn quotas(&self) -> BTreeMap<Maneuver, usize> {
+        let s = self.shard_size as f64;
+        let mut q: Vec<(Maneuver, usize, f64)> =
+            BRAIN4CARS_SHARES.iter().map(|&(m, p)| (m, (p * s).floor() as usize, p * s - (p * s).floor())).collect();
+        let mut left = self.shard_size - q.iter().map(|x| x.1).sum::<usize>();
+        // Ties go to the earlier (more frequent) class.
+        let mut order: Vec<usize> = (0..q.len()).collect();
+        order.sort_by(|&a, &b| q[b].2.total_cmp(&q[a].2).then(a.cmp(&b)));
+        for i in order {
+            if left == 0 {
+                break;
+            }
+            q[i].1 += 1;
+            left -= 1;
+        }
+        q.into_iter().map(|(m, n, _)| (m, n)).collect()
+    }
+
+    /// The scenario of drive `attempt` of `shard`, scripted for `needs`
+    /// (maneuver counts still wanted) with the Brain4Cars mix. The knobs are
+    /// not applied here: the run applies them ([`RunOptions::knobs`]); they
+    /// are checked once, on a copy, so a bad value fails before any work.
+    fn drive_with(&self, shard: usize, attempt: u64, needs: &BTreeMap<Maneuver, usize>) -> Result<Scenario, GenerateError> {
+        let mut sc = self.scenario.clone();
+        sc.seed = self.drive_seed(shard, attempt);
+        if self.mix == Mix::Brain4cars {
+            let mut rng = SplitMix64::new(sc.seed ^ 0x5C21_7000);
+            let (script, duration_s) = draw_script(&mut rng, needs, &sc);
+            sc.ego.policy = Policy::Script;
+            sc.ego.script = script;
+            sc.duration_s = duration_s;
+        }
+        Ok(sc)
+    }
+
+    fn check_knobs(&self) -> Result<(), GenerateError> {
+        let base = DriverProfile::fitted_default().map_err(|e| GenerateError::Profile(e.to_string()))?;
+        knobs::apply(&self.knobs, &mut self.scenario.clone(), &base)?;
+        Ok(())
+    }
+
+    fn drive(&self, shard: usize, attempt: u64) -> Result<Scenario, GenerateError> {
+        self.drive_with(shard, attempt, &self.quotas())
+    }
+}
+
+/// A script making `needs` of each maneuver (plus straight stretches for
+/// the end_action count), in a seeded order that a two-lane street allows:
+/// a change left from the right lane, a left turn from the left lane, and
+/// so on; a change the order needs but `needs` lacks is inserted (its
+/// episode is surplus). Returns the script and the drive's duration.
+fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Scenario) -> (Vec<ScriptStep>, f64) {
+    let mut bag: BTreeMap<Maneuver, usize> = needs.clone();
+    let mut in_left = sc.ego.start_lane >= 1;
+    let lead = sc.ego.lead_time_s;
+    let change = sc.ego.lane_change_s;
+    // An episode is the 6 s before its maneuver: nothing starts earlier.
+    let mut t = crate::labels::EPISODE_FRAMES_BEFORE as f64 * crate::scenario::STEP_S;
+    let mut script = Vec::new();
+    let fits = |m: Maneuver, in_left: bool| match m {
+        Maneuver::LChange | Maneuver::RTurn => !in_left,
+        Maneuver::RChange | Maneuver::LTurn => in_left,
+        Maneuver::EndAction => true,
+    };
+    while bag.values().any(|&n| n > 0) {
+        let open: Vec<(Maneuver, f64)> = bag.iter().filter(|&(&m, &n)| n > 0 && fits(m, in_left)).map(|(&m, &n)| (m, n as f64)).collect();
+        let m = if open.is_empty() {
+            // Only maneuvers of the other lane are left: move over.
+            if in_left { Maneuver::RChange } else { Maneuver::LChange }
+        } else {
+            let weights: Vec<f64> = open.iter().map(|x| x.1).collect();
+            let m = open[rng.categorical(&weights)].0;
+            if let Some(n) = bag.get_mut(&m) {
+                *n -= 1;
+            }
+            m
+        };
+        let jitter = rng.uniform() * JITTER_S;
+        match m {
+            Maneuver::EndAction => t += STRAIGHT_SLOT_S + jitter,
+            Maneuver::LChange | Maneuver::RChange => {
+                let at_s = t + lead + jitter;
+                let action = if m == Maneuver::LChange { ScriptAction::ChangeLeft } else { ScriptAction::ChangeRight };
+                script.push(ScriptStep { at_s, action });
+                in_left = m == Maneuver::LChange;
+                t = at_s + change + GAP_AFTER_CHANGE_S;
+            }
+            Maneuver::LTurn | Maneuver::RTurn => {
+                let at_s = t + jitter;
+                let action = if m == Maneuver::LTurn { ScriptAction::TurnLeft } else { ScriptAction::TurnRight };
+                script.push(ScriptStep { at_s, action });
+                t = at_s + TURN_SLOT_S;
+            }
+        }
+    }
+    // The scenario's checks want a lane change's intention after 0 s.
+    for s in &mut script {
+        s.at_s = (s.at_s * 100.0).round() / 100.0;
+    }
+    (script, (t + TAIL_S).ceil())
+}
+
+/// How many of each class a list of episodes holds.
+fn counts(eps: &[Episode]) -> BTreeMap<Maneuver, usize> {
+    let mut c = BTreeMap::new();
+    for e in eps {
+        *c.entry(e.maneuver).or_default() += 1;
+    }
+    c
+}
+
+fn show(c: &BTreeMap<Maneuver, usize>) -> String {
+    Maneuver::ALL.iter().map(|m| format!("{} {}", c.get(m).copied().unwrap_or(0), m.name())).collect::<Vec<_>>().join(", ")
+}
+
+/// Options of one drive: the work dir (network cache, SUMO inputs), the
+/// knobs (the run applies them to the scenario and the driver profile), no
+/// recording.
+fn run_options(work_dir: &Path, plan: &Plan) -> RunOptions {
+    RunOptions { knobs: plan.knobs.clone(), ..RunOptions::new(work_dir) }
+}
+
+/// The `shard_size` episodes of shard `shard`, in order (the last shard of
+/// a data set uses a prefix). Runs SUMO: one drive, or more while a class
+/// quota is unmet.
+pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Path) -> Result<Vec<Episode>, GenerateError> {
+    let quotas = plan.quotas();
+    let mut kept: Vec<Episode> = Vec::new();
+    for attempt in 0..MAX_DRIVES_PER_SHARD {
+        let have = counts(&kept);
+        let needs: BTreeMap<Maneuver, usize> = quotas.iter().map(|(&m, &q)| (m, q.saturating_sub(have.get(&m).copied().unwrap_or(0)))).collect();
+        let sc = plan.drive_with(shard, attempt, &needs)?;
+        let out = run::run(env, &sc, &run_options(work_dir, plan))?;
+        let mut eps = out.episodes;
+        eps.sort_by_key(|e| e.maneuver_start_frame_in_drive());
+        for ep in eps {
+            let take = match plan.mix {
+                Mix::Brain4cars => {
+                    let c = counts(&kept).get(&ep.maneuver).copied().unwrap_or(0);
+                    c < quotas.get(&ep.maneuver).copied().unwrap_or(0)
+                }
+                Mix::Scenario => kept.len() < plan.shard_size,
+            };
+            if take {
+                kept.push(ep);
+            }
+        }
+        if kept.len() >= plan.shard_size {
+            kept.truncate(plan.shard_size);
+            return Ok(kept);
+        }
+    }
+    let want = match plan.mix {
+        Mix::Brain4cars => show(&quotas),
+        Mix::Scenario => format!("{} episodes", plan.shard_size),
+    };
+    Err(GenerateError::Shortfall { shard, drives: MAX_DRIVES_PER_SHARD, got: show(&counts(&kept)), want })
+}
+
+/// Where an episode started in its drive, for ordering a drive's episodes
+/// by time: the `<lo>` of its `..._<lo>_<f>` id (labels.rs).
+trait DriveOrder {
+    fn maneuver_start_frame_in_drive(&self) -> usize;
+}
+
+impl DriveOrder for Episode {
+    fn maneuver_start_frame_in_drive(&self) -> usize {
+        self.id.rsplit('_').next().and_then(|f| f.parse().ok()).unwrap_or(usize::MAX)
+    }
+}
+
+/// Makes shard `shard` of the data set in `dir` and writes its episodes
+/// that are not on disk yet (each durably, then its manifest line).
+/// `on_written` sees each new entry. Without SUMO when nothing is missing.
+pub fn write_shard(
+    env: &PythonEnv,
+    plan: &Plan,
+    dir: &Path,
+    info: &DatasetInfo,
+    shard: usize,
+    work_dir: &Path,
+    on_written: &mut dyn FnMut(&ManifestEntry),
+) -> Result<usize, GenerateError> {
+    let indices = info.shard_indices(shard);
+    let missing: Vec<usize> = indices.clone().filter(|&i| !dir.join(dataset::episode_file(i)).is_file()).collect();
+    if missing.is_empty() {
+        return Ok(0);
+    }
+    let episodes = shard_episodes(env, plan, shard, work_dir)?;
+    for index in &missing {
+        let ep = &episodes[index - indices.start];
+        let bytes = dataset::encode_episode(ep)?;
+        dataset::write_durable(dir, &dataset::episode_file(*index), &bytes)?;
+        let entry = dataset::entry_for(*index, shard, &bytes, ep);
+        dataset::append_manifest(dir, &entry)?;
+        on_written(&entry);
+    }
+    Ok(missing.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(size: usize) -> Plan {
+        Plan::new(Plan::default_scenario(), 7, size, Mix::Brain4cars, Vec::new()).unwrap()
+    }
+
+    #[test]
+    fn quotas_follow_the_brain4cars_shares() {
+        let q = plan(10).quotas();
+        assert_eq!(q.values().copied().collect::<Vec<_>>(), vec![4, 2, 2, 1, 1]);
+        for s in [1, 3, 7, 13, 100] {
+            assert_eq!(plan(s).quotas().values().sum::<usize>(), s);
+        }
+    }
+
+    #[test]
+    fn drive_seeds_are_distinct_and_small() {
+        let p = plan(10);
+        let mut seen = std::collections::BTreeSet::new();
+        for shard in 0..2000 {
+            for a in 0..MAX_DRIVES_PER_SHARD {
+                let s = p.drive_seed(shard, a);
+                assert!(s < 1 << 31);
+                assert!(seen.insert(s), "seed {s} repeats");
+            }
+        }
+    }
+
+    #[test]
+    fn scripts_are_valid_scenarios_and_round_trip() {
+        let p = plan(10);
+        for shard in 0..50 {
+            let sc = p.drive(shard, 0).unwrap();
+            let n = sc.ego.script.len();
+            assert!(n >= 6, "{:?}", sc.ego.script);
+            // The generated scenario passes the scenario checks.
+            Scenario::parse(&sc.to_toml(), "gen").unwrap();
+        }
+        let info = DatasetInfo { format_version: 1, episodes: 20, shard_size: 10, generator: p.to_json() };
+        assert_eq!(Plan::from_info(&info).unwrap(), p);
+        let bad = Plan::new(Plan::default_scenario(), 7, 0, Mix::Brain4cars, Vec::new());
+        assert!(bad.is_err());
+    }
+}

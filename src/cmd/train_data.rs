@@ -1,0 +1,154 @@
+//! `b4c train --data DIR`: train on a generated data set (`b4c generate`)
+//! instead of a published fold.
+//!
+//! The episodes are read one at a time (checked against the manifest's
+//! checksums) and only their window features are kept, so a data set far
+//! larger than memory trains as well as a small one. Drives, not episodes,
+//! are held out for selection (the episodes of one drive share traffic and
+//! road, and would leak across a split by episode). Training sequences are
+//! each event and its prefixes of at least 4 windows, maneuver classes
+//! repeated to about the end_action count: the augmentation of the
+//! drive-grouped folds (`anticipator::train::paper::grouped_folds`).
+
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::ExitCode;
+
+use anticipator::dataset::{feature_events, Dataset, FeatureEvent};
+use anticipator::import::fold_pickle::LabelledSequence;
+use anticipator::model::io::sha256_hex;
+use anticipator::model::save;
+use anticipator::rng::SplitMix64;
+use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold};
+use anticipator::sequence_model::SequenceModel;
+use anticipator::train::paper::MIN_PREFIX_WINDOWS;
+use anticipator::train::{train, Checkpoint, Event};
+use anyhow::{bail, Context, Result};
+
+use super::train::{command_line, config, Selection, TrainArgs};
+use crate::progress;
+
+/// Splits events by drive: about `fraction` of the drives (at least one,
+/// never all) go to validation, chosen by a seeded shuffle.
+fn split_by_drive(events: Vec<FeatureEvent>, fraction: f64, seed: u64) -> (Vec<FeatureEvent>, Vec<FeatureEvent>) {
+    let drives: BTreeSet<String> = events.iter().map(|e| e.drive.clone()).collect();
+    let mut drives: Vec<String> = drives.into_iter().collect();
+    SplitMix64::new(seed ^ 0xDA7A_5E7).shuffle(&mut drives);
+    let take = ((drives.len() as f64 * fraction).round() as usize).clamp(1, drives.len().saturating_sub(1).max(1));
+    let held: BTreeSet<&String> = drives.iter().take(take).collect();
+    let (val, train): (Vec<_>, Vec<_>) = events.into_iter().partition(|e| held.contains(&e.drive));
+    (train, val)
+}
+
+/// Training sequences: each event and its prefixes, classes balanced by
+/// repetition (see the module doc).
+fn augment(events: &[FeatureEvent], classes: &[anticipator::Maneuver]) -> Vec<LabelledSequence> {
+    let label = |e: &FeatureEvent| classes.iter().position(|&c| c == e.maneuver).map(|k| (k + 1) as u8);
+    let count = |l: u8| events.iter().filter(|e| label(e) == Some(l)).count();
+    let straight = count(1).max(1);
+    let mut out = Vec::new();
+    for e in events {
+        let Some(l) = label(e) else { continue };
+        let repeat = ((straight as f64 / count(l).max(1) as f64).round() as usize).max(1);
+        for _ in 0..repeat {
+            let min = MIN_PREFIX_WINDOWS.min(e.features.len());
+            for len in (min..=e.features.len()).rev() {
+                out.push(LabelledSequence { features: e.features[..len].to_vec(), labels: vec![l; len] });
+            }
+        }
+    }
+    out
+}
+
+fn probs(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec<f32>>, anticipator::Maneuver)> {
+    events.iter().map(|e| (model.step_probs(&e.features), e.actual)).collect()
+}
+
+pub fn run(a: &TrainArgs, dir: &Path) -> Result<ExitCode> {
+    if !(0.0..1.0).contains(&a.validation_fraction) || a.validation_fraction == 0.0 {
+        bail!("--validation-fraction must be in (0, 1) with --data");
+    }
+    let ds = Dataset::open(dir).with_context(|| format!("cannot open the data set {}", dir.display()))?;
+    let setting = a.setting;
+    let layout = anticipator::model::layout_of(setting);
+    let classes = setting.classes();
+    let pb = progress::bar(ds.entries.len() as u64, "episodes");
+    let (events, short) = feature_events(&ds, layout, classes, &mut || pb.inc(1))?;
+    pb.finish_and_clear();
+    if events.is_empty() {
+        bail!(
+            "{}: no episode of the {} classes has a 0.8 s window of tracked face frames ({short} too short); \
+             the features need the episodes' inside stream",
+            dir.display(),
+            setting
+        );
+    }
+    let n_events = events.len();
+    let (train_events, val_events) = split_by_drive(events, a.validation_fraction, a.seed);
+    if train_events.is_empty() || val_events.is_empty() {
+        bail!("{}: the events come from a single drive; holding out drives needs at least two", dir.display());
+    }
+    let sequences = augment(&train_events, classes);
+    let validation: Vec<Event> = val_events.iter().map(|e| Event { features: e.features.clone(), actual: e.maneuver }).collect();
+    let cfg = config(a.model, setting, a.epochs, a.learning_rate, a.seed, a.threads);
+    let grid = reference_threshold_grid();
+    let pb = progress::bar(cfg.epochs as u64, "epochs");
+    let mut best: Option<(f64, f32, anticipator::model::Model)> = None;
+    let mut on_epoch = |_e: usize, loss: f64| {
+        pb.inc(1);
+        pb.set_message(format!("loss {loss:.4}"));
+    };
+    let select = a.select;
+    let epochs = cfg.epochs;
+    let mut on_checkpoint = |c: Checkpoint| {
+        if select == Selection::Last && c.epoch != epochs {
+            return Ok(());
+        }
+        let s = sweep_threshold(&probs(c.model, &validation), classes, &grid)
+            .map_err(|e| anticipator::train::TrainError::Callback(e.to_string()))?;
+        if best.as_ref().is_none_or(|b| s.best.f1_macro > b.0) {
+            best = Some((s.best.f1_macro, s.best.threshold, c.model.clone()));
+        }
+        Ok(())
+    };
+    train(&cfg, &sequences, &mut on_epoch, &mut on_checkpoint)?;
+    pb.finish_and_clear();
+    let Some((_, threshold, mut model)) = best else { bail!("no checkpoint was scored") };
+    let val_report = score(&probs(&model, &validation), classes, threshold)?;
+    let card = model.card_mut();
+    card.threshold = threshold;
+    card.training.selection = "validation: checkpoint and threshold by macro F1 on held-out drives of the data set".into();
+    card.training.validation_events = validation.len();
+    for (k, v) in [
+        ("pr", val_report.pr_macro),
+        ("re", val_report.re_macro),
+        ("f1", val_report.f1_macro),
+        ("ttm_s", val_report.ttm_s),
+        ("fpp", val_report.fpp),
+        ("events", val_report.events as f64),
+    ] {
+        card.metrics.insert(format!("validation.{k}"), v);
+    }
+    card.provenance.data = format!("generated data set {} ({} episodes)", dir.display(), ds.entries.len());
+    let manifest = dir.join(anticipator::dataset::MANIFEST_FILE);
+    let bytes = std::fs::read(&manifest).with_context(|| format!("cannot read {}", manifest.display()))?;
+    card.provenance.files.insert(anticipator::dataset::MANIFEST_FILE.into(), sha256_hex(&bytes));
+    card.provenance.command = command_line();
+    save(&mut model, &a.out)?;
+    let summary = serde_json::json!({
+        "model": a.model.name(),
+        "setting": setting.name(),
+        "data": dir.display().to_string(),
+        "events": n_events,
+        "episodes_without_windows": short,
+        "train_events": train_events.len(),
+        "train_sequences": sequences.len(),
+        "validation_events": validation.len(),
+        "out": a.out.display().to_string(),
+        "threshold": threshold,
+        "validation": {"f1": val_report.f1_macro, "pr": val_report.pr_macro, "re": val_report.re_macro,
+                        "ttm_s": val_report.ttm_s, "fpp": val_report.fpp},
+    });
+    println!("{summary}");
+    Ok(ExitCode::SUCCESS)
+}
