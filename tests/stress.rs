@@ -1,0 +1,96 @@
+//! `b4c stress`: a tiny sweep (one knob, two values, one shard of ten
+//! episodes per point) runs end to end through `b4c generate`, writes stress.json,
+//! stress.md and the PNG with the documented structure, and the same seed
+//! gives the same stress.json byte for byte from scratch.
+
+mod common;
+use common::*;
+
+use std::path::Path;
+
+fn sweep(out: &Path) -> std::process::Output {
+    run(&[
+        "stress",
+        "--sweep",
+        "distraction-rate-per-min=0,6",
+        // The scenario's own policy: straight drives with end_action
+        // episodes only, the cheapest data set on which a knob (fpp under
+        // distraction) still has a stated expectation.
+        "--mix",
+        "scenario",
+        "--episodes",
+        "10",
+        "--jobs",
+        "2",
+        "--seed",
+        "7",
+        "--bootstrap",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+#[test]
+fn tiny_sweep_end_to_end_and_deterministic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a");
+    let o = sweep(&a);
+    assert!(o.status.success(), "stress failed:\n{}\n{}", stdout(&o), stderr(&o));
+
+    let text = std::fs::read_to_string(a.join("stress.json")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(r["mode"], "one-at-a-time");
+    assert_eq!(r["episodes_per_point"], 10);
+    let sweeps = r["sweeps"].as_array().unwrap();
+    assert_eq!(sweeps.len(), 1);
+    let s = &sweeps[0];
+    assert_eq!((s["knob"].as_str(), s["unit"].as_str(), s["plot"].as_str()), (Some("distraction-rate-per-min"), Some("per min"), Some("distraction-rate-per-min.png")));
+    // Whether the knob reached the episodes is reported, not assumed.
+    assert!(s["knob_changed_data"].is_boolean(), "{s}");
+    let points = s["points"].as_array().unwrap();
+    assert_eq!(points.iter().map(|p| p["value"].as_f64().unwrap()).collect::<Vec<_>>(), vec![0.0, 6.0]);
+    for p in points {
+        assert!(p["events"].as_u64().unwrap() > 0, "{p}");
+        assert_eq!(p["data_digest"].as_str().map(str::len), Some(16), "{p}");
+        for m in ["pr", "re", "f1", "ttm_s", "fpp"] {
+            let (v, lo, hi) = (p[m]["value"].as_f64().unwrap(), p[m]["lo"].as_f64().unwrap(), p[m]["hi"].as_f64().unwrap());
+            assert!(lo <= hi && v.is_finite(), "{m}: {p}");
+        }
+    }
+    let expected: Vec<&str> = s["expectations"].as_array().unwrap().iter().map(|e| e["metric"].as_str().unwrap()).collect();
+    assert_eq!(expected, vec!["fpp"]);
+    for e in s["expectations"].as_array().unwrap() {
+        assert!(["monotone", "monotone_within_ci", "not_monotone"].contains(&e["verdict"].as_str().unwrap()), "{e}");
+        assert_eq!(e["direction"], "increasing");
+        assert!(e["clear_trend"].is_boolean());
+    }
+
+    let md = std::fs::read_to_string(a.join("stress.md")).unwrap();
+    assert!(md.contains("## Expected monotone curves") && md.contains("## distraction-rate-per-min (per min)") && md.contains("![distraction-rate-per-min](distraction-rate-per-min.png)"), "{md}");
+    let png = std::fs::read(a.join("distraction-rate-per-min.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 10_000, "not a PNG with content ({} bytes)", png.len());
+
+    // From scratch in another folder: the same bytes.
+    let b = tmp.path().join("b");
+    let o = sweep(&b);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(b.join("stress.json")).unwrap(), text, "same seed, different stress.json");
+}
+
+#[test]
+fn bad_sweeps_are_usage_errors() {
+    for (args, what) in [
+        (vec!["stress", "--sweep", "cue-lead-s=1:0:1", "--episodes", "2", "--out", "/tmp/x"], "below LO"),
+        (vec!["stress", "--sweep", "wobble=1", "--episodes", "2", "--out", "/tmp/x"], "unknown knob"),
+        (vec!["stress", "--sweep", "cue-omit-p=0:2:1", "--episodes", "2", "--out", "/tmp/x"], "outside"),
+    ] {
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&o).contains(what), "{args:?}: {}", stderr(&o));
+    }
+    let o = run(&["stress", "--sweep", "cue-lead-s=1", "--sweep", "cue-lead=2", "--episodes", "2", "--out", "/tmp/b4c-stress-never"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("given twice"), "{}", stderr(&o));
+    assert!(run(&["stress", "--help"]).status.success());
+}
