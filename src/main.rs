@@ -4,6 +4,9 @@ mod cmd;
 mod data_dir;
 mod parallel;
 mod progress;
+mod stress;
+mod stress_plots;
+mod suite;
 
 use std::process::ExitCode;
 
@@ -45,6 +48,22 @@ enum Command {
     Bench(cmd::bench::BenchCommand),
     /// Fit a driver profile (head, cues, camera, tracker) to the real params events.
     Calibrate(cmd::calibrate::CalibrateArgs),
+    /// Compare synthetic episodes with the real ones: feature distances, a
+    /// real-vs-synthetic classifier's AUC, TSTR and TRTS (JSON + Markdown).
+    Realism(cmd::realism::RealismArgs),
+    /// Regression suites: run scenario cases against metric bounds (table, JUnit XML), or bless the bounds.
+    #[command(subcommand)]
+    Suite(cmd::suite::SuiteCommand),
+    /// Sweep stress knobs one at a time and score the anticipator at each value (JSON, Markdown, PNG).
+    Stress(cmd::stress::StressArgs),
+    /// Generate a synthetic data set of N episodes over J processes (resumable, shard-deterministic).
+    Generate(cmd::generate::GenerateArgs),
+    /// The worker of `generate` (runs shards of a prepared data set).
+    #[command(hide = true)]
+    GenerateWorker(cmd::generate::WorkerArgs),
+    /// Check a generated data set's checksums, or finalise its manifest.
+    #[command(subcommand)]
+    Dataset(cmd::dataset::DatasetCommand),
 }
 
 fn main() -> ExitCode {
@@ -59,6 +78,12 @@ fn main() -> ExitCode {
         Command::Paper(a) => cmd::paper::run(a),
         Command::Bench(c) => cmd::bench::run(c),
         Command::Calibrate(a) => cmd::calibrate::run(a),
+        Command::Realism(a) => cmd::realism::run(a),
+        Command::Suite(c) => cmd::suite::run(c),
+        Command::Stress(a) => cmd::stress::run(a),
+        Command::Generate(a) => cmd::generate::run(a),
+        Command::GenerateWorker(a) => cmd::generate::worker(a),
+        Command::Dataset(c) => cmd::dataset::run(c),
     };
     match result {
         Ok(code) => code,

@@ -80,6 +80,24 @@ pub struct PaperArgs {
     /// into one report in --out; repeatable
     #[arg(long = "from", conflicts_with_all = ["no_published", "no_grouped"])]
     pub from: Vec<PathBuf>,
+    /// Keep the rows an interrupted run already saved in --out/paper.json
+    /// (same seed and epochs) and train only the missing ones
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// Rows saved by an earlier run of the same report, when resuming.
+fn saved_rows(a: &PaperArgs, epochs: usize) -> Result<Vec<PaperRow>> {
+    let path = a.out.join("paper.json");
+    if !a.resume || !path.exists() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    if v["meta"]["seed"] != serde_json::json!(a.seed) || v["meta"]["epochs"] != serde_json::json!(epochs) {
+        bail!("{}: saved with seed {} and {} epochs; this run has seed {} and {epochs} epochs, so it cannot resume it", path.display(), v["meta"]["seed"], v["meta"]["epochs"], a.seed);
+    }
+    serde_json::from_value(v["rows"].clone()).with_context(|| format!("{}: `rows` is not a list of paper rows", path.display()))
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -251,6 +269,10 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
         })
         .sum();
     rows_bar.set_length(row_count as u64);
+    let saved = saved_rows(&a, epochs_per_run)?;
+    let saved_row = |table: &str, setting: Setting, model: &str, protocol: Protocol| {
+        saved.iter().find(|r| r.table == table && r.setting == setting.name() && r.model == model && r.protocol == protocol).cloned()
+    };
     let mut rows: Vec<PaperRow> = Vec::new();
     for &setting in &published_settings {
         let folds = published_folds(&root, setting, max_folds)?;
@@ -258,7 +280,10 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             let f = &family.fitter;
             for &protocol in &protocols {
                 rows_bar.set_message(format!("published {setting} {} {}", f.name(), protocol.name()));
-                let row = evaluate(f.as_ref(), setting, "published", &folds, protocol, a.validation_fraction, a.seed)?;
+                let row = match saved_row("published", setting, &f.name(), protocol) {
+                    Some(row) => row,
+                    None => evaluate(f.as_ref(), setting, "published", &folds, protocol, a.validation_fraction, a.seed)?,
+                };
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
                 save_report(&a.out, &rows, &meta("", false))?;
@@ -275,7 +300,10 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             for family in fitters.iter().filter(|f| f.runs_on(&a, "grouped", setting)) {
                 let f = &family.fitter;
                 rows_bar.set_message(format!("grouped {setting} {}", f.name()));
-                let row = evaluate(f.as_ref(), setting, "grouped", &folds, Protocol::Validation, a.validation_fraction, a.seed)?;
+                let row = match saved_row("grouped", setting, &f.name(), Protocol::Validation) {
+                    Some(row) => row,
+                    None => evaluate(f.as_ref(), setting, "grouped", &folds, Protocol::Validation, a.validation_fraction, a.seed)?,
+                };
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
                 save_report(&a.out, &rows, &meta(&split_note, false))?;
