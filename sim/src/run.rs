@@ -136,6 +136,9 @@ pub struct RunOutput {
     pub straight: Vec<GroundTruth>,
     pub episodes: Vec<Episode>,
     pub net: RoadNet,
+    /// The continuous drive (inside and outside streams of every frame),
+    /// as recorded on `/inside` and `/outside`; the Rerun view reads it.
+    pub drive: Episode,
 }
 
 /// The SUMO inputs of a scenario: network file, route file, arguments.
@@ -457,6 +460,7 @@ fn drive(env: &PythonEnv, sc: &Scenario, opts: &RunOptions, prep: &Prepared, par
         straight,
         episodes,
         net: prep.net.clone(),
+        drive: drive_ep,
     })
 }
 
