@@ -28,9 +28,12 @@ pub struct PaperArgs {
     /// The Brain4Cars folder holding folds/ and params/ [default: $B4C_DATA or ../shared/data/brain4cars]
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Where to write paper.json and paper.md
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Where to write paper.json, paper.md and the figures (PNG)
+    #[arg(long, required_unless_present = "plots_from")]
+    pub out: Option<PathBuf>,
+    /// Redraw the figures (and paper.md) from DIR/paper.json, without training
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    pub plots_from: Option<PathBuf>,
     /// Models, comma-separated
     #[arg(long, value_delimiter = ',', default_value = "s-rnn,f-rnn-ul,f-rnn-el,f-rnn-el+")]
     pub models: Vec<ModelKind>,
@@ -120,12 +123,16 @@ fn published_folds(root: &std::path::Path, setting: Setting, max: usize) -> Resu
 }
 
 pub fn run(a: PaperArgs) -> Result<ExitCode> {
+    if let Some(dir) = &a.plots_from {
+        return plots_from(dir);
+    }
+    let out = a.out.clone().context("--out is required")?;
     let root = match &a.data {
         Some(d) => d.clone(),
         None => data_dir::brain4cars_root()?,
     };
     data_dir::require_dir(&root, "--data")?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let started = Instant::now();
     let max_folds = a.max_folds.unwrap_or(usize::MAX);
     let multi = MultiProgress::new();
@@ -195,9 +202,24 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
         "grouped_split": split_note,
     });
     let json = serde_json::json!({"meta": meta, "rows": rows});
-    std::fs::write(a.out.join("paper.json"), serde_json::to_string_pretty(&json)? + "\n")?;
-    std::fs::write(a.out.join("paper.md"), render(&rows, &meta))?;
-    println!("{} rows in {elapsed_s:.0} s; wrote {}/paper.json and paper.md", rows.len(), a.out.display());
+    std::fs::write(out.join("paper.json"), serde_json::to_string_pretty(&json)? + "\n")?;
+    let figures = crate::paper_plots::write_figures(&rows, &out)?;
+    std::fs::write(out.join("paper.md"), render(&rows, &meta) + &crate::paper_plots::markdown(&figures))?;
+    println!("{} rows in {elapsed_s:.0} s; wrote {}/paper.json, paper.md and {} figures", rows.len(), out.display(), figures.len());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--plots-from DIR`: the figures and paper.md again from DIR/paper.json.
+fn plots_from(dir: &std::path::Path) -> Result<ExitCode> {
+    let path = dir.join("paper.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let rows: Vec<PaperRow> = serde_json::from_value(json.get("rows").cloned().unwrap_or_default())
+        .with_context(|| format!("{}: `rows` is not a list of paper rows", path.display()))?;
+    let meta = json.get("meta").cloned().unwrap_or_default();
+    let figures = crate::paper_plots::write_figures(&rows, dir)?;
+    std::fs::write(dir.join("paper.md"), render(&rows, &meta) + &crate::paper_plots::markdown(&figures))?;
+    println!("{} rows; wrote {} figures and paper.md to {}", rows.len(), figures.len(), dir.display());
     Ok(ExitCode::SUCCESS)
 }
 
