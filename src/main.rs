@@ -5,6 +5,7 @@ mod data_dir;
 mod paper_plots;
 mod parallel;
 mod progress;
+mod rerun_view;
 
 use std::process::ExitCode;
 

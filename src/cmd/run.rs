@@ -30,6 +30,14 @@ pub struct RunArgs {
     /// (real-time factor, full run / SUMO alone)
     #[arg(long)]
     bench: bool,
+    /// Also write the drive as a Rerun recording (.rrd, Rerun 0.36): roads,
+    /// ego and traffic, the driver's head and face, features, the shipped
+    /// anticipator's probabilities and the ground truth on one timeline
+    #[arg(long, value_name = "FILE")]
+    rerun: Option<PathBuf>,
+    /// Open the --rerun file in a Rerun viewer when one is installed
+    #[arg(long, requires = "rerun")]
+    spawn: bool,
 }
 
 fn work_dir(arg: Option<PathBuf>) -> PathBuf {
@@ -53,6 +61,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         anyhow::ensure!(d.is_finite() && (1.0..=86_400.0).contains(&d), "--duration-s must be between 1 and 86400");
         sc.duration_s = d;
     }
+    // The anticipator and camera the Rerun view needs, before the drive.
+    let rerun_inputs = match &a.rerun {
+        Some(path) => {
+            crate::rerun_view::check_target(path)?;
+            Some(crate::rerun_view::inputs()?)
+        }
+        None => None,
+    };
     let env = sim::python_env::find()?;
     let opts = RunOptions { work_dir: work_dir(a.work_dir), out: a.out };
     let output = run::run(&env, &sc, &opts)?;
@@ -74,6 +90,16 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         std::fs::write(path, text)?;
     }
+    // Written before the summary is printed, so a failure to write it fails
+    // the command rather than leaving a summary that names a missing file.
+    let rrd = match (&a.rerun, &rerun_inputs) {
+        (Some(path), Some((model, camera))) => {
+            let params = sim::ego::CarParams::default();
+            let inputs = crate::rerun_view::RerunInputs { model, camera, car_length_m: params.length_m, car_width_m: params.width_m };
+            Some(crate::rerun_view::write_rrd(path, &output, &inputs)?)
+        }
+        _ => None,
+    };
     if a.bench {
         let alone = run::sumo_alone(&env, &sc, &opts.work_dir).context("timing SUMO alone")?;
         let bench = serde_json::json!({
@@ -89,7 +115,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         });
         println!("{}", serde_json::to_string_pretty(&bench)?);
     } else {
-        println!("{}", serde_json::to_string_pretty(summary)?);
+        let mut v = serde_json::to_value(summary)?;
+        if let Some(rrd) = &rrd {
+            v["rerun"] = serde_json::to_value(rrd)?;
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    if let (true, Some(path)) = (a.spawn, &a.rerun) {
+        eprintln!("{}", crate::rerun_view::spawn_viewer(path));
     }
     Ok(ExitCode::SUCCESS)
 }
