@@ -4,9 +4,9 @@
 //! from the run's start, stored in ns); the SDK's wall-clock `log_time` is
 //! switched off so that replaying a file shows the drive, not when it was
 //! logged. Entity paths carry their unit or frame (`_m`: network metres,
-//! `_px`: cabin-camera pixels, `_rad`, `_kmh`); [`ENTITY_PATHS`] lists them
-//! all, the README repeats the list, and `tests/rerun_rrd.rs` finds each one
-//! in a written file with Rerun's own reader.
+//! `_px`: cabin-camera pixels, `_rad`, `_kmh`); the README lists them all
+//! with their archetypes, and `tests/rerun_rrd.rs` checks that a written
+//! file holds exactly those, with Rerun's own reader.
 //!
 //! The dependency lives in the CLI, not in `sim` or `anticipator`: only
 //! `b4c run` writes these files, and the libraries stay free of Rerun's
@@ -30,39 +30,6 @@ use sim::run::RunOutput;
 
 /// The timeline every entity is logged on.
 pub const TIMELINE: &str = "sim_time";
-
-/// Every entity path a recording holds, with its archetype.
-pub const ENTITY_PATHS: &[(&str, &str)] = &[
-    ("world", "ViewCoordinates"),
-    ("world/roads/lanes_m", "LineStrips3D"),
-    ("world/roads/junction_lanes_m", "LineStrips3D"),
-    ("world/ego", "Transform3D"),
-    ("world/ego/body_m", "Boxes3D"),
-    ("world/ego/head_gaze_m", "Arrows3D"),
-    ("world/traffic/neighbours_m", "Boxes3D"),
-    ("world/markers/ground_truth_m", "Points3D"),
-    ("world/markers/intentions_m", "Points3D"),
-    ("cabin/camera_px/image_frame", "Boxes2D"),
-    ("cabin/camera_px/face_box", "Boxes2D"),
-    ("cabin/camera_px/landmarks", "Points2D"),
-    ("series/outside/speed_kmh", "Scalars"),
-    ("series/outside/lane_no", "Scalars"),
-    ("series/outside/total_lanes", "Scalars"),
-    ("series/outside/junction_distance_m", "Scalars"),
-    ("series/outside/intersection", "Scalars"),
-    ("series/inside/head_pitch_rad", "Scalars"),
-    ("series/inside/head_yaw_rad", "Scalars"),
-    ("series/inside/head_roll_rad", "Scalars"),
-    ("series/anticipator/p_end_action", "Scalars"),
-    ("series/anticipator/p_lchange", "Scalars"),
-    ("series/anticipator/p_rchange", "Scalars"),
-    ("series/anticipator/p_lturn", "Scalars"),
-    ("series/anticipator/p_rturn", "Scalars"),
-    ("series/anticipator/threshold", "Scalars"),
-    ("events/ground_truth", "TextLog"),
-    ("events/intentions", "TextLog"),
-    ("events/anticipator", "TextLog"),
-];
 
 /// The anticipator sees at most this many windows at once: 7 x 0.8 s is the
 /// 6 s an episode spans, the longest context it was trained on. A single
@@ -208,8 +175,14 @@ fn log_run(rec: &RecordingStream, run: &RunOutput, drive: &Episode, inputs: &Rer
                     &Arrows3D::from_vectors([dir.map(|d| d as f32 * GAZE_LENGTH_M)]).with_origins([HEAD_IN_EGO_M]),
                 )?;
             }
-            // A lost track shows as no arrow, not as the last pose frozen.
-            None => rec.log("world/ego/head_gaze_m", &Arrows3D::from_vectors(Vec::<[f32; 3]>::new()))?,
+            // A lost track shows as no arrow and a gap in the series (empty
+            // batches), not as the last pose frozen.
+            None => {
+                rec.log("world/ego/head_gaze_m", &Arrows3D::from_vectors(Vec::<[f32; 3]>::new()))?;
+                for path in ["series/inside/head_pitch_rad", "series/inside/head_yaw_rad", "series/inside/head_roll_rad"] {
+                    rec.log(path, &Scalars::new(Vec::<f64>::new()))?;
+                }
+            }
         }
         if !inside.landmarks_px.is_empty() {
             frames_with_landmarks += 1;
