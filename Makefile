@@ -19,14 +19,18 @@ setup-ray:
 build: setup
 	$(CARGO) build --release --locked
 
-# The main job on the real data, until the simulator lands: import every
-# event as an MCAP episode, check the extractor against the published folds
-# from those episodes, and make the drive-grouped folds.
+# The main job: import every real event as an MCAP episode, check the
+# extractor against the published folds from those episodes, make the
+# drive-grouped folds; then simulate the default scenario (traffic, ego,
+# driver's head, cabin camera) and run the shipped anticipator online over
+# its episodes (precision, recall, time-to-maneuver against ground truth).
 demo: build
 	$(B4C) import brain4cars --out $(OUT)/episodes
 	$(B4C) features check --episodes $(OUT)/episodes
 	$(B4C) split --episodes $(OUT)/episodes --out $(OUT)/split.json
 	$(B4C) run --out $(OUT)/run.mcap
+	@echo "The shipped anticipator online over the simulated drive's episodes:"
+	$(B4C) eval --run $(OUT)/run.mcap
 
 # B4C_REQUIRE_RAY: the Ray generation test fails rather than skips without
 # .venv-ray, which setup-ray has just made.

@@ -2,8 +2,10 @@
 
 mod cmd;
 mod data_dir;
+mod paper_plots;
 mod parallel;
 mod progress;
+mod rerun_view;
 mod stress;
 mod stress_plots;
 mod suite;

@@ -28,9 +28,12 @@ pub struct PaperArgs {
     /// The Brain4Cars folder holding folds/ and params/ [default: $B4C_DATA or ../shared/data/brain4cars]
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Where to write paper.json and paper.md
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Where to write paper.json, paper.md and the figures (PNG)
+    #[arg(long, required_unless_present = "plots_from")]
+    pub out: Option<PathBuf>,
+    /// Redraw the figures (and paper.md) from DIR/paper.json, without training
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    pub plots_from: Option<PathBuf>,
     /// Models, comma-separated
     #[arg(long, value_delimiter = ',', default_value = "s-rnn,f-rnn-ul,f-rnn-el,f-rnn-el+")]
     pub models: Vec<ModelKind>,
@@ -87,8 +90,8 @@ pub struct PaperArgs {
 }
 
 /// Rows saved by an earlier run of the same report, when resuming.
-fn saved_rows(a: &PaperArgs, epochs: usize) -> Result<Vec<PaperRow>> {
-    let path = a.out.join("paper.json");
+fn saved_rows(a: &PaperArgs, out: &std::path::Path, epochs: usize) -> Result<Vec<PaperRow>> {
+    let path = out.join("paper.json");
     if !a.resume || !path.exists() {
         return Ok(Vec::new());
     }
@@ -168,7 +171,7 @@ fn published_folds(root: &std::path::Path, setting: Setting, max: usize) -> Resu
 }
 
 /// `--from`: the rows of earlier reports, in the order given, as one.
-fn merge(a: &PaperArgs) -> Result<ExitCode> {
+fn merge(a: &PaperArgs, out: &std::path::Path) -> Result<ExitCode> {
     let mut rows: Vec<PaperRow> = Vec::new();
     let mut commands = Vec::new();
     let mut elapsed_s = 0.0;
@@ -188,13 +191,24 @@ fn merge(a: &PaperArgs) -> Result<ExitCode> {
     meta["command"] = serde_json::Value::String(commands.join("` + `"));
     meta["elapsed_s"] = serde_json::json!(elapsed_s);
     meta["merged_from"] = serde_json::json!(a.from.iter().map(|d| d.display().to_string()).collect::<Vec<_>>());
-    write_report(a, &rows, &meta)
+    write_report(out, &rows, &meta)
 }
 
-fn write_report(a: &PaperArgs, rows: &[PaperRow], meta: &serde_json::Value) -> Result<ExitCode> {
-    save_report(&a.out, rows, meta)?;
-    println!("{} rows; wrote {}/paper.json and paper.md", rows.len(), a.out.display());
+/// The finished report: paper.json, the figures, and paper.md linking them.
+fn write_report(out: &std::path::Path, rows: &[PaperRow], meta: &serde_json::Value) -> Result<ExitCode> {
+    save_report(out, rows, meta)?;
+    let figures = crate::paper_plots::write_figures(rows, out)?;
+    save_text(out, "paper.md", &(render(rows, meta) + &crate::paper_plots::markdown(&figures)))?;
+    println!("{} rows; wrote {}/paper.json, paper.md and {} figures", rows.len(), out.display(), figures.len());
     Ok(ExitCode::SUCCESS)
+}
+
+/// `text` as `dir/name`, through a temporary file renamed over the old one.
+fn save_text(dir: &std::path::Path, name: &str, text: &str) -> Result<()> {
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("cannot write in {}", dir.display()))?;
+    std::io::Write::write_all(&mut tmp, text.as_bytes())?;
+    tmp.persist(dir.join(name)).with_context(|| format!("cannot write {}", dir.join(name).display()))?;
+    Ok(())
 }
 
 /// Writes paper.json and paper.md, each through a temporary file renamed
@@ -203,24 +217,24 @@ fn write_report(a: &PaperArgs, rows: &[PaperRow], meta: &serde_json::Value) -> R
 fn save_report(out: &std::path::Path, rows: &[PaperRow], meta: &serde_json::Value) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let json = serde_json::json!({"meta": meta, "rows": rows});
-    for (name, text) in [("paper.json", serde_json::to_string_pretty(&json)? + "\n"), ("paper.md", render(rows, meta))] {
-        let mut tmp = tempfile::NamedTempFile::new_in(out).with_context(|| format!("cannot write in {}", out.display()))?;
-        std::io::Write::write_all(&mut tmp, text.as_bytes())?;
-        tmp.persist(out.join(name)).with_context(|| format!("cannot write {}", out.join(name).display()))?;
-    }
-    Ok(())
+    save_text(out, "paper.json", &(serde_json::to_string_pretty(&json)? + "\n"))?;
+    save_text(out, "paper.md", &render(rows, meta))
 }
 
 pub fn run(a: PaperArgs) -> Result<ExitCode> {
+    if let Some(dir) = &a.plots_from {
+        return plots_from(dir);
+    }
+    let out = a.out.clone().context("--out is required")?;
     if !a.from.is_empty() {
-        return merge(&a);
+        return merge(&a, &out);
     }
     let root = match &a.data {
         Some(d) => d.clone(),
         None => data_dir::brain4cars_root()?,
     };
     data_dir::require_dir(&root, "--data")?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let started = Instant::now();
     let max_folds = a.max_folds.unwrap_or(usize::MAX);
     let multi = MultiProgress::new();
@@ -269,7 +283,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
         })
         .sum();
     rows_bar.set_length(row_count as u64);
-    let saved = saved_rows(&a, epochs_per_run)?;
+    let saved = saved_rows(&a, &out, epochs_per_run)?;
     let saved_row = |table: &str, setting: Setting, model: &str, protocol: Protocol| {
         saved.iter().find(|r| r.table == table && r.setting == setting.name() && r.model == model && r.protocol == protocol).cloned()
     };
@@ -286,7 +300,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 };
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
-                save_report(&a.out, &rows, &meta("", false))?;
+                save_report(&out, &rows, &meta("", false))?;
                 rows_bar.inc(1);
             }
         }
@@ -306,14 +320,28 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 };
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
-                save_report(&a.out, &rows, &meta(&split_note, false))?;
+                save_report(&out, &rows, &meta(&split_note, false))?;
                 rows_bar.inc(1);
             }
         }
     }
     epoch_bar.finish_and_clear();
     rows_bar.finish_and_clear();
-    write_report(&a, &rows, &meta(&split_note, true))
+    write_report(&out, &rows, &meta(&split_note, true))
+}
+
+/// `--plots-from DIR`: the figures and paper.md again from DIR/paper.json.
+fn plots_from(dir: &std::path::Path) -> Result<ExitCode> {
+    let path = dir.join("paper.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let rows: Vec<PaperRow> = serde_json::from_value(json.get("rows").cloned().unwrap_or_default())
+        .with_context(|| format!("{}: `rows` is not a list of paper rows", path.display()))?;
+    let meta = json.get("meta").cloned().unwrap_or_default();
+    let figures = crate::paper_plots::write_figures(&rows, dir)?;
+    save_text(dir, "paper.md", &(render(&rows, &meta) + &crate::paper_plots::markdown(&figures)))?;
+    println!("{} rows; wrote {} figures and paper.md to {}", rows.len(), figures.len(), dir.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Default epochs of the RNN models (for the progress bar).

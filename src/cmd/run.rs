@@ -44,6 +44,14 @@ pub struct RunArgs {
     /// WORK_DIR/runs for inspection instead of deleting them
     #[arg(long)]
     keep_inputs: bool,
+    /// Also write the drive as a Rerun recording (.rrd, Rerun 0.36): roads,
+    /// ego and traffic, the driver's head and face, features, the shipped
+    /// anticipator's probabilities and the ground truth on one timeline
+    #[arg(long, value_name = "FILE")]
+    rerun: Option<PathBuf>,
+    /// Open the --rerun file in a Rerun viewer when one is installed
+    #[arg(long, requires = "rerun")]
+    spawn: bool,
 }
 
 fn parse_override(s: &str) -> Result<(String, String), String> {
@@ -76,6 +84,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         anyhow::ensure!(d.is_finite() && (1.0..=86_400.0).contains(&d), "--duration-s must be between 1 and 86400");
         sc.duration_s = d;
     }
+    // The anticipator and camera the Rerun view needs, before the drive.
+    let rerun_inputs = match &a.rerun {
+        Some(path) => {
+            crate::rerun_view::check_target(path)?;
+            Some(crate::rerun_view::inputs()?)
+        }
+        None => None,
+    };
     let env = sim::python_env::find()?;
     let mut opts = RunOptions::new(work_dir(a.work_dir));
     opts.out = a.out;
@@ -84,6 +100,16 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     opts.keep_inputs = a.keep_inputs;
     let output = run::run(&env, &sc, &opts)?;
     let summary = &output.summary;
+    // Written before the summary is printed, so a failure to write it fails
+    // the command rather than leaving a summary that names a missing file.
+    let rrd = match (&a.rerun, &rerun_inputs) {
+        (Some(path), Some((model, camera))) => {
+            let params = sim::ego::CarParams::default();
+            let inputs = crate::rerun_view::RerunInputs { model, camera, car_length_m: params.length_m, car_width_m: params.width_m };
+            Some(crate::rerun_view::write_rrd(path, &output, &inputs)?)
+        }
+        _ => None,
+    };
     if a.bench {
         // SUMO alone on the scenario as run (traffic-density applied).
         let alone = run::sumo_alone(&env, &output.scenario, &opts.work_dir).context("timing SUMO alone")?;
@@ -100,7 +126,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         });
         println!("{}", serde_json::to_string_pretty(&bench)?);
     } else {
-        println!("{}", serde_json::to_string_pretty(summary)?);
+        let mut v = serde_json::to_value(summary)?;
+        if let Some(rrd) = &rrd {
+            v["rerun"] = serde_json::to_value(rrd)?;
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    if let (true, Some(path)) = (a.spawn, &a.rerun) {
+        eprintln!("{}", crate::rerun_view::spawn_viewer(path));
     }
     Ok(ExitCode::SUCCESS)
 }
