@@ -65,12 +65,15 @@ pub struct PaperArgs {
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
     // --- baselines (issue 4) ---
-    /// Baselines of Tables I-II, comma-separated (chance, svm, random-forest, hmm-e, hmm-f, hmm-e+f, iohmm, aio-hmm; also iohmm+px, aio-hmm+px)
+    /// Baselines of Tables I-II, comma-separated (chance, svm, random-forest, hmm-e, hmm-f, hmm-e+f, iohmm, aio-hmm; also iohmm-cond, aio-hmm-cond)
     #[arg(long, value_delimiter = ',', default_value = "chance,svm,random-forest,hmm-e,hmm-f,hmm-e+f,iohmm,aio-hmm")]
     pub baselines: Vec<anticipator::baselines::BaselineKind>,
     /// Skip the baselines
     #[arg(long)]
     pub no_baselines: bool,
+    /// Skip the deep models (--models): a report of the baselines only
+    #[arg(long, conflicts_with = "no_baselines")]
+    pub no_deep: bool,
     /// Published settings the baselines run on (the paper's Tables I-II
     /// have no baselines on all_new_features)
     #[arg(long, value_delimiter = ',', default_value = "lane,turns,all")]
@@ -140,7 +143,8 @@ impl Family<'_> {
 /// Every model family of the report, given the epoch hook.
 fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Family<'a>> {
     let mut out: Vec<Family<'a>> = Vec::new();
-    for &kind in &a.models {
+    let deep = if a.no_deep { &[][..] } else { &a.models[..] };
+    for &kind in deep {
         let cfg = super::train::config(kind, Setting::All, a.epochs, None, a.seed, a.threads);
         out.push(Family { fitter: Box::new(RnnFitter { cfg, on_epoch }), baseline: false });
     }

@@ -26,13 +26,18 @@ pub enum BaselineKind {
     HmmE,
     HmmF,
     HmmEF,
+    /// The paper's inference (its eq. for `P_M`): the likelihood of the
+    /// inside *and* outside sequences, `P(x | M) P(z | x, M)`. The IOHMM
+    /// gives `P(z | x, M)`; the paper leaves the form of `P(x | M)` open,
+    /// and we take a per-class Gaussian HMM over the outside features.
     Iohmm,
-    AioHmm,
-    /// IOHMM scored by `P(x | M) P(z | x, M)`, `P(x | M)` from an HMM over
-    /// the outside features (not in the paper; see `likelihood.rs`).
-    IohmmPx,
     /// AIO-HMM scored the same way.
-    AioHmmPx,
+    AioHmm,
+    /// IOHMM scored by `P(z | x, M)` alone, the quantity training
+    /// maximises (beyond the paper's rows: it shows what `P(x | M)` adds).
+    IohmmCond,
+    /// AIO-HMM scored the same way.
+    AioHmmCond,
 }
 
 impl BaselineKind {
@@ -58,24 +63,24 @@ impl BaselineKind {
             BaselineKind::HmmEF => "hmm-e+f",
             BaselineKind::Iohmm => "iohmm",
             BaselineKind::AioHmm => "aio-hmm",
-            BaselineKind::IohmmPx => "iohmm+px",
-            BaselineKind::AioHmmPx => "aio-hmm+px",
+            BaselineKind::IohmmCond => "iohmm-cond",
+            BaselineKind::AioHmmCond => "aio-hmm-cond",
         }
     }
 
     /// Variants beyond the paper's rows.
-    pub const EXTRA: [BaselineKind; 2] = [BaselineKind::IohmmPx, BaselineKind::AioHmmPx];
+    pub const EXTRA: [BaselineKind; 2] = [BaselineKind::IohmmCond, BaselineKind::AioHmmCond];
 
     pub fn from_name(name: &str) -> Option<BaselineKind> {
         BaselineKind::ALL.into_iter().chain(BaselineKind::EXTRA).find(|k| k.name() == name)
     }
 
     fn autoregressive(self) -> bool {
-        matches!(self, BaselineKind::AioHmm | BaselineKind::AioHmmPx)
+        matches!(self, BaselineKind::AioHmm | BaselineKind::AioHmmCond)
     }
 
     fn input_likelihood(self) -> bool {
-        matches!(self, BaselineKind::IohmmPx | BaselineKind::AioHmmPx)
+        matches!(self, BaselineKind::Iohmm | BaselineKind::AioHmm)
     }
 }
 
@@ -228,7 +233,7 @@ pub fn fit_likelihood(kind: BaselineKind, setting: Setting, examples: &[Example]
         BaselineKind::HmmE => Some(FeatureView::Outside),
         BaselineKind::HmmF => Some(FeatureView::Face),
         BaselineKind::HmmEF => Some(FeatureView::Both),
-        BaselineKind::Iohmm | BaselineKind::AioHmm | BaselineKind::IohmmPx | BaselineKind::AioHmmPx => None,
+        BaselineKind::Iohmm | BaselineKind::AioHmm | BaselineKind::IohmmCond | BaselineKind::AioHmmCond => None,
         other => return Err(BaselineError::Config(format!("{} is not a likelihood model", other.name()))),
     };
     let select_all = |v: FeatureView| -> Vec<Vec<f64>> { examples.iter().flat_map(|e| e.features.iter().map(move |w| v.select(w))).collect() };

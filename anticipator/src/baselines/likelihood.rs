@@ -53,8 +53,10 @@ pub struct LikelihoodClassifier {
     pub encoding: Encoding,
     pub models: Vec<ClassModel>,
     /// Input-output models only: a per-class HMM over the inputs, giving
-    /// `P(x | M)`, which the paper's inference drops (its eq. for P(C|M)
-    /// keeps only `P(z | x, M)`). `None` follows the paper.
+    /// the `P(x | M)` of the paper's inference `P(z, x | M)`. Training
+    /// drops it (for a fixed class it does not depend on the IOHMM's
+    /// parameters), but across classes it differs. `None` scores by
+    /// `P(z | x, M)` alone.
     pub input_models: Option<Vec<GaussianHmm>>,
 }
 
