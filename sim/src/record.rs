@@ -147,16 +147,117 @@ fn foxglove_schema(name: &str) -> String {
     format!(r#"{{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"{name}","type":"object",{body}}}"#)
 }
 
-fn stamp(ns: u64) -> Value {
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+// Typed Foxglove messages: serialised straight to JSON, field order as in
+// Foxglove's schemas, without building a `Value` tree (a map allocation
+// per object) for each of the drive's frames.
+#[derive(Serialize)]
+struct Stamp {
+    sec: u64,
+    nsec: u64,
 }
 
-fn quat_z(yaw: f64) -> Value {
-    json!({"x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos()})
+fn stamp(ns: u64) -> Stamp {
+    Stamp { sec: ns / 1_000_000_000, nsec: ns % 1_000_000_000 }
 }
 
-fn pose(x: f64, y: f64, yaw: f64) -> Value {
-    json!({"position": {"x": x, "y": y, "z": 0.0}, "orientation": quat_z(yaw)})
+#[derive(Serialize)]
+struct Vec3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize)]
+struct Quat {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+fn quat_z(yaw_rad: f64) -> Quat {
+    Quat { x: 0.0, y: 0.0, z: (yaw_rad / 2.0).sin(), w: (yaw_rad / 2.0).cos() }
+}
+
+#[derive(Serialize)]
+struct Pose {
+    position: Vec3,
+    orientation: Quat,
+}
+
+fn pose(x_m: f64, y_m: f64, z_m: f64, yaw_rad: f64) -> Pose {
+    Pose { position: Vec3 { x: x_m, y: y_m, z: z_m }, orientation: quat_z(yaw_rad) }
+}
+
+#[derive(Serialize)]
+struct PoseInFrame {
+    timestamp: Stamp,
+    frame_id: &'static str,
+    pose: Pose,
+}
+
+#[derive(Serialize)]
+struct FrameTransform {
+    timestamp: Stamp,
+    parent_frame_id: &'static str,
+    child_frame_id: &'static str,
+    translation: Vec3,
+    rotation: Quat,
+}
+
+#[derive(Serialize)]
+struct LocationFix {
+    timestamp: Stamp,
+    frame_id: &'static str,
+    latitude: f64,
+    longitude: f64,
+    altitude: f64,
+    position_covariance: [f64; 9],
+    position_covariance_type: u8,
+}
+
+#[derive(Serialize)]
+struct Color {
+    r: f64,
+    g: f64,
+    b: f64,
+    a: f64,
+}
+
+#[derive(Serialize)]
+struct Cube {
+    pose: Pose,
+    size: Vec3,
+    color: Color,
+}
+
+#[derive(Serialize)]
+struct Line {
+    /// Foxglove's LineType: 0 is a line strip.
+    #[serde(rename = "type")]
+    kind: u8,
+    pose: Pose,
+    thickness: f64,
+    scale_invariant: bool,
+    points: Vec<Vec3>,
+    color: Color,
+}
+
+#[derive(Serialize)]
+struct SceneEntity {
+    timestamp: Stamp,
+    frame_id: &'static str,
+    id: &'static str,
+    lifetime: Stamp,
+    frame_locked: bool,
+    cubes: Vec<Cube>,
+    lines: Vec<Line>,
+}
+
+#[derive(Serialize)]
+struct SceneUpdate {
+    deletions: [u8; 0],
+    entities: [SceneEntity; 1],
 }
 
 fn ns_of(t: f64) -> u64 {
@@ -231,17 +332,20 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
         Ok(())
     };
     push(0, CH_EPISODE, 0, &header_json(r.drive))?;
-    let lines: Vec<Value> = r
+    let lines: Vec<Line> = r
         .roads
         .iter()
-        .map(|(_, pts)| {
-            json!({"type": 0, "pose": pose(0.0, 0.0, 0.0), "thickness": 0.15, "scale_invariant": false,
-                   "points": pts.iter().map(|p| json!({"x": p[0], "y": p[1], "z": 0.0})).collect::<Vec<_>>(),
-                   "color": {"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0}})
+        .map(|(_, pts)| Line {
+            kind: 0,
+            pose: pose(0.0, 0.0, 0.0, 0.0),
+            thickness: 0.15,
+            scale_invariant: false,
+            points: pts.iter().map(|p| Vec3 { x: p[0], y: p[1], z: 0.0 }).collect(),
+            color: Color { r: 0.6, g: 0.6, b: 0.6, a: 1.0 },
         })
         .collect();
-    push(0, CH_ROADS, 0, &json!({"deletions": [], "entities": [{"timestamp": stamp(0), "frame_id": "map", "id": "roads",
-        "lifetime": stamp(0), "frame_locked": false, "cubes": [], "lines": lines}]}))?;
+    let roads = SceneEntity { timestamp: stamp(0), frame_id: "map", id: "roads", lifetime: stamp(0), frame_locked: false, cubes: Vec::new(), lines };
+    push(0, CH_ROADS, 0, &SceneUpdate { deletions: [], entities: [roads] })?;
     for (i, f) in r.frames.iter().enumerate() {
         let seq = i as u32;
         let ns = schema::frame_time_ns(i as u64, 1.0 / crate::scenario::STEP_S)
@@ -252,17 +356,29 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
         if let Some(h) = r.head_poses.get(i) {
             push(ns, CH_HEAD_TRUE, seq, h)?;
         }
-        push(ns, CH_POSE, seq, &json!({"timestamp": stamp(ns), "frame_id": "map", "pose": pose(f.x_m, f.y_m, f.heading_rad)}))?;
-        push(ns, CH_TF, seq, &json!({"timestamp": stamp(ns), "parent_frame_id": "map", "child_frame_id": "ego",
-            "translation": {"x": f.x_m, "y": f.y_m, "z": 0.0}, "rotation": quat_z(f.heading_rad)}))?;
+        push(ns, CH_POSE, seq, &PoseInFrame { timestamp: stamp(ns), frame_id: "map", pose: pose(f.x_m, f.y_m, 0.0, f.heading_rad) })?;
+        push(ns, CH_TF, seq, &FrameTransform {
+            timestamp: stamp(ns),
+            parent_frame_id: "map",
+            child_frame_id: "ego",
+            translation: Vec3 { x: f.x_m, y: f.y_m, z: 0.0 },
+            rotation: quat_z(f.heading_rad),
+        })?;
         if let (Some(lat), Some(lon)) = (f.latitude, f.longitude) {
-            push(ns, CH_LOCATION, seq, &json!({"timestamp": stamp(ns), "frame_id": "ego", "latitude": lat, "longitude": lon,
-                "altitude": 0.0, "position_covariance": vec![0.0f64; 9], "position_covariance_type": 0}))?;
+            push(ns, CH_LOCATION, seq, &LocationFix {
+                timestamp: stamp(ns),
+                frame_id: "ego",
+                latitude: lat,
+                longitude: lon,
+                altitude: 0.0,
+                position_covariance: [0.0; 9],
+                position_covariance_type: 0,
+            })?;
         }
-        let cube = |x: f64, y: f64, yaw: f64, rgb: [f64; 3]| {
-            json!({"pose": {"position": {"x": x, "y": y, "z": 0.75}, "orientation": quat_z(yaw)},
-                   "size": {"x": r.car_length_m, "y": r.car_width_m, "z": 1.5},
-                   "color": {"r": rgb[0], "g": rgb[1], "b": rgb[2], "a": 0.9}})
+        let cube = |x_m: f64, y_m: f64, yaw_rad: f64, rgb: [f64; 3]| Cube {
+            pose: pose(x_m, y_m, 0.75, yaw_rad),
+            size: Vec3 { x: r.car_length_m, y: r.car_width_m, z: 1.5 },
+            color: Color { r: rgb[0], g: rgb[1], b: rgb[2], a: 0.9 },
         };
         let mut cubes = vec![cube(f.x_m, f.y_m, f.heading_rad, [0.1, 0.5, 1.0])];
         for n in [&f.leader, &f.left_leader, &f.left_follower, &f.right_leader, &f.right_follower].into_iter().flatten() {
@@ -271,8 +387,16 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
             let d = r.car_length_m / 2.0;
             cubes.push(cube(n.x_m - d * c, n.y_m - d * s, f.heading_rad, [0.9, 0.4, 0.1]));
         }
-        push(ns, CH_TRAFFIC, seq, &json!({"deletions": [], "entities": [{"timestamp": stamp(ns), "frame_id": "map",
-            "id": "traffic", "lifetime": stamp(80_000_000), "frame_locked": false, "cubes": cubes, "lines": []}]}))?;
+        let traffic = SceneEntity {
+            timestamp: stamp(ns),
+            frame_id: "map",
+            id: "traffic",
+            lifetime: stamp(80_000_000),
+            frame_locked: false,
+            cubes,
+            lines: Vec::new(),
+        };
+        push(ns, CH_TRAFFIC, seq, &SceneUpdate { deletions: [], entities: [traffic] })?;
     }
     for (k, i) in r.intentions.iter().enumerate() {
         push(ns_of(i.time_s), CH_INTENTIONS, k as u32, i)?;
@@ -309,13 +433,24 @@ mod erased {
 /// Write the run to `path` through a temporary file renamed into place
 /// once complete: a failed run leaves no file behind.
 pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
-    let messages = msgs(r)?;
-    let mut attachments = Vec::new();
-    for ep in r.episodes {
-        let mut buf = Cursor::new(Vec::new());
-        episode_mcap::write_episode_to(&mut buf, ep).map_err(|e| SimError::Record(e.to_string()))?;
-        attachments.push((ep, buf.into_inner()));
-    }
+    // The cut episodes' files are independent of the message list: encode
+    // them on a second thread (the bytes do not depend on the threads).
+    let (messages, attachments) = std::thread::scope(|scope| {
+        let episodes = scope.spawn(|| -> Result<Vec<(&Episode, Vec<u8>)>, SimError> {
+            r.episodes
+                .iter()
+                .map(|ep| {
+                    let mut buf = Cursor::new(Vec::new());
+                    episode_mcap::write_episode_to(&mut buf, ep).map_err(|e| SimError::Record(e.to_string()))?;
+                    Ok((ep, buf.into_inner()))
+                })
+                .collect()
+        });
+        let messages = msgs(r);
+        let attachments = episodes.join().unwrap_or_else(|_| Err(SimError::Record("the episode encoder thread panicked".into())));
+        (messages, attachments)
+    });
+    let (messages, attachments) = (messages?, attachments?);
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
     let tmp = tempfile::Builder::new()
@@ -327,7 +462,9 @@ pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
         let rec = |e: mcap::McapError| SimError::Record(e.to_string());
         let options = WriteOptions::new()
             .compression(Some(Compression::Zstd))
+            // Level 1, as the episode files (see anticipator's episode_mcap).
             .compression_threads(0)
+            .compression_level(1)
             .library(format!("b4c-sim/{}", env!("CARGO_PKG_VERSION")));
         let mut w = options.create(BufWriter::new(tmp.as_file())).map_err(rec)?;
         w.write_metadata(&Metadata {

@@ -63,11 +63,17 @@ static LOADING: Mutex<()> = Mutex::new(());
 /// Python code run inside the interpreter; kept as Python because it is
 /// `site`'s own logic.
 const ACTIVATE: &CStr = cr#"
-import site, sys
+import os, site, sys
 
 def activate(site_packages, include_system, executable):
     if site_packages in sys.path:
         return
+    # libsumo's import pulls in numpy, whose OpenBLAS starts a spinning
+    # thread per core; b4c never calls BLAS from Python, and with one b4c
+    # process per core (generate, suite) those threads steal the other
+    # workers' CPU. Read by OpenBLAS when it loads, so set before the import.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     # Embedded, sys.executable is a guess from PATH; code that spawns
     # "itself" (multiprocessing, some sumolib helpers) needs the venv's.
     if executable:
@@ -148,7 +154,14 @@ fn import(py: Python<'_>, env: &PythonEnv) -> Result<Libsumo, SumoError> {
         site_packages: env.site_packages.clone(),
         message: one_line(&SumoError::from_py(py, &err, None).to_string()),
     };
-    let module = py.import("libsumo").map_err(import_error)?;
+    // libsumo prints notices (a pyarrow mismatch, for one) with `print` at
+    // import; b4c's stdout carries JSON summaries, so they go to stderr.
+    let sys = py.import("sys").map_err(plain)?;
+    let stdout = sys.getattr("stdout").map_err(plain)?;
+    sys.setattr("stdout", sys.getattr("stderr").map_err(plain)?).map_err(plain)?;
+    let module = py.import("libsumo");
+    sys.setattr("stdout", stdout).map_err(plain)?;
+    let module = module.map_err(import_error)?;
 
     // Two version sources: the wheel's metadata and the compiled library's
     // own label; both must be the pinned release.
