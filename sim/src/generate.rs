@@ -292,7 +292,7 @@ fn show(c: &BTreeMap<Maneuver, usize>) -> String {
 /// knobs (the run applies them to the scenario and the driver profile), no
 /// recording.
 fn run_options(work_dir: &Path, plan: &Plan) -> RunOptions {
-    RunOptions { knobs: plan.knobs.clone(), ..RunOptions::new(work_dir) }
+    RunOptions { knobs: plan.knobs.clone(), preflight: run::PreflightPolicy::OncePerNetwork, ..RunOptions::new(work_dir) }
 }
 
 /// The `shard_size` episodes of shard `shard`, in order (the last shard of

@@ -36,7 +36,7 @@ use crate::network::RoadNet;
 use crate::python_env::PythonEnv;
 use crate::record::{self, EgoFrame, Neighbour, RunRecord};
 use crate::scenario::{Scenario, STEP_S};
-use crate::sumo::{Sumo, SumoError, SumoTools, VehicleSpec, XY};
+use crate::sumo::{Preflight, Sumo, SumoError, SumoTools, VehicleSpec, XY};
 
 pub const EGO_ID: &str = "ego";
 
@@ -45,6 +45,11 @@ pub const INTERSECTION_RADIUS_M: f64 = 15.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
+    /// The network read and the routes written (b4c's side of the inputs).
+    Prepare,
+    /// SUMO's start (its dry run, the network load) through the ego's
+    /// insertion, and its close.
+    Start,
     SumoRead,
     Driver,
     Physics,
@@ -57,7 +62,9 @@ pub enum Stage {
 }
 
 impl Stage {
-    pub const ALL: [Stage; 9] = [
+    pub const ALL: [Stage; 11] = [
+        Stage::Prepare,
+        Stage::Start,
         Stage::SumoRead,
         Stage::Driver,
         Stage::Physics,
@@ -70,6 +77,8 @@ impl Stage {
     ];
     pub fn name(self) -> &'static str {
         match self {
+            Stage::Prepare => "prepare",
+            Stage::Start => "start",
             Stage::SumoRead => "sumo_read",
             Stage::Driver => "driver",
             Stage::Physics => "physics",
@@ -85,7 +94,7 @@ impl Stage {
 
 /// Wall time per stage.
 #[derive(Debug, Clone, Default)]
-pub struct Timers([f64; 9]);
+pub struct Timers([f64; Stage::ALL.len()]);
 
 impl Timers {
     fn time<R>(&mut self, s: Stage, f: impl FnOnce() -> R) -> R {
@@ -117,11 +126,47 @@ pub struct RunOptions {
     /// Leave the per-run SUMO inputs (route file, SUMO log) in
     /// `work_dir/runs` instead of deleting them (`b4c run --keep-inputs`).
     pub keep_inputs: bool,
+    /// When SUMO's arguments are dry-run in a child `sumo` first (see
+    /// `sumo::preflight`).
+    pub preflight: PreflightPolicy,
+}
+
+/// When a run dry-runs SUMO's arguments in a child process before starting
+/// it in-process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PreflightPolicy {
+    /// Every run: a network or input that crashes SUMO is an error, not the
+    /// end of the process.
+    #[default]
+    Always,
+    /// Once per network file per process: for many drives of one plan on
+    /// inputs b4c wrote itself (`b4c generate`'s workers), where the dry run
+    /// was a fifth of the CPU. Later runs on a network that passed skip it.
+    OncePerNetwork,
+}
+
+/// Network files that passed a preflight in this process.
+static VETTED_NETWORKS: std::sync::Mutex<std::collections::BTreeSet<PathBuf>> = std::sync::Mutex::new(std::collections::BTreeSet::new());
+
+fn preflight_for(policy: PreflightPolicy, net_file: &Path) -> Preflight {
+    let vetted = || VETTED_NETWORKS.lock().map(|set| set.contains(net_file)).unwrap_or(false);
+    match policy {
+        PreflightPolicy::OncePerNetwork if vetted() => Preflight::Skip,
+        _ => Preflight::Subprocess,
+    }
 }
 
 impl RunOptions {
     pub fn new(work_dir: impl Into<PathBuf>) -> RunOptions {
-        RunOptions { work_dir: work_dir.into(), out: None, profile: None, driver_overrides: Vec::new(), knobs: Vec::new(), keep_inputs: false }
+        RunOptions {
+            work_dir: work_dir.into(),
+            out: None,
+            profile: None,
+            driver_overrides: Vec::new(),
+            knobs: Vec::new(),
+            keep_inputs: false,
+            preflight: PreflightPolicy::Always,
+        }
     }
 }
 
@@ -319,8 +364,9 @@ pub fn run(env: &PythonEnv, sc: &Scenario, opts: &RunOptions) -> Result<RunOutpu
     let sc = &sc;
     let tools = SumoTools::locate(env)?;
     let params = CarParams::default();
-    let prep = prepare(sc, &tools, &opts.work_dir, &params)?;
-    let result = drive(env, sc, opts, &prep, params, profile, wall);
+    let mut timers = Timers::default();
+    let prep = timers.time(Stage::Prepare, || prepare(sc, &tools, &opts.work_dir, &params))?;
+    let result = drive(env, sc, opts, &prep, params, profile, wall, timers);
     if !opts.keep_inputs {
         let _ = std::fs::remove_file(&prep.routes_file);
         let _ = std::fs::remove_file(prep.routes_file.with_extension("log"));
@@ -328,6 +374,7 @@ pub fn run(env: &PythonEnv, sc: &Scenario, opts: &RunOptions) -> Result<RunOutpu
     result
 }
 
+#[allow(clippy::too_many_arguments)]
 fn drive(
     env: &PythonEnv,
     sc: &Scenario,
@@ -336,11 +383,17 @@ fn drive(
     params: CarParams,
     profile: DriverProfile,
     wall: Instant,
+    mut timers: Timers,
 ) -> Result<RunOutput, SimError> {
     let net = &prep.net;
-    let mut sumo = Sumo::start(env, &prep.args)?;
+    let started = Instant::now();
+    let mut sumo = Sumo::start_with(env, &prep.args, preflight_for(opts.preflight, &prep.net_file))?;
+    if opts.preflight == PreflightPolicy::OncePerNetwork {
+        if let Ok(mut set) = VETTED_NETWORKS.lock() {
+            set.insert(prep.net_file.clone());
+        }
+    }
     let sumo_version = sumo.version_label().to_string();
-    let mut timers = Timers::default();
     let mut driver = Driver::new(&sc.ego, net, prep.route.clone(), prep.start_lane, sc.seed);
 
     // The ego enters as a SUMO vehicle on the driver's route.
@@ -371,6 +424,7 @@ fn drive(
     let half = params.length_m / 2.0;
     let centre = [front.x - half * heading.cos(), front.y - half * heading.sin()];
     let mut body = EgoBody::new(params, centre, heading, sumo.vehicle_speed(EGO_ID)?);
+    timers.0[Stage::Start as usize] += started.elapsed().as_secs_f64();
     let controller = Controller::default();
 
     let n_frames = (sc.duration_s / STEP_S).round() as usize;
@@ -463,7 +517,7 @@ fn drive(
             Ok(())
         })?;
     }
-    sumo.close()?;
+    timers.time(Stage::Start, || sumo.close())?;
 
     let simulated_s = (frames.len() - 1) as f64 * STEP_S;
     let maneuvers = timers.time(Stage::Label, || labels::label_maneuvers(&motions, &driver.intentions));
