@@ -243,7 +243,10 @@ pub struct Controller {
     pub lateral_lead_s_per_ms: f64,
     /// Lateral acceleration the driver accepts in bends (m/s^2).
     pub max_lateral_accel_ms2: f64,
-    /// Deceleration used to slow for a bend ahead (m/s^2).
+    /// Deceleration used to slow for a bend ahead (m/s^2). Drivers slow
+    /// early and gently for a turn: the real events enter their last 6 s
+    /// before a turn at 27-33 km/h on average; at 2.5 m/s^2 the simulated
+    /// car held 48 km/h until the last 2 s.
     pub comfort_decel_ms2: f64,
 }
 
@@ -257,7 +260,7 @@ impl Default for Controller {
             gain_speed: 2.0,
             lateral_lead_s_per_ms: 0.005,
             max_lateral_accel_ms2: 3.0,
-            comfort_decel_ms2: 2.5,
+            comfort_decel_ms2: 1.0,
         }
     }
 }
@@ -456,8 +459,13 @@ mod lane_change_tests {
     fn turn(radius: f64, v: f64, left: bool) -> (f64, f64) {
         let sign = if left { 1.0 } else { -1.0 };
         let mut pts = vec![[-100.0, 0.0], [0.0, 0.0]];
-        for i in 1..=30 {
-            let a = std::f64::consts::FRAC_PI_2 * f64::from(i) / 30.0;
+        // Vertices at most 2 m apart, as lane shapes are: on a coarser
+        // polyline the bend-speed look-ahead reads each vertex's kink as a
+        // much tighter curve and slows the car (26 m segments of a 500 m
+        // radius read as 77 m).
+        let n = ((std::f64::consts::FRAC_PI_2 * radius / 2.0).ceil() as u32).max(30);
+        for i in 1..=n {
+            let a = std::f64::consts::FRAC_PI_2 * f64::from(i) / f64::from(n);
             pts.push([radius * a.sin(), sign * radius * (1.0 - a.cos())]);
         }
         pts.push([radius, sign * (radius + 200.0)]);

@@ -184,10 +184,19 @@ pub fn cut_episodes(
             first_tracked_frame: first_tracked.min(EPISODE_FRAMES_BEFORE),
             maneuver_start_frame: EPISODE_FRAMES_BEFORE,
             inside: ins,
-            outside: outside[lo..=f].to_vec(),
+            outside: annotated(&outside[lo..=f], &outside[f]),
         });
     }
     out
+}
+
+/// A cut episode's outside frames with the lane position and intersection
+/// flag of `at` (its maneuver-start frame) on every frame: the real data
+/// annotates them once per event (`laneInfo`), where the maneuver starts
+/// (the lane a change leaves, the junction a turn takes), and the extractor
+/// reads them so. Speed and junction distance stay per frame, as recorded.
+fn annotated(frames: &[OutsideFrame], at: &OutsideFrame) -> Vec<OutsideFrame> {
+    frames.iter().map(|o| OutsideFrame { lane: at.lane, intersection: at.intersection, ..o.clone() }).collect()
 }
 
 /// `sim<seed>_<scenario>`: the drive id of a run's episodes (what
