@@ -161,7 +161,7 @@ pub fn run(a: GenerateArgs) -> Result<ExitCode> {
     if a.episodes == 0 || a.episodes > 10_000_000 {
         bail!("--episodes must be between 1 and 10000000");
     }
-    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = a.jobs.unwrap_or_else(crate::parallel::default_jobs);
     if jobs == 0 || jobs > 256 {
         bail!("--jobs must be between 1 and 256");
     }

@@ -9,7 +9,7 @@ use clap::{Args, Subcommand};
 
 use crate::suite::bless::{bless, Margins};
 use crate::suite::exec::{self, RunResult};
-use crate::suite::pool::default_jobs;
+use crate::parallel::default_jobs;
 use crate::suite::spec::Suite;
 use crate::suite::{junit, table};
 

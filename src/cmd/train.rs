@@ -77,7 +77,7 @@ pub fn config(kind: ModelKind, setting: Setting, epochs: Option<usize>, lr: Opti
     cfg
 }
 
-fn probs(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec<f32>>, anticipator::Maneuver)> {
+pub(super) fn probs(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec<f32>>, anticipator::Maneuver)> {
     events.iter().map(|e| (model.step_probs(&e.features), e.actual)).collect()
 }
 
@@ -94,6 +94,41 @@ fn put(metrics: &mut std::collections::BTreeMap<String, f64>, set: &str, r: &Rep
     ] {
         metrics.insert(format!("{set}.{k}"), v);
     }
+}
+
+/// Trains `cfg` on `sequences` with a progress bar and keeps the checkpoint
+/// (every epoch, or the last with `Selection::Last`) and threshold of the
+/// best macro F1 on `validation`. Shared by fold and data-set training.
+pub(super) fn train_selected(
+    cfg: &TrainConfig,
+    sequences: &[anticipator::import::fold_pickle::LabelledSequence],
+    validation: &[Event],
+    classes: &[anticipator::Maneuver],
+    select: Selection,
+) -> Result<(f32, Model)> {
+    let grid = reference_threshold_grid();
+    let pb = progress::bar(cfg.epochs as u64, "epochs");
+    let mut best: Option<(f64, f32, Model)> = None;
+    let mut on_epoch = |_e: usize, loss: f64| {
+        pb.inc(1);
+        pb.set_message(format!("loss {loss:.4}"));
+    };
+    let epochs = cfg.epochs;
+    let mut on_checkpoint = |c: Checkpoint| {
+        if select == Selection::Last && c.epoch != epochs {
+            return Ok(());
+        }
+        let s = sweep_threshold(&probs(c.model, validation), classes, &grid)
+            .map_err(|e| anticipator::train::TrainError::Callback(e.to_string()))?;
+        if best.as_ref().is_none_or(|b| s.best.f1_macro > b.0) {
+            best = Some((s.best.f1_macro, s.best.threshold, c.model.clone()));
+        }
+        Ok(())
+    };
+    train(cfg, sequences, &mut on_epoch, &mut on_checkpoint)?;
+    pb.finish_and_clear();
+    let Some((_, threshold, model)) = best else { bail!("no checkpoint was scored") };
+    Ok((threshold, model))
 }
 
 pub fn run(a: TrainArgs) -> Result<ExitCode> {
@@ -114,30 +149,8 @@ pub fn run(a: TrainArgs) -> Result<ExitCode> {
     let test = events_from_split(&fold.test, a.setting).map_err(anyhow::Error::msg)?;
     let (train_set, validation) = carve_validation(&fold.train.sequences, a.setting, a.validation_fraction, a.seed);
     let cfg = config(a.model, a.setting, a.epochs, a.learning_rate, a.seed, a.threads);
-    let grid = reference_threshold_grid();
     let classes = a.setting.classes();
-    let pb = progress::bar(cfg.epochs as u64, "epochs");
-    let mut best: Option<(f64, f32, Model)> = None;
-    let mut on_epoch = |_e: usize, loss: f64| {
-        pb.inc(1);
-        pb.set_message(format!("loss {loss:.4}"));
-    };
-    let select = a.select;
-    let epochs = cfg.epochs;
-    let mut on_checkpoint = |c: Checkpoint| {
-        if select == Selection::Last && c.epoch != epochs {
-            return Ok(());
-        }
-        let s = sweep_threshold(&probs(c.model, &validation), classes, &grid)
-            .map_err(|e| anticipator::train::TrainError::Callback(e.to_string()))?;
-        if best.as_ref().is_none_or(|b| s.best.f1_macro > b.0) {
-            best = Some((s.best.f1_macro, s.best.threshold, c.model.clone()));
-        }
-        Ok(())
-    };
-    train(&cfg, &train_set, &mut on_epoch, &mut on_checkpoint)?;
-    pb.finish_and_clear();
-    let Some((_, threshold, mut model)) = best else { bail!("no checkpoint was scored") };
+    let (threshold, mut model) = train_selected(&cfg, &train_set, &validation, classes, a.select)?;
     let val_report = score(&probs(&model, &validation), classes, threshold)?;
     let test_report = score(&probs(&model, &test), classes, threshold)?;
     let card = model.card_mut();

@@ -19,13 +19,12 @@ use anticipator::import::fold_pickle::LabelledSequence;
 use anticipator::model::io::sha256_hex;
 use anticipator::model::save;
 use anticipator::rng::SplitMix64;
-use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold};
-use anticipator::sequence_model::SequenceModel;
-use anticipator::train::paper::MIN_PREFIX_WINDOWS;
-use anticipator::train::{train, Checkpoint, Event};
+use anticipator::scoring::score;
+use anticipator::train::paper::augmented_training_set;
+use anticipator::train::Event;
 use anyhow::{bail, Context, Result};
 
-use super::train::{command_line, config, Selection, TrainArgs};
+use super::train::{command_line, config, probs, train_selected, TrainArgs};
 use crate::progress;
 
 /// Splits events by drive: about `fraction` of the drives (at least one,
@@ -41,27 +40,13 @@ fn split_by_drive(events: Vec<FeatureEvent>, fraction: f64, seed: u64) -> (Vec<F
 }
 
 /// Training sequences: each event and its prefixes, classes balanced by
-/// repetition (see the module doc).
+/// repetition (see the module doc); events of other classes are left out.
 fn augment(events: &[FeatureEvent], classes: &[anticipator::Maneuver]) -> Vec<LabelledSequence> {
-    let label = |e: &FeatureEvent| classes.iter().position(|&c| c == e.maneuver).map(|k| (k + 1) as u8);
-    let count = |l: u8| events.iter().filter(|e| label(e) == Some(l)).count();
-    let straight = count(1).max(1);
-    let mut out = Vec::new();
-    for e in events {
-        let Some(l) = label(e) else { continue };
-        let repeat = ((straight as f64 / count(l).max(1) as f64).round() as usize).max(1);
-        for _ in 0..repeat {
-            let min = MIN_PREFIX_WINDOWS.min(e.features.len());
-            for len in (min..=e.features.len()).rev() {
-                out.push(LabelledSequence { features: e.features[..len].to_vec(), labels: vec![l; len] });
-            }
-        }
-    }
-    out
-}
-
-fn probs(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec<f32>>, anticipator::Maneuver)> {
-    events.iter().map(|e| (model.step_probs(&e.features), e.actual)).collect()
+    let labelled: Vec<(u8, &[Vec<f32>])> = events
+        .iter()
+        .filter_map(|e| classes.iter().position(|&c| c == e.maneuver).map(|k| ((k + 1) as u8, e.features.as_slice())))
+        .collect();
+    augmented_training_set(&labelled)
 }
 
 pub fn run(a: &TrainArgs, dir: &Path) -> Result<ExitCode> {
@@ -91,29 +76,7 @@ pub fn run(a: &TrainArgs, dir: &Path) -> Result<ExitCode> {
     let sequences = augment(&train_events, classes);
     let validation: Vec<Event> = val_events.iter().map(|e| Event { features: e.features.clone(), actual: e.maneuver }).collect();
     let cfg = config(a.model, setting, a.epochs, a.learning_rate, a.seed, a.threads);
-    let grid = reference_threshold_grid();
-    let pb = progress::bar(cfg.epochs as u64, "epochs");
-    let mut best: Option<(f64, f32, anticipator::model::Model)> = None;
-    let mut on_epoch = |_e: usize, loss: f64| {
-        pb.inc(1);
-        pb.set_message(format!("loss {loss:.4}"));
-    };
-    let select = a.select;
-    let epochs = cfg.epochs;
-    let mut on_checkpoint = |c: Checkpoint| {
-        if select == Selection::Last && c.epoch != epochs {
-            return Ok(());
-        }
-        let s = sweep_threshold(&probs(c.model, &validation), classes, &grid)
-            .map_err(|e| anticipator::train::TrainError::Callback(e.to_string()))?;
-        if best.as_ref().is_none_or(|b| s.best.f1_macro > b.0) {
-            best = Some((s.best.f1_macro, s.best.threshold, c.model.clone()));
-        }
-        Ok(())
-    };
-    train(&cfg, &sequences, &mut on_epoch, &mut on_checkpoint)?;
-    pb.finish_and_clear();
-    let Some((_, threshold, mut model)) = best else { bail!("no checkpoint was scored") };
+    let (threshold, mut model) = train_selected(&cfg, &sequences, &validation, classes, a.select)?;
     let val_report = score(&probs(&model, &validation), classes, threshold)?;
     let card = model.card_mut();
     card.threshold = threshold;

@@ -10,7 +10,8 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::metrics::{self, anticipator_metrics};
-use super::pool::{last_line, map_jobs};
+use super::pool::last_line;
+use crate::parallel::map_jobs;
 use super::spec::{Bound, ScenarioRef, Suite};
 
 /// One child run to make.
