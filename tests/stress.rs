@@ -46,8 +46,11 @@ fn tiny_sweep_end_to_end_and_deterministic() {
     assert_eq!(sweeps.len(), 1);
     let s = &sweeps[0];
     assert_eq!((s["knob"].as_str(), s["unit"].as_str(), s["plot"].as_str()), (Some("distraction-rate-per-min"), Some("per min"), Some("distraction-rate-per-min.png")));
-    // Whether the knob reached the episodes is reported, not assumed.
-    assert!(s["knob_changed_data"].is_boolean(), "{s}");
+    // The knob reached the episodes: the two points' data differ (the
+    // report computes this from the data digests, not from the flag).
+    assert_eq!(s["knob_changed_data"], true, "{s}");
+    let digests: Vec<&str> = s["points"].as_array().unwrap().iter().map(|p| p["data_digest"].as_str().unwrap()).collect();
+    assert_ne!(digests[0], digests[1], "{s}");
     let points = s["points"].as_array().unwrap();
     assert_eq!(points.iter().map(|p| p["value"].as_f64().unwrap()).collect::<Vec<_>>(), vec![0.0, 6.0]);
     for p in points {
