@@ -98,6 +98,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     opts.driver_overrides = a.driver;
     opts.knobs = a.set;
     opts.keep_inputs = a.keep_inputs;
+    // The bench times the full run and then SUMO alone in this process;
+    // the second would skip the interpreter start and libsumo import the
+    // first pays, so both come after it.
+    let interpreter_start_s = if a.bench { Some(sim::sumo::preload(&env)?) } else { None };
     let output = run::run(&env, &sc, &opts)?;
     let summary = &output.summary;
     // Written before the summary is printed, so a failure to write it fails
@@ -121,6 +125,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             "sumo_alone_wall_s": alone,
             "sumo_alone_real_time_factor": sc.duration_s / alone.max(1e-9),
             "full_over_sumo_alone": summary.wall_s / alone.max(1e-9),
+            // Excluded from both wall times above.
+            "interpreter_start_s": interpreter_start_s,
             "stages_s": summary.stages_s,
             "targets": {"real_time_factor_min": 40.0, "full_over_sumo_alone_max": 1.5},
         });

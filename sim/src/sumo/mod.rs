@@ -15,3 +15,13 @@ pub use bridge::{LonLat, Preflight, Sumo, VehicleSpec, XY};
 pub use error::SumoError;
 pub use interpreter::LIBSUMO_VERSION;
 pub use tools::SumoTools;
+
+/// Starts the embedded Python and imports libsumo from `env` now (it is
+/// otherwise done by the first [`Sumo::start`]); returns the seconds it
+/// took. For benchmarks that compare runs in one process: only the first
+/// pays for the import.
+pub fn preload(env: &crate::python_env::PythonEnv) -> Result<f64, SumoError> {
+    let t0 = std::time::Instant::now();
+    interpreter::load(env)?;
+    Ok(t0.elapsed().as_secs_f64())
+}
