@@ -139,13 +139,11 @@ fn generation_is_deterministic_resumable_and_verified() {
         .arg(&model)
         .output()
         .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    if o.status.success() {
-        let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        assert!(s["events"].as_u64().unwrap() > 0, "{s}");
-        assert!(model.is_file());
-    } else {
-        // Episodes without an inside stream have no windows; the error says so.
-        assert!(err.contains("tracked face frames") && !err.contains("panicked"), "{err}");
-    }
+    // Every generated episode carries the simulated inside stream, so the
+    // data set has windows to train on.
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(s["events"].as_u64().unwrap() > 0 && s["validation_events"].as_u64().unwrap() > 0, "{s}");
+    assert!(s["validation"]["f1"].as_f64().is_some_and(|f| (0.0..=1.0).contains(&f)), "{s}");
+    assert!(model.is_file());
 }

@@ -81,7 +81,7 @@ pub(super) fn probs(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec
     events.iter().map(|e| (model.step_probs(&e.features), e.actual)).collect()
 }
 
-fn put(metrics: &mut std::collections::BTreeMap<String, f64>, set: &str, r: &Report) {
+pub(super) fn put(metrics: &mut std::collections::BTreeMap<String, f64>, set: &str, r: &Report) {
     for (k, v) in [
         ("pr", r.pr_macro),
         ("re", r.re_macro),

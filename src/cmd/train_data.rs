@@ -24,7 +24,7 @@ use anticipator::train::paper::augmented_training_set;
 use anticipator::train::Event;
 use anyhow::{bail, Context, Result};
 
-use super::train::{command_line, config, probs, train_selected, TrainArgs};
+use super::train::{command_line, config, probs, put, train_selected, Selection, TrainArgs};
 use crate::progress;
 
 /// Splits events by drive: about `fraction` of the drives (at least one,
@@ -80,18 +80,13 @@ pub fn run(a: &TrainArgs, dir: &Path) -> Result<ExitCode> {
     let val_report = score(&probs(&model, &validation), classes, threshold)?;
     let card = model.card_mut();
     card.threshold = threshold;
-    card.training.selection = "validation: checkpoint and threshold by macro F1 on held-out drives of the data set".into();
-    card.training.validation_events = validation.len();
-    for (k, v) in [
-        ("pr", val_report.pr_macro),
-        ("re", val_report.re_macro),
-        ("f1", val_report.f1_macro),
-        ("ttm_s", val_report.ttm_s),
-        ("fpp", val_report.fpp),
-        ("events", val_report.events as f64),
-    ] {
-        card.metrics.insert(format!("validation.{k}"), v);
+    card.training.selection = match a.select {
+        Selection::Validation => "validation: checkpoint and threshold by macro F1 on held-out drives of the data set",
+        Selection::Last => "last-epoch: threshold by macro F1 on held-out drives of the data set",
     }
+    .into();
+    card.training.validation_events = validation.len();
+    put(&mut card.metrics, "validation", &val_report);
     card.provenance.data = format!("generated data set {} ({} episodes)", dir.display(), ds.entries.len());
     let manifest = dir.join(anticipator::dataset::MANIFEST_FILE);
     let bytes = std::fs::read(&manifest).with_context(|| format!("cannot read {}", manifest.display()))?;
