@@ -49,11 +49,11 @@ impl Tracker<'_> {
         }
         if state.lost_frames_left > 0 {
             state.lost_frames_left -= 1;
-            return InsideFrame {
+            return reported(InsideFrame {
                 face_box_px: state.last_box_px,
                 likelihood: Some(s.lost_likelihood_mean + s.likelihood_sd * normal(rng)),
                 ..InsideFrame::default()
-            };
+            });
         }
         let shift = [s.shape_jitter_px * normal(rng), s.shape_jitter_px * normal(rng)];
         let points: Vec<[f64; 2]> = landmarks_px
@@ -66,15 +66,39 @@ impl Tracker<'_> {
         state.last_box_px = face_box;
         let euler = [0, 1, 2].map(|i| s.euler_gain[i] * euler_true_rad[i] + s.euler_offset_rad[i] + s.euler_sd_rad[i] * normal(rng));
         let likelihood = s.likelihood_mean - s.likelihood_per_yaw * euler_true_rad[1].abs() + s.likelihood_sd * normal(rng);
-        InsideFrame {
+        reported(InsideFrame {
             face_box_px: face_box,
             match_prev_px: points.clone(),
             match_next_px: points.clone(),
             landmarks_px: points,
             head_euler_rad: Some(euler),
             likelihood: Some(likelihood),
-        }
+        })
     }
+}
+
+/// Resolution of what the tracker reports, as steps per unit: 1/1000 px,
+/// 1e-5 rad, 1e-4 of likelihood. (Divided by an exact integer, a rounded
+/// value is the double nearest its decimal, which JSON writes short.)
+pub const STEPS_PER_PX: f64 = 1e3;
+pub const STEPS_PER_RAD: f64 = 1e5;
+pub const STEPS_PER_LIKELIHOOD: f64 = 1e4;
+
+/// The frame as the tracker writes it: to 1/1000 px and 1e-5 rad. The
+/// tracker's own error is ~1 px and ~0.01 rad, so the digits below these
+/// are noise; writing them tripled the size (and the time) of the
+/// recording's `/inside` JSON. Rounded here, at the source, so the episode
+/// in memory and the one read back from a recording are the same numbers.
+fn reported(mut f: InsideFrame) -> InsideFrame {
+    let q = |v: f64, steps: f64| (v * steps).round() / steps;
+    let px = |p: &mut [f64; 2]| *p = p.map(|v| q(v, STEPS_PER_PX));
+    f.landmarks_px.iter_mut().for_each(px);
+    f.match_prev_px.iter_mut().for_each(px);
+    f.match_next_px.iter_mut().for_each(px);
+    f.face_box_px = f.face_box_px.map(|b| b.map(|v| q(v, STEPS_PER_PX)));
+    f.head_euler_rad = f.head_euler_rad.map(|e| e.map(|v| q(v, STEPS_PER_RAD)));
+    f.likelihood = f.likelihood.map(|v| q(v, STEPS_PER_LIKELIHOOD));
+    f
 }
 
 /// `[x, y, w, h]` of the points, as the real box is.
