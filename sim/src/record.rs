@@ -316,6 +316,7 @@ fn attachment_name(ep: &Episode) -> String {
     format!("episodes/{}.mcap", ep.id)
 }
 
+/// One message, serialised.
 struct Msg {
     time_ns: u64,
     channel: usize,
@@ -323,15 +324,17 @@ struct Msg {
     body: Vec<u8>,
 }
 
-fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
-    let mut out = Vec::with_capacity(r.frames.len() * 9 + 16);
-    // Serialised straight from the typed value: no intermediate `Value`.
-    let mut push = |time_ns: u64, channel: usize, sequence: u32, v: &dyn erased::Ser| -> Result<(), SimError> {
-        let body = v.to_json().map_err(|e| SimError::Record(e.to_string()))?;
-        out.push(Msg { time_ns, channel, sequence, body });
-        Ok(())
-    };
-    push(0, CH_EPISODE, 0, &header_json(r.drive))?;
+/// A message before serialisation: a typed value, written straight to
+/// JSON (no intermediate `Value`).
+type Emit<'e> = dyn FnMut(u64, usize, u32, &dyn erased::Ser) -> Result<(), SimError> + 'e;
+
+/// Every message of the run, in file order, to `emit`: log times
+/// non-decreasing, and at equal times the frame's messages first, in
+/// channel order (inside before outside, as the episode reader expects of
+/// a frame), then the sparse ones (intentions, ground truth, episode
+/// references) in that order.
+fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
+    emit(0, CH_EPISODE, 0, &header_json(r.drive))?;
     let lines: Vec<Line> = r
         .roads
         .iter()
@@ -345,19 +348,42 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
         })
         .collect();
     let roads = SceneEntity { timestamp: stamp(0), frame_id: "map", id: "roads", lifetime: stamp(0), frame_locked: false, cubes: Vec::new(), lines };
-    push(0, CH_ROADS, 0, &SceneUpdate { deletions: [], entities: [roads] })?;
+    emit(0, CH_ROADS, 0, &SceneUpdate { deletions: [], entities: [roads] })?;
+
+    // The sparse messages, stably by time, merged in after the frames at
+    // or before their time.
+    let mut sparse: Vec<(u64, usize, u32, Box<dyn erased::Ser + '_>)> = Vec::new();
+    for (k, i) in r.intentions.iter().enumerate() {
+        sparse.push((ns_of(i.time_s), CH_INTENTIONS, k as u32, Box::new(i)));
+    }
+    for (k, g) in r.ground_truth.iter().enumerate() {
+        sparse.push((ns_of(g.start_s), CH_GT, k as u32, Box::new(g)));
+    }
+    let drive_prefix = format!("{}_", crate::labels::drive_id(r.scenario_name, r.seed));
+    for (k, ep) in r.episodes.iter().enumerate() {
+        let range = ep.id.strip_prefix(&drive_prefix).unwrap_or("");
+        let mut it = range.split('_').map(|v| v.parse::<usize>().unwrap_or(0));
+        let (first, last) = (it.next().unwrap_or(0), it.next().unwrap_or(0));
+        sparse.push((ns_of(last as f64 * crate::scenario::STEP_S), CH_EPISODES, k as u32, Box::new(json!({"id": ep.id, "maneuver": ep.maneuver,
+            "first_frame": first, "last_frame": last, "attachment": attachment_name(ep)}))));
+    }
+    sparse.sort_by_key(|m| m.0);
+    let mut sparse = sparse.into_iter().peekable();
+
+    let frame_ns = |i: usize| {
+        schema::frame_time_ns(i as u64, 1.0 / crate::scenario::STEP_S).ok_or_else(|| SimError::Record(format!("frame {i} has no log time")))
+    };
     for (i, f) in r.frames.iter().enumerate() {
         let seq = i as u32;
-        let ns = schema::frame_time_ns(i as u64, 1.0 / crate::scenario::STEP_S)
-            .ok_or_else(|| SimError::Record(format!("frame {i} has no log time")))?;
-        push(ns, CH_INSIDE, seq, &r.drive.inside[i])?;
-        push(ns, CH_OUTSIDE, seq, &r.drive.outside[i])?;
-        push(ns, CH_STATE, seq, f)?;
+        let ns = frame_ns(i)?;
+        emit(ns, CH_INSIDE, seq, &r.drive.inside[i])?;
+        emit(ns, CH_OUTSIDE, seq, &r.drive.outside[i])?;
+        emit(ns, CH_STATE, seq, f)?;
         if let Some(h) = r.head_poses.get(i) {
-            push(ns, CH_HEAD_TRUE, seq, h)?;
+            emit(ns, CH_HEAD_TRUE, seq, h)?;
         }
-        push(ns, CH_POSE, seq, &PoseInFrame { timestamp: stamp(ns), frame_id: "map", pose: pose(f.x_m, f.y_m, 0.0, f.heading_rad) })?;
-        push(ns, CH_TF, seq, &FrameTransform {
+        emit(ns, CH_POSE, seq, &PoseInFrame { timestamp: stamp(ns), frame_id: "map", pose: pose(f.x_m, f.y_m, 0.0, f.heading_rad) })?;
+        emit(ns, CH_TF, seq, &FrameTransform {
             timestamp: stamp(ns),
             parent_frame_id: "map",
             child_frame_id: "ego",
@@ -365,7 +391,7 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
             rotation: quat_z(f.heading_rad),
         })?;
         if let (Some(lat), Some(lon)) = (f.latitude, f.longitude) {
-            push(ns, CH_LOCATION, seq, &LocationFix {
+            emit(ns, CH_LOCATION, seq, &LocationFix {
                 timestamp: stamp(ns),
                 frame_id: "ego",
                 latitude: lat,
@@ -396,46 +422,50 @@ fn msgs(r: &RunRecord<'_>) -> Result<Vec<Msg>, SimError> {
             cubes,
             lines: Vec::new(),
         };
-        push(ns, CH_TRAFFIC, seq, &SceneUpdate { deletions: [], entities: [traffic] })?;
+        emit(ns, CH_TRAFFIC, seq, &SceneUpdate { deletions: [], entities: [traffic] })?;
+        let next_ns = if i + 1 < r.frames.len() { Some(frame_ns(i + 1)?) } else { None };
+        while let Some((t, ch, k, v)) = sparse.next_if(|m| next_ns.is_none_or(|n| m.0 < n)) {
+            emit(t, ch, k, v.as_ref())?;
+        }
     }
-    for (k, i) in r.intentions.iter().enumerate() {
-        push(ns_of(i.time_s), CH_INTENTIONS, k as u32, i)?;
+    for (t, ch, k, v) in sparse {
+        emit(t, ch, k, v.as_ref())?;
     }
-    for (k, g) in r.ground_truth.iter().enumerate() {
-        push(ns_of(g.start_s), CH_GT, k as u32, g)?;
-    }
-    let drive_prefix = format!("{}_", crate::labels::drive_id(r.scenario_name, r.seed));
-    for (k, ep) in r.episodes.iter().enumerate() {
-        let range = ep.id.strip_prefix(&drive_prefix).unwrap_or("");
-        let mut it = range.split('_').map(|v| v.parse::<usize>().unwrap_or(0));
-        let (first, last) = (it.next().unwrap_or(0), it.next().unwrap_or(0));
-        push(ns_of(last as f64 * crate::scenario::STEP_S), CH_EPISODES, k as u32, &json!({"id": ep.id, "maneuver": ep.maneuver,
-            "first_frame": first, "last_frame": last, "attachment": attachment_name(ep)}))?;
-    }
-    // Stable: equal times keep channel order (inside before outside, as
-    // the episode reader expects of a frame).
-    out.sort_by_key(|m| m.time_ns);
-    Ok(out)
+    Ok(())
 }
 
-/// Object-safe JSON serialisation for the message list.
+/// Object-safe JSON serialisation for the message stream.
 mod erased {
     pub trait Ser {
-        fn to_json(&self) -> serde_json::Result<Vec<u8>>;
+        fn to_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()>;
     }
     impl<T: serde::Serialize> Ser for T {
-        fn to_json(&self) -> serde_json::Result<Vec<u8>> {
-            serde_json::to_vec(self)
+        fn to_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
+            serde_json::to_writer(out, self)
         }
     }
 }
 
+/// Messages in flight between the serialising thread and the writer: deep
+/// enough to ride out a chunk's compression, small enough to stay in cache.
+const PIPELINE_DEPTH: usize = 512;
+
 /// Write the run to `path` through a temporary file renamed into place
 /// once complete: a failed run leaves no file behind.
+///
+/// Three threads, all producing the same bytes as one would: the cut
+/// episodes' files are encoded on one (they are independent of the message
+/// stream), the messages are serialised on another, and this one writes
+/// (and compresses) them in order as they come.
 pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
-    // The cut episodes' files are independent of the message list: encode
-    // them on a second thread (the bytes do not depend on the threads).
-    let (messages, attachments) = std::thread::scope(|scope| {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".b4c-run.")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(|e| SimError::io(format!("cannot create a temporary file in {}", dir.display()), e))?;
+    std::thread::scope(|scope| -> Result<(), SimError> {
         let episodes = scope.spawn(|| -> Result<Vec<(&Episode, Vec<u8>)>, SimError> {
             r.episodes
                 .iter()
@@ -446,74 +476,87 @@ pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
                 })
                 .collect()
         });
-        let messages = msgs(r);
-        let attachments = episodes.join().unwrap_or_else(|_| Err(SimError::Record("the episode encoder thread panicked".into())));
-        (messages, attachments)
-    });
-    let (messages, attachments) = (messages?, attachments?);
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".b4c-run.")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .map_err(|e| SimError::io(format!("cannot create a temporary file in {}", dir.display()), e))?;
-    {
-        let rec = |e: mcap::McapError| SimError::Record(e.to_string());
-        let options = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            // Level 1, as the episode files (see anticipator's episode_mcap).
-            .compression_threads(0)
-            .compression_level(1)
-            .library(format!("b4c-sim/{}", env!("CARGO_PKG_VERSION")));
-        let mut w = options.create(BufWriter::new(tmp.as_file())).map_err(rec)?;
-        w.write_metadata(&Metadata {
-            name: schema::METADATA_NAME.into(),
-            metadata: BTreeMap::from([(schema::METADATA_FORMAT_VERSION_KEY.into(), schema::FORMAT_VERSION.to_string())]),
-        })
-        .map_err(rec)?;
-        w.write_metadata(&Metadata {
-            name: "b4c.run".into(),
-            metadata: BTreeMap::from([
-                ("scenario".into(), r.scenario_name.to_string()),
-                ("seed".into(), r.seed.to_string()),
-                ("sumo".into(), r.sumo_version.to_string()),
-                ("scenario_toml".into(), r.scenario_toml.to_string()),
-                ("driver_profile_toml".into(), r.profile_toml.to_string()),
-            ]),
-        })
-        .map_err(rec)?;
-        let mut ids = Vec::new();
-        for (topic, name, text) in channels() {
-            let schema_id = w.add_schema(name, schema::SCHEMA_ENCODING, text.as_bytes()).map_err(rec)?;
-            ids.push(w.add_channel(schema_id, topic, schema::MESSAGE_ENCODING, &BTreeMap::new()).map_err(rec)?);
-        }
-        for m in &messages {
-            let header = MessageHeader {
-                channel_id: ids[m.channel],
-                sequence: m.sequence,
-                log_time: m.time_ns,
-                publish_time: m.time_ns,
-            };
-            w.write_to_known_channel(&header, &m.body).map_err(rec)?;
-        }
-        for (ep, data) in &attachments {
-            let last = ep.frame_count().saturating_sub(1);
-            w.attach(&Attachment {
-                log_time: messages.last().map_or(0, |m| m.time_ns),
-                create_time: 0,
-                name: attachment_name(ep),
-                media_type: "application/x-mcap; profile=b4c.episode".into(),
-                data: Cow::Borrowed(data),
+        let (to_writer, from_serialiser) = std::sync::mpsc::sync_channel::<Msg>(PIPELINE_DEPTH);
+        // Written bodies come back for reuse: no allocation per message.
+        let (recycle, recycled) = std::sync::mpsc::channel::<Vec<u8>>();
+        let serialiser = scope.spawn(move || -> Result<(), SimError> {
+            each_msg(r, &mut |time_ns, channel, sequence, v| {
+                let mut body = recycled.try_recv().unwrap_or_default();
+                body.clear();
+                v.to_json(&mut body).map_err(|e| SimError::Record(e.to_string()))?;
+                // A closed channel: the writer failed and says why.
+                to_writer.send(Msg { time_ns, channel, sequence, body }).map_err(|_| SimError::Record("the run writer stopped".into()))
             })
-            .map_err(rec)?;
-            let _ = last;
-        }
-        w.finish().map_err(rec)?;
-        w.into_inner().flush().map_err(|e| SimError::io("flushing the run file", e))?;
-    }
+        });
+        let written = write_messages(tmp.as_file(), r, from_serialiser, &recycle, || {
+            episodes.join().unwrap_or_else(|_| Err(SimError::Record("the episode encoder thread panicked".into())))
+        });
+        let serialised = serialiser.join().unwrap_or_else(|_| Err(SimError::Record("the run serialiser thread panicked".into())));
+        // The writer's error is the cause when both failed.
+        written.and(serialised)
+    })?;
     tmp.as_file().sync_all().map_err(|e| SimError::io("syncing the run file", e))?;
     tmp.persist(path).map_err(|e| SimError::io(format!("cannot write {}", path.display()), e.error))?;
+    Ok(())
+}
+
+/// The MCAP container around the message stream: metadata, channels, the
+/// messages as they arrive, then the cut episodes as attachments.
+fn write_messages<'r>(
+    file: &std::fs::File,
+    r: &RunRecord<'_>,
+    messages: std::sync::mpsc::Receiver<Msg>,
+    recycle: &std::sync::mpsc::Sender<Vec<u8>>,
+    attachments: impl FnOnce() -> Result<Vec<(&'r Episode, Vec<u8>)>, SimError>,
+) -> Result<(), SimError> {
+    let rec = |e: mcap::McapError| SimError::Record(e.to_string());
+    let options = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        // Level 1, as the episode files (see anticipator's episode_mcap).
+        .compression_threads(0)
+        .compression_level(1)
+        .library(format!("b4c-sim/{}", env!("CARGO_PKG_VERSION")));
+    let mut w = options.create(BufWriter::new(file)).map_err(rec)?;
+    w.write_metadata(&Metadata {
+        name: schema::METADATA_NAME.into(),
+        metadata: BTreeMap::from([(schema::METADATA_FORMAT_VERSION_KEY.into(), schema::FORMAT_VERSION.to_string())]),
+    })
+    .map_err(rec)?;
+    w.write_metadata(&Metadata {
+        name: "b4c.run".into(),
+        metadata: BTreeMap::from([
+            ("scenario".into(), r.scenario_name.to_string()),
+            ("seed".into(), r.seed.to_string()),
+            ("sumo".into(), r.sumo_version.to_string()),
+            ("scenario_toml".into(), r.scenario_toml.to_string()),
+            ("driver_profile_toml".into(), r.profile_toml.to_string()),
+        ]),
+    })
+    .map_err(rec)?;
+    let mut ids = Vec::new();
+    for (topic, name, text) in channels() {
+        let schema_id = w.add_schema(name, schema::SCHEMA_ENCODING, text.as_bytes()).map_err(rec)?;
+        ids.push(w.add_channel(schema_id, topic, schema::MESSAGE_ENCODING, &BTreeMap::new()).map_err(rec)?);
+    }
+    let mut last_ns = 0;
+    for m in messages {
+        let header = MessageHeader { channel_id: ids[m.channel], sequence: m.sequence, log_time: m.time_ns, publish_time: m.time_ns };
+        w.write_to_known_channel(&header, &m.body).map_err(rec)?;
+        last_ns = m.time_ns;
+        let _ = recycle.send(m.body);
+    }
+    for (ep, data) in &attachments()? {
+        w.attach(&Attachment {
+            log_time: last_ns,
+            create_time: 0,
+            name: attachment_name(ep),
+            media_type: "application/x-mcap; profile=b4c.episode".into(),
+            data: Cow::Borrowed(data),
+        })
+        .map_err(rec)?;
+    }
+    w.finish().map_err(rec)?;
+    w.into_inner().flush().map_err(|e| SimError::io("flushing the run file", e))?;
     Ok(())
 }
 
