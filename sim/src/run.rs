@@ -36,9 +36,19 @@ use crate::network::RoadNet;
 use crate::python_env::PythonEnv;
 use crate::record::{self, EgoFrame, Neighbour, RunRecord};
 use crate::scenario::{Scenario, STEP_S};
-use crate::sumo::{Preflight, Sumo, SumoError, SumoTools, VehicleSpec, XY};
+use crate::sumo::{Nearby, Preflight, Sumo, SumoError, SumoTools, VehicleSpec, XY};
 
 pub const EGO_ID: &str = "ego";
+
+/// How far from the body SUMO looks for the lane to put its ego on: the
+/// body is on the road (within a lane's width of the lane it follows), so
+/// 10 m finds the same lane as SUMO's 100 m default, at half the cost; a
+/// body farther than that from every lane has left the road, and the run
+/// fails.
+pub const EGO_MATCH_THRESHOLD_M: f64 = 10.0;
+
+/// How far ahead the outside stream looks for the leader.
+pub const LEADER_RANGE_M: f64 = 150.0;
 
 /// Distance to a junction under which the intersection flag is set.
 pub const INTERSECTION_RADIUS_M: f64 = 15.0;
@@ -456,17 +466,9 @@ fn drive(
 
         // SUMO's view: target speed and lane-change wishes.
         let on_lane = driver.segment_at(driver.path.project(st.front_xy(&params)).s).dir.is_none();
-        let (ts, wish) = timers.time(Stage::SumoRead, || -> Result<(f64, Option<(i32, i32)>), SumoError> {
-            let ts = sumo.vehicle_speed_without_traci(EGO_ID)?;
-            let wish = if on_lane {
-                Some((sumo.lane_change_state(EGO_ID, 1)?.0, sumo.lane_change_state(EGO_ID, -1)?.0))
-            } else {
-                None
-            };
-            Ok((ts, wish))
-        })
-        .map_err(|e| removed(t, e))?;
-        target_speed = ts;
+        let advice = timers.time(Stage::SumoRead, || sumo.advice(EGO_ID, on_lane)).map_err(|e| removed(t, e))?;
+        let wish = advice.lane_change;
+        target_speed = advice.speed_ms;
 
         // The driver decides.
         timers.time(Stage::Driver, || {
@@ -502,16 +504,16 @@ fn drive(
         timers.time(Stage::Couple, || {
             let lane = &net.lanes[driver.lane];
             let edge = &net.edges[lane.edge].id;
-            sumo.move_to_xy(EGO_ID, edge, lane.index as i32, XY { x: f[0], y: f[1] }, Some(sumo_angle(next.heading_rad)), 2)
+            sumo.move_to_xy(EGO_ID, edge, lane.index as i32, XY { x: f[0], y: f[1] }, Some(sumo_angle(next.heading_rad)), 2, EGO_MATCH_THRESHOLD_M)
         })
         .map_err(|e| removed(t, e))?;
         last_cmd_front = XY { x: f[0], y: f[1] };
 
         timers.time(Stage::SumoStep, || -> Result<(), SumoError> {
-            sumo.step()?;
-            departed += sumo.departed_number()?;
+            let counts = sumo.step_counted()?;
+            departed += counts.departed;
             // The list only in the rare step with a collision.
-            if sumo.colliding_vehicles_number()? > 0 && sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
+            if counts.colliding > 0 && sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
                 collisions += 1;
             }
             Ok(())
@@ -767,7 +769,8 @@ impl Observer {
             junction_distance_m: junction_distance,
         };
         let frame = (|| -> Result<EgoFrame, SumoError> {
-            let sp = sumo.vehicle_position(EGO_ID)?;
+            let around = sumo.neighbourhood(EGO_ID, LEADER_RANGE_M)?;
+            let sp = around.position;
             // The network's own projection where it has one, else the
             // tangent plane of generated networks.
             let (lat, lon) = if geo {
@@ -776,22 +779,7 @@ impl Observer {
             } else {
                 crate::netgen::local_lat_lon(st.xy)
             };
-            let neighbour = |v: Option<(String, f64)>, sumo: &mut Sumo| -> Result<Option<Neighbour>, SumoError> {
-                match v {
-                    Some((id, gap)) => {
-                        let p = sumo.vehicle_position(&id)?;
-                        Ok(Some(Neighbour { id, gap_m: gap, x_m: p.x, y_m: p.y }))
-                    }
-                    None => Ok(None),
-                }
-            };
-            let first = |v: Vec<(String, f64)>| v.into_iter().min_by(|a, b| a.1.total_cmp(&b.1));
-            let leader = sumo.vehicle_leader(EGO_ID, 150.0)?;
-            let leader = neighbour(leader, sumo)?;
-            let ll = first(sumo.vehicle_neighbors(EGO_ID, 3)?);
-            let lf = first(sumo.vehicle_neighbors(EGO_ID, 1)?);
-            let rl = first(sumo.vehicle_neighbors(EGO_ID, 2)?);
-            let rf = first(sumo.vehicle_neighbors(EGO_ID, 0)?);
+            let neighbour = |v: Option<Nearby>| v.map(|n| Neighbour { id: n.id, gap_m: n.gap_m, x_m: n.position.x, y_m: n.position.y });
             let _ = params;
             Ok(EgoFrame {
                 time_s: t,
@@ -815,11 +803,11 @@ impl Observer {
                 sumo_x_m: sp.x,
                 sumo_y_m: sp.y,
                 coupling_error_m: ((sp.x - commanded_front.x).powi(2) + (sp.y - commanded_front.y).powi(2)).sqrt(),
-                leader,
-                left_leader: neighbour(ll, sumo)?,
-                left_follower: neighbour(lf, sumo)?,
-                right_leader: neighbour(rl, sumo)?,
-                right_follower: neighbour(rf, sumo)?,
+                leader: neighbour(around.leader),
+                left_leader: neighbour(around.left_leader),
+                left_follower: neighbour(around.left_follower),
+                right_leader: neighbour(around.right_leader),
+                right_follower: neighbour(around.right_follower),
             })
         })();
         (frame, motion, out)

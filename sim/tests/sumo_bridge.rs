@@ -230,7 +230,7 @@ fn sumo_runs_in_process() {
     }
     assert!((sumo.vehicle_speed("ego").unwrap() - 5.0).abs() < 0.01);
     // moveToXY teleports (SUMO then reports the implied speed, and warns).
-    sumo.move_to_xy("ego", "A0B0", 0, XY { x: 60.0, y: -4.8 }, Some(90.0), 1)
+    sumo.move_to_xy("ego", "A0B0", 0, XY { x: 60.0, y: -4.8 }, Some(90.0), 1, 100.0)
         .unwrap();
     sumo.step().unwrap();
     let ego_at = sumo.vehicle_position("ego").unwrap();

@@ -77,6 +77,56 @@ impl VehicleSpec {
     }
 }
 
+/// A vehicle near another: its id, the gap along the lane (m) and its
+/// position (front bumper).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Nearby {
+    pub id: String,
+    pub gap_m: f64,
+    pub position: XY,
+}
+
+/// What [`Sumo::neighbourhood`] reads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Neighbourhood {
+    pub position: XY,
+    pub leader: Option<Nearby>,
+    pub left_leader: Option<Nearby>,
+    pub left_follower: Option<Nearby>,
+    pub right_leader: Option<Nearby>,
+    pub right_follower: Option<Nearby>,
+}
+
+/// What one [`Sumo::step_counted`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepCounts {
+    pub departed: i64,
+    pub colliding: i64,
+}
+
+/// What [`Sumo::advice`] reads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Advice {
+    pub speed_ms: f64,
+    /// Lane-change state bits toward the left and the right.
+    pub lane_change: Option<(i32, i32)>,
+}
+
+/// `getNeighbors` mode bits.
+const NEIGHBOURS_LEFT: i32 = 1;
+const NEIGHBOURS_LEADERS: i32 = 2;
+
+/// The leader within `distance` m, if any: `_libsumo` says none with an
+/// empty id.
+fn leader(py: Python<'_>, lib: &Libsumo, id: &str, distance: f64) -> PyResult<Option<(String, f64)>> {
+    let r = lib.direct.vehicle_get_leader.bind(py).call1((id, distance))?;
+    if r.is_none() {
+        return Ok(None);
+    }
+    let (who, gap): (String, f64) = r.extract()?;
+    Ok((!who.is_empty()).then_some((who, gap)))
+}
+
 /// Set while a [`Sumo`] exists.
 static RUNNING: AtomicBool = AtomicBool::new(false);
 
@@ -191,6 +241,38 @@ impl Sumo {
         self.with(|py, lib| lib.module.bind(py).call_method0("simulationStep").map(drop))
     }
 
+    /// Advance one step, as [`Sumo::step`], and count what it did: the
+    /// vehicles that departed in it and the vehicles in a collision. One
+    /// hold of the interpreter for the three calls of every frame.
+    pub fn step_counted(&mut self) -> Result<StepCounts, SumoError> {
+        self.with(|py, lib| {
+            lib.module.bind(py).call_method0("simulationStep")?;
+            Ok(StepCounts {
+                departed: lib.direct.simulation_get_departed_number.bind(py).call0()?.extract()?,
+                colliding: lib.direct.simulation_get_colliding_vehicles_number.bind(py).call0()?.extract()?,
+            })
+        })
+    }
+
+    /// SUMO's advice to a vehicle it does not drive: the speed its car
+    /// following wants (`getSpeedWithoutTraCI`), and with `wishes` its
+    /// lane-change model's state toward the left and the right (the first
+    /// of [`Sumo::lane_change_state`]'s pair), under one hold of the
+    /// interpreter.
+    pub fn advice(&mut self, id: &str, wishes: bool) -> Result<Advice, SumoError> {
+        self.with(|py, lib| {
+            let d = &lib.direct;
+            let state = |dir: i32| -> PyResult<i32> {
+                let s: (i32, i32) = d.vehicle_get_lane_change_state.bind(py).call1((id, dir))?.extract()?;
+                Ok(s.0)
+            };
+            Ok(Advice {
+                speed_ms: d.vehicle_get_speed_without_traci.bind(py).call1((id,))?.extract()?,
+                lane_change: if wishes { Some((state(1)?, state(-1)?)) } else { None },
+            })
+        })
+    }
+
     /// Advance until simulation time `t` (seconds).
     pub fn step_until(&mut self, t: f64) -> Result<(), SumoError> {
         self.with(|py, lib| {
@@ -297,11 +379,7 @@ impl Sumo {
 
     pub fn vehicle_position(&mut self, id: &str) -> Result<XY, SumoError> {
         self.with(|py, lib| {
-            let xy: (f64, f64) = lib
-                .vehicle
-                .bind(py)
-                .call_method1("getPosition", (id,))?
-                .extract()?;
+            let xy: (f64, f64) = lib.direct.vehicle_get_position.bind(py).call1((id, false))?.extract()?;
             Ok(xy.into())
         })
     }
@@ -358,7 +436,12 @@ impl Sumo {
 
     /// Place a vehicle at `pos` (the ego car is driven this way).
     /// `angle`: heading in degrees from north, `None` to let SUMO derive it;
-    /// `keep_route`: SUMO's bit set (1 = stay on the route, 2 = anywhere).
+    /// `keep_route`: SUMO's bit set (1 = stay on the route, 2 = anywhere);
+    /// `match_threshold_m`: how far from `pos` SUMO looks for lanes. SUMO's
+    /// default of 100 m makes it project `pos` onto every lane within 100 m
+    /// each call (half of the call's cost in a city grid); no lane that
+    /// near is an error.
+    #[allow(clippy::too_many_arguments)]
     pub fn move_to_xy(
         &mut self,
         id: &str,
@@ -367,15 +450,14 @@ impl Sumo {
         pos: XY,
         angle: Option<f64>,
         keep_route: i32,
+        match_threshold_m: f64,
     ) -> Result<(), SumoError> {
         self.with(|py, lib| {
             let angle = angle.unwrap_or(lib.invalid_double);
-            lib.vehicle
+            lib.direct
+                .vehicle_move_to_xy
                 .bind(py)
-                .call_method1(
-                    "moveToXY",
-                    (id, edge_id, lane_index, pos.x, pos.y, angle, keep_route),
-                )
+                .call1((id, edge_id, lane_index, pos.x, pos.y, angle, keep_route, match_threshold_m))
                 .map(drop)
         })
     }
@@ -429,10 +511,7 @@ impl Sumo {
     /// it not controlled through TraCI (car following, signals, limits).
     pub fn vehicle_speed_without_traci(&mut self, id: &str) -> Result<f64, SumoError> {
         self.with(|py, lib| {
-            lib.vehicle
-                .bind(py)
-                .call_method1("getSpeedWithoutTraCI", (id,))?
-                .extract()
+            lib.direct.vehicle_get_speed_without_traci.bind(py).call1((id,))?.extract()
         })
     }
 
@@ -441,23 +520,13 @@ impl Sumo {
     /// (LCA_LEFT = 2, LCA_RIGHT = 4, LCA_STRATEGIC = 8, ...).
     pub fn lane_change_state(&mut self, id: &str, direction: i32) -> Result<(i32, i32), SumoError> {
         self.with(|py, lib| {
-            lib.vehicle
-                .bind(py)
-                .call_method1("getLaneChangeState", (id, direction))?
-                .extract()
+            lib.direct.vehicle_get_lane_change_state.bind(py).call1((id, direction))?.extract()
         })
     }
 
     /// The leader within `distance` m: its id and the gap (m), if any.
     pub fn vehicle_leader(&mut self, id: &str, distance: f64) -> Result<Option<(String, f64)>, SumoError> {
-        self.with(|py, lib| {
-            let r = lib.vehicle.bind(py).call_method1("getLeader", (id, distance))?;
-            if r.is_none() {
-                return Ok(None);
-            }
-            let (who, gap): (String, f64) = r.extract()?;
-            Ok((!who.is_empty()).then_some((who, gap)))
-        })
+        self.with(|py, lib| leader(py, lib, id, distance))
     }
 
     /// Neighbours on the adjacent lanes: SUMO's `getNeighbors` mode bits
@@ -465,10 +534,36 @@ impl Sumo {
     /// vehicle id and gap (m).
     pub fn vehicle_neighbors(&mut self, id: &str, mode: i32) -> Result<Vec<(String, f64)>, SumoError> {
         self.with(|py, lib| {
-            lib.vehicle
-                .bind(py)
-                .call_method1("getNeighbors", (id, mode))?
-                .extract()
+            lib.direct.vehicle_get_neighbors.bind(py).call1((id, mode))?.extract()
+        })
+    }
+
+    /// The vehicle's position and the vehicles around it, read under one
+    /// hold of the interpreter: the leader within `leader_distance_m`, and
+    /// the nearest vehicle of each adjacent lane ahead and behind, each
+    /// with its position. The outside stream reads this every frame.
+    pub fn neighbourhood(&mut self, id: &str, leader_distance_m: f64) -> Result<Neighbourhood, SumoError> {
+        self.with(|py, lib| {
+            let d = &lib.direct;
+            let position = |v: &str| -> PyResult<XY> {
+                let xy: (f64, f64) = d.vehicle_get_position.bind(py).call1((v, false))?.extract()?;
+                Ok(xy.into())
+            };
+            let placed = |v: Option<(String, f64)>| -> PyResult<Option<Nearby>> {
+                v.map(|(id, gap_m)| Ok(Nearby { position: position(&id)?, id, gap_m })).transpose()
+            };
+            let nearest = |mode: i32| -> PyResult<Option<Nearby>> {
+                let all: Vec<(String, f64)> = d.vehicle_get_neighbors.bind(py).call1((id, mode))?.extract()?;
+                placed(all.into_iter().min_by(|a, b| a.1.total_cmp(&b.1)))
+            };
+            Ok(Neighbourhood {
+                position: position(id)?,
+                leader: placed(leader(py, lib, id, leader_distance_m)?)?,
+                left_leader: nearest(NEIGHBOURS_LEFT | NEIGHBOURS_LEADERS)?,
+                left_follower: nearest(NEIGHBOURS_LEFT)?,
+                right_leader: nearest(NEIGHBOURS_LEADERS)?,
+                right_follower: nearest(0)?,
+            })
         })
     }
 
@@ -486,10 +581,7 @@ impl Sumo {
     /// no strings cross into Rust).
     pub fn colliding_vehicles_number(&mut self) -> Result<i64, SumoError> {
         self.with(|py, lib| {
-            lib.simulation
-                .bind(py)
-                .call_method0("getCollidingVehiclesNumber")?
-                .extract()
+            lib.direct.simulation_get_colliding_vehicles_number.bind(py).call0()?.extract()
         })
     }
 
@@ -497,10 +589,7 @@ impl Sumo {
     /// the last step's), via `getDepartedNumber` summed by the caller.
     pub fn departed_number(&mut self) -> Result<i64, SumoError> {
         self.with(|py, lib| {
-            lib.simulation
-                .bind(py)
-                .call_method0("getDepartedNumber")?
-                .extract()
+            lib.direct.simulation_get_departed_number.bind(py).call0()?.extract()
         })
     }
 

@@ -42,6 +42,25 @@ pub(crate) struct Libsumo {
     pub invalid_double: f64,
     /// `libsumo.getVersion()[1]`, e.g. "SUMO 1.28.0".
     pub version_label: String,
+    /// The calls of every frame, straight to SUMO.
+    pub direct: Direct,
+}
+
+/// `_libsumo`'s C functions behind the calls b4c makes every frame.
+/// `libsumo.vehicle.getPosition(id)` is a Python function that calls
+/// `_libsumo.vehicle_getPosition(id, False)`; calling the latter, looked up
+/// once, skips a Python frame, an argument repack and two attribute
+/// lookups per call (a tenth of a run's CPU went to the Python layer).
+pub(crate) struct Direct {
+    pub vehicle_get_position: Py<PyAny>,
+    /// Returns `("", -1.0)` with no leader (the wrapper's `None`).
+    pub vehicle_get_leader: Py<PyAny>,
+    pub vehicle_get_neighbors: Py<PyAny>,
+    pub vehicle_get_speed_without_traci: Py<PyAny>,
+    pub vehicle_get_lane_change_state: Py<PyAny>,
+    pub vehicle_move_to_xy: Py<PyAny>,
+    pub simulation_get_departed_number: Py<PyAny>,
+    pub simulation_get_colliding_vehicles_number: Py<PyAny>,
 }
 
 impl Libsumo {
@@ -193,7 +212,20 @@ fn import(py: Python<'_>, env: &PythonEnv) -> Result<Libsumo, SumoError> {
             .map(Bound::unbind)
             .map_err(import_error)
     };
+    let native = py.import("libsumo._libsumo").map_err(import_error)?;
+    let c = |name: &str| -> Result<Py<PyAny>, SumoError> { native.getattr(name).map(Bound::unbind).map_err(import_error) };
+    let direct = Direct {
+        vehicle_get_position: c("vehicle_getPosition")?,
+        vehicle_get_leader: c("vehicle_getLeader")?,
+        vehicle_get_neighbors: c("vehicle_getNeighbors")?,
+        vehicle_get_speed_without_traci: c("vehicle_getSpeedWithoutTraCI")?,
+        vehicle_get_lane_change_state: c("vehicle_getLaneChangeState")?,
+        vehicle_move_to_xy: c("vehicle_moveToXY")?,
+        simulation_get_departed_number: c("simulation_getDepartedNumber")?,
+        simulation_get_colliding_vehicles_number: c("simulation_getCollidingVehiclesNumber")?,
+    };
     Ok(Libsumo {
+        direct,
         root: env.root.clone(),
         simulation: attr("simulation")?,
         vehicle: attr("vehicle")?,

@@ -11,7 +11,7 @@ mod interpreter;
 mod preflight;
 mod tools;
 
-pub use bridge::{LonLat, Preflight, Sumo, VehicleSpec, XY};
+pub use bridge::{Advice, LonLat, Nearby, Neighbourhood, Preflight, StepCounts, Sumo, VehicleSpec, XY};
 pub use error::SumoError;
 pub use interpreter::LIBSUMO_VERSION;
 pub use tools::SumoTools;
