@@ -101,6 +101,11 @@ impl EgoBody {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::ZERO;
         world.integration_parameters.dt = (crate::scenario::STEP_S / SUBSTEPS as f64) as f32;
+        // One solver pass per step: the body has no contacts or joints for
+        // the solver's iterations to converge, and the forces are held over
+        // each of our sub-steps anyway; rapier's default of 4 spent three
+        // quarters of the physics stage integrating a free body in quarters.
+        world.integration_parameters.num_solver_iterations = 1;
         let inertia = params.yaw_inertia_kgm2 as f32;
         let mass = MassProperties::new(Vector::ZERO, params.mass_kg as f32, Vector::new(inertia, inertia, inertia));
         let body = RigidBodyBuilder::dynamic()
