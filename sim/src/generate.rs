@@ -30,11 +30,11 @@ use crate::head::DriverProfile;
 use crate::knobs::{self, KnobSetting};
 use crate::python_env::PythonEnv;
 use crate::run::{self, RunOptions};
-use crate::scenario::{Policy, Scenario, ScriptAction, ScriptStep};
+use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
 
 /// Bumped when the same plan would make different episodes.
-pub const GENERATOR_VERSION: u32 = 1;
+pub const GENERATOR_VERSION: u32 = 2;
 /// `scenarios/generate.toml`, the scenario when none is given.
 pub const GENERATE_SCENARIO: &str = include_str!("../../scenarios/generate.toml");
 pub const DEFAULT_SHARD_SIZE: usize = 10;
@@ -63,6 +63,75 @@ const STRAIGHT_SLOT_S: f64 = 10.0;
 /// Up to this much random extra per slot, so drives differ in rhythm.
 const JITTER_S: f64 = 2.0;
 const TAIL_S: f64 = 4.0;
+
+// Roads of a Brain4Cars-mix drive on a grid. The real events' lane
+// annotation (`left_lane_exists`, `right_lane_exists` at the event's end,
+// 594 events) and known speeds show three kinds of road:
+// - single-lane streets (neither change possible): 28 % of straight
+//   events, half of the turns; straight speeds 15-77 km/h (10th-90th
+//   percentile), turns slower;
+// - multi-lane streets, where the other half of the turns are (known turn
+//   speeds mostly under 40 km/h; the simulator labels turns only where the
+//   approach limit is at most 70 km/h, `driver::is_turn_junction`);
+// - fast multi-lane roads: straight events on multi-lane roads have a
+//   median speed of about 106 km/h, lane changes 75-94 km/h, and both
+//   changes are possible (a middle lane) in 36 % of straight events and
+//   about half of the lane changes.
+// A drive is on one kind; the kinds without turns or without changes leave
+// those to the shard's next drive (see `draw_road`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum RoadKind {
+    City,
+    Street,
+    Fast,
+}
+const ROAD_KIND_WEIGHTS: [(RoadKind, f64); 3] = [(RoadKind::City, 0.35), (RoadKind::Street, 0.35), (RoadKind::Fast, 0.30)];
+impl RoadKind {
+    /// Weights of 1, 2, 3, 4 lanes: more middle lanes on the fast roads,
+    /// where the real changes start from a middle lane about half the time.
+    fn lane_weights(self) -> [f64; 4] {
+        match self {
+            RoadKind::City => [1.0, 0.0, 0.0, 0.0],
+            RoadKind::Street => [0.0, 0.4, 0.6, 0.0],
+            RoadKind::Fast => [0.0, 0.2, 0.5, 0.3],
+        }
+    }
+    fn speed_kmh(self) -> (f64, f64) {
+        match self {
+            RoadKind::City => (30.0, 60.0),
+            RoadKind::Street => (50.0, 70.0),
+            RoadKind::Fast => (95.0, 120.0),
+        }
+    }
+    /// Junctions per side: a fast drive covers several kilometres.
+    fn grid_size(self) -> u32 {
+        match self {
+            RoadKind::Fast => 8,
+            _ => 5,
+        }
+    }
+    fn allows(self, m: Maneuver) -> bool {
+        match m {
+            Maneuver::LChange | Maneuver::RChange => self != RoadKind::City,
+            Maneuver::LTurn | Maneuver::RTurn => self != RoadKind::Fast,
+            Maneuver::EndAction => true,
+        }
+    }
+}
+/// Blocks are this many seconds of driving at the limit (clamped to
+/// [`BLOCK_M`]), so a lane change (6 s of intention, 4 s of move) mostly
+/// fits in a block and a scripted turn comes within its slot.
+const BLOCK_DRIVE_S: f64 = 22.0;
+const BLOCK_M: (f64, f64) = (250.0, 800.0);
+/// `driver::is_turn_junction`'s limit on the approach.
+const TURN_MAX_SPEED_KMH: f64 = 70.0;
+/// Share of real events whose speed is unknown over the whole event (the
+/// reference then uses 30 km/h): 27 % of straight, 18 % of left-change,
+/// 21 % of right-change, 33 % of left-turn and 26 % of right-turn events,
+/// about a quarter overall; partial gaps are rare (window share 0.28 vs
+/// event share 0.27 for end_action). The speed sensor of a generated
+/// episode is missing with this probability.
+const SPEED_UNKNOWN_SHARE: f64 = 0.25;
 
 #[derive(Debug, thiserror::Error)]
 pub enum GenerateError {
@@ -200,6 +269,9 @@ impl Plan {
         sc.seed = self.drive_seed(shard, attempt);
         if self.mix == Mix::Brain4cars {
             let mut rng = SplitMix64::new(sc.seed ^ 0x5C21_7000);
+            if sc.network.kind == NetworkKind::Grid {
+                draw_road(&mut rng, needs, &mut sc);
+            }
             let (script, duration_s) = draw_script(&mut rng, needs, &sc);
             sc.ego.policy = Policy::Script;
             sc.ego.script = script;
@@ -219,29 +291,71 @@ impl Plan {
     }
 }
 
+/// The road of one grid drive (see [`RoadKind`]): lane count, speed
+/// limit, block length and grid size, and the ego's start lane and speed
+/// on it. A kind that can make none of the maneuvers still wanted in
+/// `needs` is not drawn.
+fn draw_road(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &mut Scenario) {
+    let useful = |k: RoadKind| needs.iter().any(|(&m, &n)| n > 0 && m != Maneuver::EndAction && k.allows(m)) || needs.iter().all(|(&m, &n)| n == 0 || m == Maneuver::EndAction);
+    let weights: Vec<f64> = ROAD_KIND_WEIGHTS.iter().map(|&(k, w)| if useful(k) { w } else { 0.0 }).collect();
+    let kind = ROAD_KIND_WEIGHTS[rng.categorical(&weights)].0;
+    let lanes = rng.categorical(&kind.lane_weights()) as u32 + 1;
+    let (lo, hi) = kind.speed_kmh();
+    // Whole km/h and 50 m blocks: few distinct networks to build and cache.
+    let speed_kmh = (lo + (hi - lo) * rng.uniform()).round();
+    let block_m = ((speed_kmh / 3.6 * BLOCK_DRIVE_S).clamp(BLOCK_M.0, BLOCK_M.1) / 50.0).round() * 50.0;
+    sc.network.grid_lanes = lanes;
+    sc.network.grid_speed_kmh = speed_kmh;
+    sc.network.grid_block_m = block_m;
+    sc.network.grid_size = kind.grid_size();
+    sc.ego.start_lane = rng.below(lanes as usize) as u32;
+    sc.ego.start_speed_kmh = (0.9 * speed_kmh).round();
+}
+
 /// A script making `needs` of each maneuver (plus straight stretches for
-/// the end_action count), in a seeded order that a two-lane street allows:
-/// a change left from the right lane, a left turn from the left lane, and
-/// so on; a change the order needs but `needs` lacks is inserted (its
-/// episode is surplus). Returns the script and the drive's duration.
+/// the end_action count), in a seeded order that the road's lanes allow:
+/// a change left from any lane but the leftmost, a left turn from the
+/// leftmost lane, and so on; a change the order needs but `needs` lacks is
+/// inserted (its episode is surplus). On a single-lane road the changes
+/// are left out, on a road too fast for turns the turns (another drive of
+/// the shard makes them). Returns the script and the drive's duration.
 fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Scenario) -> (Vec<ScriptStep>, f64) {
     let mut bag: BTreeMap<Maneuver, usize> = needs.clone();
-    let mut in_left = sc.ego.start_lane >= 1;
+    let lanes = match sc.network.kind {
+        NetworkKind::Grid => sc.network.grid_lanes.max(1),
+        // Other layouts: the two-lane assumption of the grid streets.
+        _ => 2,
+    };
+    if lanes == 1 {
+        bag.remove(&Maneuver::LChange);
+        bag.remove(&Maneuver::RChange);
+    }
+    // No turns where the simulator would not label them as turns.
+    if sc.network.kind == NetworkKind::Grid && sc.network.grid_speed_kmh > TURN_MAX_SPEED_KMH {
+        bag.remove(&Maneuver::LTurn);
+        bag.remove(&Maneuver::RTurn);
+    }
+    // Lane index from the right, 0-based, as SUMO counts them.
+    let mut lane = sc.ego.start_lane.min(lanes - 1);
     let lead = sc.ego.lead_time_s;
     let change = sc.ego.lane_change_s;
     // An episode is the 6 s before its maneuver: nothing starts earlier.
     let mut t = crate::labels::EPISODE_FRAMES_BEFORE as f64 * crate::scenario::STEP_S;
     let mut script = Vec::new();
-    let fits = |m: Maneuver, in_left: bool| match m {
-        Maneuver::LChange | Maneuver::RTurn => !in_left,
-        Maneuver::RChange | Maneuver::LTurn => in_left,
+    let fits = |m: Maneuver, lane: u32| match m {
+        Maneuver::LChange => lane + 1 < lanes,
+        Maneuver::RChange => lane > 0,
+        Maneuver::LTurn => lane + 1 == lanes,
+        Maneuver::RTurn => lane == 0,
         Maneuver::EndAction => true,
     };
     while bag.values().any(|&n| n > 0) {
-        let open: Vec<(Maneuver, f64)> = bag.iter().filter(|&(&m, &n)| n > 0 && fits(m, in_left)).map(|(&m, &n)| (m, n as f64)).collect();
+        let open: Vec<(Maneuver, f64)> = bag.iter().filter(|&(&m, &n)| n > 0 && fits(m, lane)).map(|(&m, &n)| (m, n as f64)).collect();
         let m = if open.is_empty() {
-            // Only maneuvers of the other lane are left: move over.
-            if in_left { Maneuver::RChange } else { Maneuver::LChange }
+            // Only maneuvers of other lanes are left: move over, toward
+            // the left turn's lane if one is wanted from a middle lane.
+            let wants_left = bag.get(&Maneuver::LTurn).is_some_and(|&n| n > 0);
+            if lane == 0 || (lane + 1 < lanes && wants_left) { Maneuver::LChange } else { Maneuver::RChange }
         } else {
             let weights: Vec<f64> = open.iter().map(|x| x.1).collect();
             let m = open[rng.categorical(&weights)].0;
@@ -257,7 +371,7 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
                 let at_s = t + lead + jitter;
                 let action = if m == Maneuver::LChange { ScriptAction::ChangeLeft } else { ScriptAction::ChangeRight };
                 script.push(ScriptStep { at_s, action });
-                in_left = m == Maneuver::LChange;
+                lane = if m == Maneuver::LChange { lane + 1 } else { lane - 1 };
                 t = at_s + change + GAP_AFTER_CHANGE_S;
             }
             Maneuver::LTurn | Maneuver::RTurn => {
@@ -273,6 +387,19 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
         s.at_s = (s.at_s * 100.0).round() / 100.0;
     }
     (script, (t + TAIL_S).ceil())
+}
+
+/// The speed sensor of a recorded event: missing over the whole event for
+/// [`SPEED_UNKNOWN_SHARE`] of them, as in the real data, drawn per episode
+/// from the drive's seed and the episode's place in the drive.
+fn drop_speed(ep: &mut Episode, drive_seed: u64) {
+    let key = ep.maneuver_start_frame_in_drive() as u64;
+    let mut rng = SplitMix64::new(drive_seed ^ 0x5BEE_D000 ^ key.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    if rng.uniform() < SPEED_UNKNOWN_SHARE {
+        for o in &mut ep.outside {
+            o.speed_kmh = None;
+        }
+    }
 }
 
 /// How many of each class a list of episodes holds.
@@ -317,6 +444,10 @@ pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Pat
                 Mix::Scenario => kept.len() < plan.shard_size,
             };
             if take {
+                let mut ep = ep;
+                if plan.mix == Mix::Brain4cars {
+                    drop_speed(&mut ep, sc.seed);
+                }
                 kept.push(ep);
             }
         }
@@ -404,12 +535,53 @@ mod tests {
     }
 
     #[test]
+    fn roads_vary_and_scripts_fit_their_lanes() {
+        let p = plan(10);
+        let mut lanes_seen = std::collections::BTreeSet::new();
+        let mut speeds = Vec::new();
+        for shard in 0..200 {
+            let sc = p.drive(shard, 0).unwrap();
+            let n = sc.network.grid_lanes;
+            lanes_seen.insert(n);
+            speeds.push(sc.network.grid_speed_kmh);
+            assert!(sc.ego.start_lane < n);
+            // Walk the script's changes: they never leave the road.
+            let mut lane = sc.ego.start_lane as i64;
+            for step in &sc.ego.script {
+                match step.action {
+                    ScriptAction::ChangeLeft => lane += 1,
+                    ScriptAction::ChangeRight => lane -= 1,
+                    _ => {}
+                }
+                assert!((0..n as i64).contains(&lane), "lane {lane} of {n}: {:?}", sc.ego.script);
+            }
+            if n == 1 {
+                assert!(sc.ego.script.iter().all(|s| matches!(s.action, ScriptAction::TurnLeft | ScriptAction::TurnRight)));
+            }
+            if sc.network.grid_speed_kmh > TURN_MAX_SPEED_KMH {
+                assert!(sc.ego.script.iter().all(|s| matches!(s.action, ScriptAction::ChangeLeft | ScriptAction::ChangeRight)));
+            }
+        }
+        assert_eq!(lanes_seen.into_iter().collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+        let lo = speeds.iter().cloned().fold(f64::MAX, f64::min);
+        let hi = speeds.iter().cloned().fold(f64::MIN, f64::max);
+        assert!(lo < 40.0 && hi > 110.0, "{lo} {hi}");
+        // A drive that only lacks lane changes gets lanes to change on.
+        let needs: BTreeMap<Maneuver, usize> = [(Maneuver::LChange, 1), (Maneuver::RChange, 1)].into_iter().collect();
+        for a in 0..50 {
+            assert!(p.drive_with(3, a, &needs).unwrap().network.grid_lanes >= 2);
+        }
+    }
+
+    #[test]
     fn scripts_are_valid_scenarios_and_round_trip() {
         let p = plan(10);
         for shard in 0..50 {
             let sc = p.drive(shard, 0).unwrap();
+            // Straight stretches and turns only on a single-lane road.
             let n = sc.ego.script.len();
-            assert!(n >= 6, "{:?}", sc.ego.script);
+            let want = if sc.network.grid_lanes == 1 || sc.network.grid_speed_kmh > TURN_MAX_SPEED_KMH { 2 } else { 6 };
+            assert!(n >= want, "{:?}", sc.ego.script);
             // The generated scenario passes the scenario checks.
             Scenario::parse(&sc.to_toml(), "gen").unwrap();
         }
