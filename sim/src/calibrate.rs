@@ -12,6 +12,7 @@
 //! carry 68 landmarks equal to `match_prev` and `match_next`; lost frames keep
 //! a box and a likelihood only.
 
+use anticipator::features::WINDOW_FRAMES;
 use anticipator::{Episode, Maneuver};
 use serde::Serialize;
 
@@ -30,6 +31,14 @@ const MIN_GLANCE_FRAMES: usize = 5;
 /// sides count as a still head (for jitter).
 const STILL_MOTION_PX: f64 = 0.3;
 const FPS: f64 = 25.0;
+/// The last 0.4 s before a maneuver: where the driver looks as it starts.
+const END_LOOK_FRAMES: usize = 10;
+/// Frames whose estimated yaw changes by less than this to the next one
+/// count as a steady head for the tracker's frame-to-frame shift: about
+/// 2.5 sd of the estimate's own step noise, well below a glance's rate,
+/// and chosen on the pose, not on the motion, so the motion's spread is
+/// not truncated by the selection.
+const STEADY_YAW_STEP_RAD: f64 = 0.01;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrateError {
@@ -50,6 +59,10 @@ pub struct ClassFit {
     pub peak_yaw_rad: Summary,
     pub peak_left_rad: Summary,
     pub peak_right_rad: Summary,
+    /// Events still looking left (right) of the median over the last
+    /// [`END_LOOK_FRAMES`] before the maneuver starts.
+    pub ends_left: usize,
+    pub ends_right: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -91,6 +104,14 @@ pub struct CalibrationReport {
     pub euler_step_sd_rad: [f64; 3],
     pub landmark_jitter_px: f64,
     pub shape_jitter_px: f64,
+    /// Robust spread of the per-frame mean horizontal motion over frames
+    /// where the estimated yaw holds still (px).
+    pub steady_dx_sd_px: f64,
+    /// Spread over straight-driving events of each event's median pose.
+    pub euler_event_sd_rad: [f64; 3],
+    /// Mean over straight-driving events of the spread of the 0.8 s
+    /// window means of the pose within the event.
+    pub euler_window_sd_rad: [f64; 3],
     /// Mean horizontal landmark motion per radian of yaw change (px/rad).
     pub dx_per_yaw_px: f64,
     pub yaw_rate_p99_rad_s: f64,
@@ -175,10 +196,20 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
     let mut peak_l = Vec::new();
     let mut peak_r = Vec::new();
     let mut with = 0;
+    let (mut ends_left, mut ends_right) = (0, 0);
     for ep in eps {
         let dev = yaw_deviation(ep);
         let g = glances(&dev);
         let n = dev.len();
+        let end: Vec<f64> = dev[n.saturating_sub(END_LOOK_FRAMES)..].iter().flatten().copied().collect();
+        if !end.is_empty() {
+            let m = end.iter().sum::<f64>() / end.len() as f64;
+            if m > GLANCE_THRESHOLD_RAD {
+                ends_left += 1;
+            } else if m < -GLANCE_THRESHOLD_RAD {
+                ends_right += 1;
+            }
+        }
         if let Some(p) = g.iter().filter(|g| g.peak_rad > 0.0).map(|g| g.peak_rad).reduce(f64::max) {
             peak_l.push(p);
         }
@@ -206,6 +237,8 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
         peak_yaw_rad: Summary::of(&peak),
         peak_left_rad: Summary::of(&peak_l),
         peak_right_rad: Summary::of(&peak_r),
+        ends_left,
+        ends_right,
     }
 }
 
@@ -217,6 +250,62 @@ fn mean_dx(ep: &Episode, i: usize) -> Option<f64> {
         return None;
     }
     Some(a.iter().zip(b).map(|(p, q)| q[0] - p[0]).sum::<f64>() / a.len() as f64)
+}
+
+/// Per angle: the spread over events of each event's median pose, and the
+/// mean within-event spread of its 0.8 s window means (the head-pose
+/// feature's time scale).
+fn pose_spreads(eps: &[&Episode]) -> ([f64; 3], [f64; 3]) {
+    let mut medians: [Vec<f64>; 3] = Default::default();
+    let mut within: [Vec<f64>; 3] = Default::default();
+    for ep in eps {
+        let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
+        let frames = &ep.inside[ep.first_tracked_frame.min(last)..=last];
+        for k in 0..3 {
+            let mut v: Vec<f64> = frames.iter().filter_map(|f| f.head_euler_rad.map(|e| e[k])).collect();
+            if v.len() < WINDOW_FRAMES {
+                continue;
+            }
+            let means: Vec<f64> = v.chunks_exact(WINDOW_FRAMES).map(|c| c.iter().sum::<f64>() / WINDOW_FRAMES as f64).collect();
+            v.sort_by(f64::total_cmp);
+            medians[k].push(v[v.len() / 2]);
+            if means.len() >= 2 {
+                within[k].push(population_sd(&means));
+            }
+        }
+    }
+    let event = [0, 1, 2].map(|k| Summary::of(&medians[k]).sd);
+    let window = [0, 1, 2].map(|k| if within[k].is_empty() { 0.0 } else { within[k].iter().sum::<f64>() / within[k].len() as f64 });
+    (event, window)
+}
+
+fn population_sd(xs: &[f64]) -> f64 {
+    let n = xs.len().max(1) as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// [`pose_spreads`]'s within-event statistic for a unit-sd OU drift of
+/// time constant `tau_s` over events of `frames` frames, by simulation on
+/// a fixed seed: the factor from the statistic to the drift's sd (an event
+/// of a few seconds sees less than the stationary spread).
+fn ou_window_sd_per_unit(tau_s: f64, frames: usize) -> f64 {
+    let mut rng = crate::rng::Rng::new(0x0CA1_1B8A);
+    let a = (-1.0 / FPS / tau_s).exp();
+    let k = (1.0 - a * a).sqrt();
+    let runs = 400;
+    let mut total = 0.0;
+    for _ in 0..runs {
+        let mut x = crate::head::sample::normal(&mut rng);
+        let mut v = Vec::with_capacity(frames);
+        for _ in 0..frames {
+            v.push(x);
+            x = a * x + k * crate::head::sample::normal(&mut rng);
+        }
+        let means: Vec<f64> = v.chunks_exact(WINDOW_FRAMES).map(|c| c.iter().sum::<f64>() / WINDOW_FRAMES as f64).collect();
+        total += population_sd(&means);
+    }
+    total / runs as f64
 }
 
 fn robust_sd(xs: &mut [f64]) -> f64 {
@@ -244,7 +333,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let (mut w, mut h, mut cx, mut cy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut euler: [Vec<f64>; 3] = Default::default();
     let mut euler_step: [Vec<f64>; 3] = Default::default();
-    let (mut resid, mut still_dx) = (Vec::new(), Vec::new());
+    let (mut resid, mut still_dx, mut steady_dx) = (Vec::new(), Vec::new(), Vec::new());
     let (mut dyaw, mut dxs) = (Vec::new(), Vec::new());
     let (mut lk, mut lk_lost, mut lk_yaw) = (Vec::new(), Vec::new(), Vec::new());
     let mut yaw_rates = Vec::new();
@@ -274,6 +363,9 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
             }
             let next = ep.inside.get(i + 1).and_then(|n| n.head_euler_rad);
             if let (Some(n), Some(m)) = (next, mean_dx(ep, i)) {
+                if ep.maneuver == Maneuver::EndAction && (n[1] - e[1]).abs() < STEADY_YAW_STEP_RAD {
+                    steady_dx.push(m);
+                }
                 dyaw.push(n[1] - e[1]);
                 dxs.push(m);
                 yaw_rates.push(((n[1] - e[1]) * FPS).abs());
@@ -306,7 +398,17 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
         r.euler_step_sd_rad[k] = robust_sd(&mut euler_step[k]) / 2f64.sqrt();
     }
     r.landmark_jitter_px = robust_sd(&mut resid) / 2f64.sqrt();
-    r.shape_jitter_px = robust_sd(&mut still_dx) / 2f64.sqrt();
+    let _ = still_dx;
+    // The common shift is white per frame in the model, so a frame pair's
+    // motion has sqrt(2) its sd. Fitted on frames steady by the pose, not
+    // by the motion: selecting on the motion itself (|dx| < 0.3 px, as
+    // before) kept only the stillest frames and gave a tenth of the real
+    // spread, so large frame-to-frame motions were 4x rarer than in the data.
+    r.steady_dx_sd_px = robust_sd(&mut steady_dx);
+    r.shape_jitter_px = r.steady_dx_sd_px / 2f64.sqrt();
+    let (event_sd, window_sd) = pose_spreads(&straight);
+    r.euler_event_sd_rad = event_sd;
+    r.euler_window_sd_rad = window_sd;
     // Both the pose and the landmarks are noisy, so ordinary least squares
     // would shrink the slope toward 0: reduced major axis (ratio of spreads,
     // sign of the covariance) over frames where the head is turning.
@@ -450,6 +552,16 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.tracker.landmark_jitter_px = round(r.landmark_jitter_px, 3);
     p.tracker.shape_jitter_px = round(r.shape_jitter_px, 3);
     p.tracker.euler_sd_rad = r.euler_step_sd_rad.map(|x| round(x, 4));
+    // A bias per drive: the spread of straight events' median pose (the
+    // median ignores glances, which the model makes on top).
+    p.tracker.euler_bias_sd_rad = r.euler_event_sd_rad.map(|x| round(x, 4));
+    // Pitch and roll wander within an event that the head model lacks
+    // (yaw's comes from glances and sway): an OU drift whose window-mean
+    // spread over a 6 s event matches the real one.
+    let unit = ou_window_sd_per_unit(p.tracker.euler_drift_time_constant_s, 150);
+    if unit > 0.0 {
+        p.tracker.euler_drift_sd_rad = [round(r.euler_window_sd_rad[0] / unit, 4), 0.0, round(r.euler_window_sd_rad[2] / unit, 4)];
+    }
     p.tracker.likelihood_mean = round(r.likelihood.mean, 3);
     p.tracker.likelihood_sd = round(r.likelihood.sd, 3);
     p.tracker.likelihood_per_yaw = round(r.likelihood_per_yaw, 3);
@@ -467,6 +579,16 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
             // No glance at all means every cue was left out: p^n.
             let none = 1.0 - fit.with_glance as f64 / fit.events as f64;
             spec.omit_probability = round(none.powf(1.0 / spec.sequence.len() as f64).clamp(0.0, 1.0), 3);
+            // Events still looking to the side of the sequence's last cue
+            // as the maneuver starts; only events with a cue can, so the
+            // share is over those (1 - none).
+            if let Some(&last) = spec.sequence.last() {
+                let left = base.targets.direction(last).yaw_rad > 0.0;
+                let held = if left { fit.ends_left } else { fit.ends_right } as f64 / fit.events as f64;
+                if none < 1.0 {
+                    spec.hold_probability = round((held / (1.0 - none)).clamp(0.0, 1.0), 3);
+                }
+            }
         }
     }
     let t = &mut p.targets;

@@ -17,6 +17,10 @@ pub struct TrackerState {
     pub lost_frames_left: usize,
     pub last_box_px: Option<[f64; 4]>,
     pub losses: usize,
+    /// The drive's pose-estimate bias and the current drift (pitch, yaw,
+    /// roll), drawn at the first frame.
+    pub euler_bias_rad: Option<[f64; 3]>,
+    pub euler_drift_rad: [f64; 3],
 }
 
 pub struct Tracker<'p> {
@@ -36,6 +40,21 @@ impl Tracker<'_> {
     ) -> InsideFrame {
         let s = self.spec;
         let dt_s = 1.0 / self.frame_rate_hz;
+        // The estimate's error moves on whether or not the face is found.
+        match state.euler_bias_rad {
+            None => {
+                state.euler_bias_rad = Some([0, 1, 2].map(|i| s.euler_bias_sd_rad[i] * normal(rng)));
+                state.euler_drift_rad = [0, 1, 2].map(|i| s.euler_drift_sd_rad[i] * normal(rng));
+            }
+            Some(_) => {
+                // Exact OU update over one frame (stationary sd kept).
+                let a = (-dt_s / s.euler_drift_time_constant_s).exp();
+                let k = (1.0 - a * a).sqrt();
+                for i in 0..3 {
+                    state.euler_drift_rad[i] = a * state.euler_drift_rad[i] + k * s.euler_drift_sd_rad[i] * normal(rng);
+                }
+            }
+        }
         // Losses start as a hazard, much higher with the face turned away
         // (shoulder checks hide half the landmarks).
         if state.lost_frames_left == 0 {
@@ -64,7 +83,11 @@ impl Tracker<'_> {
             .collect();
         let face_box = bounding_box(&points);
         state.last_box_px = face_box;
-        let euler = [0, 1, 2].map(|i| s.euler_gain[i] * euler_true_rad[i] + s.euler_offset_rad[i] + s.euler_sd_rad[i] * normal(rng));
+        let bias = state.euler_bias_rad.unwrap_or_default();
+        let drift = state.euler_drift_rad;
+        let euler = [0, 1, 2].map(|i| {
+            s.euler_gain[i] * euler_true_rad[i] + s.euler_offset_rad[i] + bias[i] + drift[i] + s.euler_sd_rad[i] * normal(rng)
+        });
         let likelihood = s.likelihood_mean - s.likelihood_per_yaw * euler_true_rad[1].abs() + s.likelihood_sd * normal(rng);
         InsideFrame {
             face_box_px: face_box,
@@ -87,4 +110,51 @@ pub fn bounding_box(points: &[[f64; 2]]) -> Option<[f64; 4]> {
         hi = [hi[0].max(p[0]), hi[1].max(p[1])];
     }
     Some([lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> TrackerSpec {
+        TrackerSpec {
+            euler_sd_rad: [0.0; 3],
+            euler_offset_rad: [0.0; 3],
+            euler_bias_sd_rad: [0.1, 0.0, 0.05],
+            euler_drift_sd_rad: [0.0; 3],
+            loss_rate_per_min: 0.0,
+            loss_rate_turned_per_min: 0.0,
+            ..TrackerSpec::default()
+        }
+    }
+
+    fn pitches(spec: &TrackerSpec, seed: u64, frames: usize) -> Vec<f64> {
+        let tracker = Tracker { spec, frame_rate_hz: 25.0 };
+        let mut state = TrackerState::default();
+        let mut rng = Rng::new(seed);
+        let points = vec![[100.0, 100.0], [200.0, 150.0]];
+        (0..frames).filter_map(|_| tracker.observe(&mut state, &points, [0.0; 3], &mut rng).head_euler_rad.map(|e| e[0])).collect()
+    }
+
+    #[test]
+    fn the_pose_bias_holds_for_a_drive_and_varies_between_drives() {
+        let s = spec();
+        let a = pitches(&s, 1, 50);
+        assert!(a.iter().all(|x| (x - a[0]).abs() < 1e-12), "{a:?}");
+        let firsts: Vec<f64> = (0..400).map(|seed| pitches(&s, seed, 1)[0]).collect();
+        let sd = (firsts.iter().map(|x| x * x).sum::<f64>() / firsts.len() as f64).sqrt();
+        assert!((sd - 0.1).abs() < 0.015, "bias sd {sd}");
+    }
+
+    #[test]
+    fn the_drift_wanders_with_its_stationary_spread() {
+        let s = TrackerSpec { euler_bias_sd_rad: [0.0; 3], euler_drift_sd_rad: [0.05, 0.0, 0.0], ..spec() };
+        let v = pitches(&s, 9, 20_000);
+        let sd = (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+        assert!((sd - 0.05).abs() < 0.01, "drift sd {sd}");
+        // Slow: a frame step has sd * sqrt(2 (1 - exp(-dt / tau))), about
+        // 0.23 sd at 1.5 s, where independent draws would give 1.41 sd.
+        let step = (v.windows(2).map(|w| (w[1] - w[0]).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        assert!((step / 0.05 - 0.229).abs() < 0.02, "{step}");
+    }
 }

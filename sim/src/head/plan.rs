@@ -85,7 +85,8 @@ impl CuePlanner<'_> {
     /// Cue fixations of every intention, in time order, and the drawn lead
     /// times. A cue sequence starts `lead_time` before the maneuver (never
     /// before the intention, nor before the previous maneuver's start) and
-    /// is cut at the maneuver start.
+    /// is cut at the maneuver start; with `hold_probability` its last cue
+    /// lasts until then.
     pub fn plan(&self, intentions: &[CueIntention], rng: &mut Rng) -> (Vec<Fixation>, Vec<CueOnset>) {
         let mut order: Vec<usize> = (0..intentions.len()).collect();
         order.sort_by(|&a, &b| intentions[a].maneuver_start_s.total_cmp(&intentions[b].maneuver_start_s));
@@ -100,6 +101,8 @@ impl CuePlanner<'_> {
             let kept: Vec<bool> = spec.sequence.iter().map(|_| rng.uniform() >= spec.omit_probability).collect();
             let durations: Vec<(f64, f64)> = spec.sequence.iter().map(|_| (spec.fixation.sample(rng), spec.gap.sample(rng))).collect();
             let scatter: Vec<(f64, f64)> = spec.sequence.iter().map(|_| (sample::normal(rng), sample::normal(rng))).collect();
+            let hold = rng.uniform() < spec.hold_probability;
+            let last_kept = kept.iter().rposition(|&k| k);
             let onset_s = (it.maneuver_start_s - lead_s).max(it.intention_time_s).max(busy_until_s);
             let mut t = onset_s;
             let mut any = false;
@@ -111,7 +114,7 @@ impl CuePlanner<'_> {
                 if t >= it.maneuver_start_s {
                     break;
                 }
-                let end_s = (t + fix_s).min(it.maneuver_start_s);
+                let end_s = if hold && last_kept == Some(k) { it.maneuver_start_s } else { (t + fix_s).min(it.maneuver_start_s) };
                 out.push(Fixation {
                     start_s: t,
                     end_s,

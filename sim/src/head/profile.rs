@@ -145,6 +145,9 @@ pub struct CueSpec {
     pub fixation: DurationDist,
     /// Road fixation between two cues.
     pub gap: DurationDist,
+    /// Probability that the last cue given is held until the maneuver
+    /// starts (the driver keeps looking into a turn as it begins).
+    pub hold_probability: f64,
 }
 
 /// Cue specs as written: every key optional, filled from the kind's default.
@@ -156,6 +159,7 @@ struct CueSpecFile {
     omit_probability: Option<f64>,
     fixation: Option<DurationDist>,
     gap: Option<DurationDist>,
+    hold_probability: Option<f64>,
 }
 
 impl CueSpecFile {
@@ -166,6 +170,7 @@ impl CueSpecFile {
             omit_probability: self.omit_probability.unwrap_or(d.omit_probability),
             fixation: self.fixation.unwrap_or(d.fixation),
             gap: self.gap.unwrap_or(d.gap),
+            hold_probability: self.hold_probability.unwrap_or(d.hold_probability),
         }
     }
 }
@@ -213,6 +218,7 @@ impl Default for Cues {
             omit_probability: 0.15,
             fixation: DurationDist { mean_s: 0.8, sd_s: 0.3, min_s: 0.3, max_s: 2.0 },
             gap: DurationDist { mean_s: 0.5, sd_s: 0.2, min_s: 0.2, max_s: 1.2 },
+            hold_probability: 0.0,
         };
         Cues {
             lchange: spec(vec![LeftMirror, LeftShoulder], 3.5),
@@ -372,6 +378,14 @@ pub struct TrackerSpec {
     /// mesh under-report large angles).
     pub euler_gain: [f64; 3],
     pub euler_offset_rad: [f64; 3],
+    /// Spread of a bias of the pose estimate that holds for a whole drive
+    /// (a generic mesh fitted to one driver's face, seated their way):
+    /// drawn once per inside stream, per angle (pitch, yaw, roll).
+    pub euler_bias_sd_rad: [f64; 3],
+    /// Slow drift of the estimate's error (expression, lighting), an
+    /// Ornstein-Uhlenbeck process per angle with this stationary spread.
+    pub euler_drift_sd_rad: [f64; 3],
+    pub euler_drift_time_constant_s: f64,
     pub likelihood_mean: f64,
     pub likelihood_sd: f64,
     /// Likelihood lost per radian of yaw away from the camera.
@@ -392,6 +406,9 @@ impl Default for TrackerSpec {
             euler_sd_rad: [0.02, 0.02, 0.01],
             euler_gain: [1.0, 1.0, 1.0],
             euler_offset_rad: [0.0, 0.0, 0.0],
+            euler_bias_sd_rad: [0.0, 0.0, 0.0],
+            euler_drift_sd_rad: [0.0, 0.0, 0.0],
+            euler_drift_time_constant_s: 1.5,
             likelihood_mean: 0.8,
             likelihood_sd: 0.05,
             likelihood_per_yaw: 0.2,
@@ -540,6 +557,9 @@ impl DriverProfile {
             if !(0.0..=1.0).contains(&c.omit_probability) {
                 return bad(&format!("cues.{name}.omit_probability"), "must be in [0, 1]");
             }
+            if !(0.0..=1.0).contains(&c.hold_probability) {
+                return bad(&format!("cues.{name}.hold_probability"), "must be in [0, 1]");
+            }
         }
         let d = &self.distraction;
         if !(d.rate_per_min.is_finite() && (0.0..=120.0).contains(&d.rate_per_min)) {
@@ -573,14 +593,20 @@ impl DriverProfile {
         all.extend(r.euler_sd_rad);
         all.extend(r.euler_gain);
         all.extend(r.euler_offset_rad);
+        all.extend(r.euler_bias_sd_rad);
+        all.extend(r.euler_drift_sd_rad);
+        all.push(r.euler_drift_time_constant_s);
         finite_all("tracker", &all)?;
         if [r.landmark_jitter_px, r.shape_jitter_px, r.loss_rate_per_min, r.loss_rate_turned_per_min, r.likelihood_sd].iter().any(|x| *x < 0.0)
-            || r.euler_sd_rad.iter().any(|x| *x < 0.0)
+            || r.euler_sd_rad.iter().chain(&r.euler_bias_sd_rad).chain(&r.euler_drift_sd_rad).any(|x| *x < 0.0)
         {
             return bad("tracker", "noise levels and loss rates must not be negative");
         }
         if r.loss_yaw_rad <= 0.0 {
             return bad("tracker.loss_yaw_rad", "must be positive");
+        }
+        if r.euler_drift_time_constant_s <= 0.0 {
+            return bad("tracker.euler_drift_time_constant_s", "must be positive");
         }
         if let Some(p) = r.loss_duration.problem() {
             return bad("tracker.loss_duration", &p);
