@@ -115,6 +115,10 @@ pub struct CalibrationReport {
     /// Mean horizontal landmark motion per radian of yaw change (px/rad).
     pub dx_per_yaw_px: f64,
     pub yaw_rate_p99_rad_s: f64,
+    /// Glances' rise: from leaving the median by a third of the glance
+    /// threshold to 90 % of the peak (s), and their peak size (rad).
+    pub glance_rise_s: Summary,
+    pub glance_peak_abs_rad: Summary,
     pub lchange: ClassFit,
     pub rchange: ClassFit,
     pub lturn: ClassFit,
@@ -434,6 +438,21 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
         r.likelihood_per_yaw = if var > 0.0 { (-cov / var).max(0.0) } else { 0.0 };
     }
 
+    // How fast heads turn: the rise of every glance.
+    let (mut rises, mut peaks) = (Vec::new(), Vec::new());
+    for ep in episodes {
+        let dev = yaw_deviation(ep);
+        for g in glances(&dev) {
+            let target = 0.9 * g.peak_rad.abs();
+            if let Some(k) = (g.start..g.end).find(|&k| dev[k].is_some_and(|x| x.abs() >= target)) {
+                rises.push((k - g.start) as f64 / FPS);
+                peaks.push(g.peak_rad.abs());
+            }
+        }
+    }
+    r.glance_rise_s = Summary::of(&rises);
+    r.glance_peak_abs_rad = Summary::of(&peaks);
+
     // Glances before each maneuver class.
     r.lchange = fit_class(&of(Maneuver::LChange), Some(true));
     r.rchange = fit_class(&of(Maneuver::RChange), Some(false));
@@ -492,6 +511,35 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     r.loss_duration_s = Summary::of(&loss_len);
 
     Ok((apply(base, &r), r))
+}
+
+/// Rise time of the head model with natural frequency `w` for a glance of
+/// `size_rad`, measured as [`fit_profile`] measures the real glances.
+fn step_rise_s(head: &crate::head::profile::HeadDynamics, w: f64, size_rad: f64) -> f64 {
+    use crate::head::plan::{Fixation, FixationCause, GazePlan};
+    use crate::head::profile::Direction;
+    let params = crate::head::profile::HeadDynamics { natural_frequency_rad_s: w, sway_sd_rad: 0.0, ..head.clone() };
+    let model = crate::head::HeadModel { params: &params };
+    let plan = GazePlan {
+        road: Some(Direction { yaw_rad: 0.0, pitch_rad: 0.0 }),
+        fixations: vec![Fixation {
+            start_s: 0.0,
+            end_s: 10.0,
+            target: crate::head::target::GazeTarget::LeftMirror,
+            direction: Direction { yaw_rad: size_rad, pitch_rad: 0.0 },
+            cause: FixationCause::Distraction,
+        }],
+    };
+    let mut state = crate::head::HeadState::default();
+    let mut rng = crate::rng::Rng::new(1);
+    let mut yaws = Vec::new();
+    for _ in 0..250 {
+        yaws.push(model.step(&mut state, &plan, 1.0 / FPS, &mut rng).yaw_rad);
+    }
+    let peak = yaws.iter().cloned().fold(0.0, f64::max);
+    let start = yaws.iter().position(|&y| y > GLANCE_THRESHOLD_RAD / 3.0).unwrap_or(0);
+    let end = yaws.iter().position(|&y| y >= 0.9 * peak).unwrap_or(start);
+    (end.saturating_sub(start)) as f64 / FPS
 }
 
 fn dist(s: &Summary, fallback: DurationDist, floor_s: f64) -> DurationDist {
@@ -570,6 +618,17 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.tracker.loss_rate_turned_per_min = round(r.loss_turned_per_min, 3);
     p.tracker.loss_duration = round_dist(dist(&r.loss_duration_s, base.tracker.loss_duration, 0.04));
     p.head.max_rate_rad_s = round(r.yaw_rate_p99_rad_s.clamp(1.0, 6.0), 3);
+    // The head's natural frequency: the one whose step response (of the
+    // median glance size) rises in the median real rise time.
+    if r.glance_rise_s.n >= 20 && r.glance_rise_s.median > 0.0 {
+        let rise = |w: f64| step_rise_s(&p.head, w, r.glance_peak_abs_rad.median);
+        let (mut lo, mut hi) = (1.0f64, 30.0f64);
+        for _ in 0..40 {
+            let mid = (lo * hi).sqrt();
+            if rise(mid) > r.glance_rise_s.median { lo = mid } else { hi = mid }
+        }
+        p.head.natural_frequency_rad_s = round((lo * hi).sqrt(), 2);
+    }
 
     // Cues: lead times, fixations, omission, target yaws.
     for (fit, spec) in [(&r.lchange, &mut p.cues.lchange), (&r.rchange, &mut p.cues.rchange), (&r.lturn, &mut p.cues.lturn), (&r.rturn, &mut p.cues.rturn)] {

@@ -105,16 +105,29 @@ impl CuePlanner<'_> {
             let last_kept = kept.iter().rposition(|&k| k);
             let onset_s = (it.maneuver_start_s - lead_s).max(it.intention_time_s).max(busy_until_s);
             let mut t = onset_s;
-            let mut any = false;
+            let first_here = out.len();
             for (k, &target) in spec.sequence.iter().enumerate() {
                 let (fix_s, gap_s) = durations[k];
                 if !kept[k] {
                     continue;
                 }
+                let held = hold && last_kept == Some(k);
+                // A held cue is shown whatever the time left: it starts at
+                // the latest its fixation before the maneuver, cutting the
+                // cue before it short (or dropping it) if need be.
+                if held {
+                    t = t.min(it.maneuver_start_s - fix_s).max(onset_s);
+                    while out.len() > first_here && out.last().is_some_and(|f: &Fixation| f.start_s >= t) {
+                        out.pop();
+                    }
+                    if let Some(f) = out[first_here..].last_mut() {
+                        f.end_s = f.end_s.min(t);
+                    }
+                }
                 if t >= it.maneuver_start_s {
                     break;
                 }
-                let end_s = if hold && last_kept == Some(k) { it.maneuver_start_s } else { (t + fix_s).min(it.maneuver_start_s) };
+                let end_s = if held { it.maneuver_start_s } else { (t + fix_s).min(it.maneuver_start_s) };
                 out.push(Fixation {
                     start_s: t,
                     end_s,
@@ -122,10 +135,13 @@ impl CuePlanner<'_> {
                     direction: self.scattered(target, scatter[k]),
                     cause: FixationCause::Cue { intention: i, maneuver: it.maneuver, cue_index: k },
                 });
-                any = true;
                 t = end_s + gap_s;
             }
+            let any = out.len() > first_here;
             if any {
+                // A held cue may have displaced the first: the onset is the
+                // first glance given.
+                let onset_s = out[first_here].start_s;
                 onsets.push(CueOnset { intention: i, lead_time_s: it.maneuver_start_s - onset_s, onset_s });
             }
             busy_until_s = busy_until_s.max(it.maneuver_start_s);
