@@ -105,8 +105,10 @@ pub struct CalibrationReport {
     pub landmark_jitter_px: f64,
     pub shape_jitter_px: f64,
     /// Robust spread of the per-frame mean horizontal motion over frames
-    /// where the estimated yaw holds still (px).
+    /// where the estimated yaw holds still (px), facing as at rest, and its
+    /// growth per radian of yaw away from the rest pose (px/rad).
     pub steady_dx_sd_px: f64,
+    pub steady_dx_sd_per_rad_px: f64,
     /// Spread over straight-driving events of each event's median pose.
     pub euler_event_sd_rad: [f64; 3],
     /// Mean over straight-driving events of the spread of the 0.8 s
@@ -256,6 +258,34 @@ fn mean_dx(ep: &Episode, i: usize) -> Option<f64> {
     Some(a.iter().zip(b).map(|(p, q)| q[0] - p[0]).sum::<f64>() / a.len() as f64)
 }
 
+/// The steady frames' motion spread against the yaw away from rest: robust
+/// sd in bins of |yaw - rest| (real windows turned away 0.2 rad or more
+/// have twice the large motions of frontal ones), then a count-weighted
+/// least-squares line through the bins; intercept and slope (not below 0).
+fn jitter_by_yaw(frames: &[(f64, f64)], rest_yaw_rad: f64) -> (f64, f64) {
+    const EDGES: [f64; 5] = [0.0, 0.1, 0.2, 0.4, 0.8];
+    let mut pts = Vec::new();
+    for b in EDGES.windows(2) {
+        let mut dx: Vec<f64> = frames.iter().filter(|(y, _)| (b[0]..b[1]).contains(&(y - rest_yaw_rad).abs())).map(|p| p.1).collect();
+        if dx.len() >= 50 {
+            let mut d: Vec<f64> = frames.iter().map(|(y, _)| (y - rest_yaw_rad).abs()).filter(|d| (b[0]..b[1]).contains(d)).collect();
+            d.sort_by(f64::total_cmp);
+            pts.push((d[d.len() / 2], robust_sd(&mut dx), dx.len() as f64));
+        }
+    }
+    let w: f64 = pts.iter().map(|p| p.2).sum();
+    if pts.len() < 2 || w <= 0.0 {
+        let mut all: Vec<f64> = frames.iter().map(|p| p.1).collect();
+        return (robust_sd(&mut all), 0.0);
+    }
+    let mx = pts.iter().map(|p| p.0 * p.2).sum::<f64>() / w;
+    let my = pts.iter().map(|p| p.1 * p.2).sum::<f64>() / w;
+    let sxy: f64 = pts.iter().map(|p| p.2 * (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| p.2 * (p.0 - mx).powi(2)).sum();
+    let slope = if sxx > 0.0 { (sxy / sxx).max(0.0) } else { 0.0 };
+    ((my - slope * mx).max(0.0), slope)
+}
+
 /// Per angle: the spread over events of each event's median pose, and the
 /// mean within-event spread of its 0.8 s window means (the head-pose
 /// feature's time scale).
@@ -367,8 +397,8 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
             }
             let next = ep.inside.get(i + 1).and_then(|n| n.head_euler_rad);
             if let (Some(n), Some(m)) = (next, mean_dx(ep, i)) {
-                if ep.maneuver == Maneuver::EndAction && (n[1] - e[1]).abs() < STEADY_YAW_STEP_RAD {
-                    steady_dx.push(m);
+                if (n[1] - e[1]).abs() < STEADY_YAW_STEP_RAD {
+                    steady_dx.push((e[1], m));
                 }
                 dyaw.push(n[1] - e[1]);
                 dxs.push(m);
@@ -408,8 +438,10 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     // by the motion: selecting on the motion itself (|dx| < 0.3 px, as
     // before) kept only the stillest frames and gave a tenth of the real
     // spread, so large frame-to-frame motions were 4x rarer than in the data.
-    r.steady_dx_sd_px = robust_sd(&mut steady_dx);
-    r.shape_jitter_px = r.steady_dx_sd_px / 2f64.sqrt();
+    let (sd0, per_rad) = jitter_by_yaw(&steady_dx, r.rest_euler_rad[1]);
+    r.steady_dx_sd_px = sd0;
+    r.steady_dx_sd_per_rad_px = per_rad;
+    r.shape_jitter_px = sd0 / 2f64.sqrt();
     let (event_sd, window_sd) = pose_spreads(&straight);
     r.euler_event_sd_rad = event_sd;
     r.euler_window_sd_rad = window_sd;
@@ -599,6 +631,7 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     }
     p.tracker.landmark_jitter_px = round(r.landmark_jitter_px, 3);
     p.tracker.shape_jitter_px = round(r.shape_jitter_px, 3);
+    p.tracker.shape_jitter_per_rad_px = round(r.steady_dx_sd_per_rad_px / 2f64.sqrt(), 3);
     p.tracker.euler_sd_rad = r.euler_step_sd_rad.map(|x| round(x, 4));
     // A bias per drive: the spread of straight events' median pose (the
     // median ignores glances, which the model makes on top).

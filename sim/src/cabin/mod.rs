@@ -52,7 +52,8 @@ pub fn simulate_inside(frame_count: usize, intentions: &[CueIntention], profile:
     let face = Face3d::from_spec(&profile.face);
     let camera = CabinCamera::new(&profile.camera, &face);
     let head = HeadModel { params: &profile.head };
-    let tracker = Tracker { spec: &profile.tracker, frame_rate_hz: rate_hz };
+    let rest_yaw_rad = camera.head_euler_in_camera(&HeadPose::default())[1];
+    let tracker = Tracker { spec: &profile.tracker, frame_rate_hz: rate_hz, rest_yaw_rad };
     let mut head_state = HeadState::at_rest(&plan, 0.0);
     let mut tracker_state = TrackerState::default();
     let mut head_poses = Vec::with_capacity(frame_count);

@@ -26,6 +26,9 @@ pub struct TrackerState {
 pub struct Tracker<'p> {
     pub spec: &'p TrackerSpec,
     pub frame_rate_hz: f64,
+    /// The true camera-frame yaw with the head at rest (the camera's
+    /// direction), from which the turned-face jitter grows.
+    pub rest_yaw_rad: f64,
 }
 
 impl Tracker<'_> {
@@ -74,7 +77,8 @@ impl Tracker<'_> {
                 ..InsideFrame::default()
             };
         }
-        let shift = [s.shape_jitter_px * normal(rng), s.shape_jitter_px * normal(rng)];
+        let shape_sd_px = s.shape_jitter_px + s.shape_jitter_per_rad_px * (euler_true_rad[1] - self.rest_yaw_rad).abs();
+        let shift = [shape_sd_px * normal(rng), shape_sd_px * normal(rng)];
         let points: Vec<[f64; 2]> = landmarks_px
             .iter()
             .map(|p| {
@@ -129,7 +133,7 @@ mod tests {
     }
 
     fn pitches(spec: &TrackerSpec, seed: u64, frames: usize) -> Vec<f64> {
-        let tracker = Tracker { spec, frame_rate_hz: 25.0 };
+        let tracker = Tracker { spec, frame_rate_hz: 25.0, rest_yaw_rad: 0.0 };
         let mut state = TrackerState::default();
         let mut rng = Rng::new(seed);
         let points = vec![[100.0, 100.0], [200.0, 150.0]];

@@ -363,8 +363,11 @@ impl Default for FaceSpec {
 pub struct TrackerSpec {
     /// Independent per-point noise each frame.
     pub landmark_jitter_px: f64,
-    /// Common shift of all points each frame (fit wobble).
+    /// Common shift of all points each frame (fit wobble), facing as at rest.
     pub shape_jitter_px: f64,
+    /// Extra common shift per radian of yaw away from the rest pose: fits
+    /// of a turned face, half of it hidden, wobble more.
+    pub shape_jitter_per_rad_px: f64,
     /// Track losses per minute with the face frontal.
     pub loss_rate_per_min: f64,
     /// Beyond this yaw away from the camera the tracker loses the face
@@ -399,6 +402,7 @@ impl Default for TrackerSpec {
         TrackerSpec {
             landmark_jitter_px: 0.4,
             shape_jitter_px: 0.2,
+            shape_jitter_per_rad_px: 0.0,
             loss_rate_per_min: 0.5,
             loss_yaw_rad: 0.9,
             loss_rate_turned_per_min: 30.0,
@@ -589,7 +593,7 @@ impl DriverProfile {
             return bad("face", "scale must be in [0.5, 2], pivot_behind_m in [0, 0.3], |pivot_below_m| <= 0.3");
         }
         let r = &self.tracker;
-        let mut all = vec![r.landmark_jitter_px, r.shape_jitter_px, r.lost_likelihood_mean, r.loss_rate_per_min, r.loss_yaw_rad, r.loss_rate_turned_per_min, r.likelihood_mean, r.likelihood_sd, r.likelihood_per_yaw];
+        let mut all = vec![r.landmark_jitter_px, r.shape_jitter_px, r.shape_jitter_per_rad_px, r.lost_likelihood_mean, r.loss_rate_per_min, r.loss_yaw_rad, r.loss_rate_turned_per_min, r.likelihood_mean, r.likelihood_sd, r.likelihood_per_yaw];
         all.extend(r.euler_sd_rad);
         all.extend(r.euler_gain);
         all.extend(r.euler_offset_rad);
@@ -597,7 +601,7 @@ impl DriverProfile {
         all.extend(r.euler_drift_sd_rad);
         all.push(r.euler_drift_time_constant_s);
         finite_all("tracker", &all)?;
-        if [r.landmark_jitter_px, r.shape_jitter_px, r.loss_rate_per_min, r.loss_rate_turned_per_min, r.likelihood_sd].iter().any(|x| *x < 0.0)
+        if [r.landmark_jitter_px, r.shape_jitter_px, r.shape_jitter_per_rad_px, r.loss_rate_per_min, r.loss_rate_turned_per_min, r.likelihood_sd].iter().any(|x| *x < 0.0)
             || r.euler_sd_rad.iter().chain(&r.euler_bias_sd_rad).chain(&r.euler_drift_sd_rad).any(|x| *x < 0.0)
         {
             return bad("tracker", "noise levels and loss rates must not be negative");
