@@ -40,13 +40,24 @@ fn outer_motion(features: &[f64]) -> f64 {
 #[test]
 fn extractor_gives_finite_16_dim_features_with_the_glance_visible() {
     let profile = quiet();
+    // Straight driving without distraction: the tracker's wobble alone
+    // (real straight windows have about a fifth of their frame motions
+    // beyond 2 px, and the fitted jitter gives some too).
+    let mut straight = Vec::new();
+    for seed in 0..5 {
+        let ep = episode(Maneuver::EndAction, seed, &profile);
+        straight.extend(extract(&ep, FeatureLayout::HeadPose16).iter().map(|w| outer_motion(w)));
+    }
+    let straight_mean = straight.iter().sum::<f64>() / straight.len() as f64;
+    assert!(straight_mean < 0.3, "straight windows: outer share {straight_mean}");
     let mut glance_windows = 0;
     for seed in 0..10 {
         let ep = episode(Maneuver::LChange, seed, &profile);
         let f = extract(&ep, FeatureLayout::HeadPose16);
         assert_eq!(f.len(), 7, "150 frames give 7 windows");
         assert!(f.iter().all(|w| w.len() == 16 && w.iter().all(|x| x.is_finite())));
-        if f.iter().any(|w| outer_motion(w) > 0.0) {
+        // The glance moves the face well beyond the wobble in some window.
+        if f.iter().any(|w| outer_motion(w) > 2.0 * straight_mean) {
             glance_windows += 1;
         }
         // The head-pose dims carry the glance: the yaw (dim 1) of some
@@ -54,13 +65,7 @@ fn extractor_gives_finite_16_dim_features_with_the_glance_visible() {
         let min_yaw = f.iter().map(|w| w[1]).fold(f64::INFINITY, f64::min);
         assert!(min_yaw < f[0][1] - 0.02, "seed {seed}: yaw dims {:?}", f.iter().map(|w| w[1]).collect::<Vec<_>>());
     }
-    assert!(glance_windows >= 9, "only {glance_windows}/10 lane changes moved the face by 2 px/frame");
-    // Straight driving without distraction keeps the face still.
-    for seed in 0..5 {
-        let ep = episode(Maneuver::EndAction, seed, &profile);
-        let f = extract(&ep, FeatureLayout::HeadPose16);
-        assert!(f.iter().all(|w| outer_motion(w) == 0.0), "seed {seed}: {f:?}");
-    }
+    assert!(glance_windows >= 9, "only {glance_windows}/10 lane changes moved the face beyond the tracker's wobble");
 }
 
 #[test]
