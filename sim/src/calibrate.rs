@@ -258,10 +258,16 @@ fn mean_dx(ep: &Episode, i: usize) -> Option<f64> {
     Some(a.iter().zip(b).map(|(p, q)| q[0] - p[0]).sum::<f64>() / a.len() as f64)
 }
 
-/// The steady frames' motion spread against the yaw away from rest: robust
-/// sd in bins of |yaw - rest| (real windows turned away 0.2 rad or more
-/// have twice the large motions of frontal ones), then a count-weighted
+/// The steady frames' motion spread against the yaw away from rest, in
+/// bins of |yaw - rest| (real windows turned away 0.2 rad or more have
+/// twice the large motions of frontal ones), then a count-weighted
 /// least-squares line through the bins; intercept and slope (not below 0).
+/// A bin's spread is the normal sd with the bin's share of motions beyond
+/// the extractor's outer histogram edge (2 px): the real motions have
+/// heavier tails than a normal, so the robust (MAD) sd, matching the
+/// centre, made large frontal motions half as frequent as in the data
+/// (9 % of steady frames beyond 2 px against 16 %), and the extractor
+/// sees only the edges and the mean.
 fn jitter_by_yaw(frames: &[(f64, f64)], rest_yaw_rad: f64) -> (f64, f64) {
     const EDGES: [f64; 5] = [0.0, 0.1, 0.2, 0.4, 0.8];
     let mut pts = Vec::new();
@@ -270,7 +276,9 @@ fn jitter_by_yaw(frames: &[(f64, f64)], rest_yaw_rad: f64) -> (f64, f64) {
         if dx.len() >= 50 {
             let mut d: Vec<f64> = frames.iter().map(|(y, _)| (y - rest_yaw_rad).abs()).filter(|d| (b[0]..b[1]).contains(d)).collect();
             d.sort_by(f64::total_cmp);
-            pts.push((d[d.len() / 2], robust_sd(&mut dx), dx.len() as f64));
+            let beyond = dx.iter().filter(|x| x.abs() >= OUTER_MOTION_PX).count() as f64 / dx.len() as f64;
+            let sd = if beyond > 0.0 && beyond < 1.0 { OUTER_MOTION_PX / normal_quantile(1.0 - beyond / 2.0) } else { robust_sd(&mut dx) };
+            pts.push((d[d.len() / 2], sd, dx.len() as f64));
         }
     }
     let w: f64 = pts.iter().map(|p| p.2).sum();
@@ -340,6 +348,28 @@ fn ou_window_sd_per_unit(tau_s: f64, frames: usize) -> f64 {
         total += population_sd(&means);
     }
     total / runs as f64
+}
+
+/// The extractor's outer motion-histogram edges are at +-2 px.
+const OUTER_MOTION_PX: f64 = 2.0;
+
+/// Standard normal CDF (Abramowitz and Stegun 7.1.26, error below 1.5e-7).
+fn normal_cdf(x: f64) -> f64 {
+    let z = x.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t * (0.254_829_592 + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erfc = poly * (-z * z).exp();
+    if x >= 0.0 { 1.0 - erfc / 2.0 } else { erfc / 2.0 }
+}
+
+/// Inverse of [`normal_cdf`] by bisection, for p in (0, 1).
+fn normal_quantile(p: f64) -> f64 {
+    let (mut lo, mut hi) = (-10.0, 10.0);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if normal_cdf(mid) < p { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
 }
 
 fn robust_sd(xs: &mut [f64]) -> f64 {
@@ -727,4 +757,30 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
         }
     }
     p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_quantile_inverts_the_cdf() {
+        assert!(normal_quantile(0.5).abs() < 1e-6);
+        assert!((normal_quantile(0.975) - 1.959_964).abs() < 1e-4);
+        assert!((normal_quantile(0.025) + 1.959_964).abs() < 1e-4);
+    }
+
+    #[test]
+    fn jitter_by_yaw_recovers_a_normal_spread_and_its_growth() {
+        // dx ~ N(0, (1 + 2 d)^2) at |yaw - rest| = d.
+        let mut rng = crate::rng::Rng::new(5);
+        let frames: Vec<(f64, f64)> = (0..40_000)
+            .map(|i| {
+                let d = 0.7 * (i % 100) as f64 / 100.0;
+                (0.3 + d, (1.0 + 2.0 * d) * crate::head::sample::normal(&mut rng))
+            })
+            .collect();
+        let (sd0, slope) = jitter_by_yaw(&frames, 0.3);
+        assert!((sd0 - 1.0).abs() < 0.1 && (slope - 2.0).abs() < 0.3, "{sd0} {slope}");
+    }
 }
