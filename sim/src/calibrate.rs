@@ -12,6 +12,7 @@
 //! carry 68 landmarks equal to `match_prev` and `match_next`; lost frames keep
 //! a box and a likelihood only.
 
+use anticipator::features::WINDOW_FRAMES;
 use anticipator::{Episode, Maneuver};
 use serde::Serialize;
 
@@ -30,6 +31,14 @@ const MIN_GLANCE_FRAMES: usize = 5;
 /// sides count as a still head (for jitter).
 const STILL_MOTION_PX: f64 = 0.3;
 const FPS: f64 = 25.0;
+/// The last 0.4 s before a maneuver: where the driver looks as it starts.
+const END_LOOK_FRAMES: usize = 10;
+/// Frames whose estimated yaw changes by less than this to the next one
+/// count as a steady head for the tracker's frame-to-frame shift: about
+/// 2.5 sd of the estimate's own step noise, well below a glance's rate,
+/// and chosen on the pose, not on the motion, so the motion's spread is
+/// not truncated by the selection.
+const STEADY_YAW_STEP_RAD: f64 = 0.01;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrateError {
@@ -50,6 +59,10 @@ pub struct ClassFit {
     pub peak_yaw_rad: Summary,
     pub peak_left_rad: Summary,
     pub peak_right_rad: Summary,
+    /// Events still looking left (right) of the median over the last
+    /// [`END_LOOK_FRAMES`] before the maneuver starts.
+    pub ends_left: usize,
+    pub ends_right: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -91,9 +104,23 @@ pub struct CalibrationReport {
     pub euler_step_sd_rad: [f64; 3],
     pub landmark_jitter_px: f64,
     pub shape_jitter_px: f64,
+    /// Robust spread of the per-frame mean horizontal motion over frames
+    /// where the estimated yaw holds still (px), facing as at rest, and its
+    /// growth per radian of yaw away from the rest pose (px/rad).
+    pub steady_dx_sd_px: f64,
+    pub steady_dx_sd_per_rad_px: f64,
+    /// Spread over straight-driving events of each event's median pose.
+    pub euler_event_sd_rad: [f64; 3],
+    /// Mean over straight-driving events of the spread of the 0.8 s
+    /// window means of the pose within the event.
+    pub euler_window_sd_rad: [f64; 3],
     /// Mean horizontal landmark motion per radian of yaw change (px/rad).
     pub dx_per_yaw_px: f64,
     pub yaw_rate_p99_rad_s: f64,
+    /// Glances' rise: from leaving the median by a third of the glance
+    /// threshold to 90 % of the peak (s), and their peak size (rad).
+    pub glance_rise_s: Summary,
+    pub glance_peak_abs_rad: Summary,
     pub lchange: ClassFit,
     pub rchange: ClassFit,
     pub lturn: ClassFit,
@@ -175,10 +202,20 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
     let mut peak_l = Vec::new();
     let mut peak_r = Vec::new();
     let mut with = 0;
+    let (mut ends_left, mut ends_right) = (0, 0);
     for ep in eps {
         let dev = yaw_deviation(ep);
         let g = glances(&dev);
         let n = dev.len();
+        let end: Vec<f64> = dev[n.saturating_sub(END_LOOK_FRAMES)..].iter().flatten().copied().collect();
+        if !end.is_empty() {
+            let m = end.iter().sum::<f64>() / end.len() as f64;
+            if m > GLANCE_THRESHOLD_RAD {
+                ends_left += 1;
+            } else if m < -GLANCE_THRESHOLD_RAD {
+                ends_right += 1;
+            }
+        }
         if let Some(p) = g.iter().filter(|g| g.peak_rad > 0.0).map(|g| g.peak_rad).reduce(f64::max) {
             peak_l.push(p);
         }
@@ -206,6 +243,8 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
         peak_yaw_rad: Summary::of(&peak),
         peak_left_rad: Summary::of(&peak_l),
         peak_right_rad: Summary::of(&peak_r),
+        ends_left,
+        ends_right,
     }
 }
 
@@ -217,6 +256,120 @@ fn mean_dx(ep: &Episode, i: usize) -> Option<f64> {
         return None;
     }
     Some(a.iter().zip(b).map(|(p, q)| q[0] - p[0]).sum::<f64>() / a.len() as f64)
+}
+
+/// The steady frames' motion spread against the yaw away from rest, in
+/// bins of |yaw - rest| (real windows turned away 0.2 rad or more have
+/// twice the large motions of frontal ones), then a count-weighted
+/// least-squares line through the bins; intercept and slope (not below 0).
+/// A bin's spread is the normal sd with the bin's share of motions beyond
+/// the extractor's outer histogram edge (2 px): the real motions have
+/// heavier tails than a normal, so the robust (MAD) sd, matching the
+/// centre, made large frontal motions half as frequent as in the data
+/// (9 % of steady frames beyond 2 px against 16 %), and the extractor
+/// sees only the edges and the mean.
+fn jitter_by_yaw(frames: &[(f64, f64)], rest_yaw_rad: f64) -> (f64, f64) {
+    const EDGES: [f64; 5] = [0.0, 0.1, 0.2, 0.4, 0.8];
+    let mut pts = Vec::new();
+    for b in EDGES.windows(2) {
+        let mut dx: Vec<f64> = frames.iter().filter(|(y, _)| (b[0]..b[1]).contains(&(y - rest_yaw_rad).abs())).map(|p| p.1).collect();
+        if dx.len() >= 50 {
+            let mut d: Vec<f64> = frames.iter().map(|(y, _)| (y - rest_yaw_rad).abs()).filter(|d| (b[0]..b[1]).contains(d)).collect();
+            d.sort_by(f64::total_cmp);
+            let beyond = dx.iter().filter(|x| x.abs() >= OUTER_MOTION_PX).count() as f64 / dx.len() as f64;
+            let sd = if beyond > 0.0 && beyond < 1.0 { OUTER_MOTION_PX / normal_quantile(1.0 - beyond / 2.0) } else { robust_sd(&mut dx) };
+            pts.push((d[d.len() / 2], sd, dx.len() as f64));
+        }
+    }
+    let w: f64 = pts.iter().map(|p| p.2).sum();
+    if pts.len() < 2 || w <= 0.0 {
+        let mut all: Vec<f64> = frames.iter().map(|p| p.1).collect();
+        return (robust_sd(&mut all), 0.0);
+    }
+    let mx = pts.iter().map(|p| p.0 * p.2).sum::<f64>() / w;
+    let my = pts.iter().map(|p| p.1 * p.2).sum::<f64>() / w;
+    let sxy: f64 = pts.iter().map(|p| p.2 * (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| p.2 * (p.0 - mx).powi(2)).sum();
+    let slope = if sxx > 0.0 { (sxy / sxx).max(0.0) } else { 0.0 };
+    ((my - slope * mx).max(0.0), slope)
+}
+
+/// Per angle: the spread over events of each event's median pose, and the
+/// mean within-event spread of its 0.8 s window means (the head-pose
+/// feature's time scale).
+fn pose_spreads(eps: &[&Episode]) -> ([f64; 3], [f64; 3]) {
+    let mut medians: [Vec<f64>; 3] = Default::default();
+    let mut within: [Vec<f64>; 3] = Default::default();
+    for ep in eps {
+        let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
+        let frames = &ep.inside[ep.first_tracked_frame.min(last)..=last];
+        for k in 0..3 {
+            let mut v: Vec<f64> = frames.iter().filter_map(|f| f.head_euler_rad.map(|e| e[k])).collect();
+            if v.len() < WINDOW_FRAMES {
+                continue;
+            }
+            let means: Vec<f64> = v.chunks_exact(WINDOW_FRAMES).map(|c| c.iter().sum::<f64>() / WINDOW_FRAMES as f64).collect();
+            v.sort_by(f64::total_cmp);
+            medians[k].push(v[v.len() / 2]);
+            if means.len() >= 2 {
+                within[k].push(population_sd(&means));
+            }
+        }
+    }
+    let event = [0, 1, 2].map(|k| Summary::of(&medians[k]).sd);
+    let window = [0, 1, 2].map(|k| if within[k].is_empty() { 0.0 } else { within[k].iter().sum::<f64>() / within[k].len() as f64 });
+    (event, window)
+}
+
+fn population_sd(xs: &[f64]) -> f64 {
+    let n = xs.len().max(1) as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// [`pose_spreads`]'s within-event statistic for a unit-sd OU drift of
+/// time constant `tau_s` over events of `frames` frames, by simulation on
+/// a fixed seed: the factor from the statistic to the drift's sd (an event
+/// of a few seconds sees less than the stationary spread).
+fn ou_window_sd_per_unit(tau_s: f64, frames: usize) -> f64 {
+    let mut rng = crate::rng::Rng::new(0x0CA1_1B8A);
+    let a = (-1.0 / FPS / tau_s).exp();
+    let k = (1.0 - a * a).sqrt();
+    let runs = 400;
+    let mut total = 0.0;
+    for _ in 0..runs {
+        let mut x = crate::head::sample::normal(&mut rng);
+        let mut v = Vec::with_capacity(frames);
+        for _ in 0..frames {
+            v.push(x);
+            x = a * x + k * crate::head::sample::normal(&mut rng);
+        }
+        let means: Vec<f64> = v.chunks_exact(WINDOW_FRAMES).map(|c| c.iter().sum::<f64>() / WINDOW_FRAMES as f64).collect();
+        total += population_sd(&means);
+    }
+    total / runs as f64
+}
+
+/// The extractor's outer motion-histogram edges are at +-2 px.
+const OUTER_MOTION_PX: f64 = 2.0;
+
+/// Standard normal CDF (Abramowitz and Stegun 7.1.26, error below 1.5e-7).
+fn normal_cdf(x: f64) -> f64 {
+    let z = x.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t * (0.254_829_592 + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erfc = poly * (-z * z).exp();
+    if x >= 0.0 { 1.0 - erfc / 2.0 } else { erfc / 2.0 }
+}
+
+/// Inverse of [`normal_cdf`] by bisection, for p in (0, 1).
+fn normal_quantile(p: f64) -> f64 {
+    let (mut lo, mut hi) = (-10.0, 10.0);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if normal_cdf(mid) < p { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
 }
 
 fn robust_sd(xs: &mut [f64]) -> f64 {
@@ -244,7 +397,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let (mut w, mut h, mut cx, mut cy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut euler: [Vec<f64>; 3] = Default::default();
     let mut euler_step: [Vec<f64>; 3] = Default::default();
-    let (mut resid, mut still_dx) = (Vec::new(), Vec::new());
+    let (mut resid, mut still_dx, mut steady_dx) = (Vec::new(), Vec::new(), Vec::new());
     let (mut dyaw, mut dxs) = (Vec::new(), Vec::new());
     let (mut lk, mut lk_lost, mut lk_yaw) = (Vec::new(), Vec::new(), Vec::new());
     let mut yaw_rates = Vec::new();
@@ -274,6 +427,9 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
             }
             let next = ep.inside.get(i + 1).and_then(|n| n.head_euler_rad);
             if let (Some(n), Some(m)) = (next, mean_dx(ep, i)) {
+                if (n[1] - e[1]).abs() < STEADY_YAW_STEP_RAD {
+                    steady_dx.push((e[1], m));
+                }
                 dyaw.push(n[1] - e[1]);
                 dxs.push(m);
                 yaw_rates.push(((n[1] - e[1]) * FPS).abs());
@@ -306,7 +462,19 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
         r.euler_step_sd_rad[k] = robust_sd(&mut euler_step[k]) / 2f64.sqrt();
     }
     r.landmark_jitter_px = robust_sd(&mut resid) / 2f64.sqrt();
-    r.shape_jitter_px = robust_sd(&mut still_dx) / 2f64.sqrt();
+    let _ = still_dx;
+    // The common shift is white per frame in the model, so a frame pair's
+    // motion has sqrt(2) its sd. Fitted on frames steady by the pose, not
+    // by the motion: selecting on the motion itself (|dx| < 0.3 px, as
+    // before) kept only the stillest frames and gave a tenth of the real
+    // spread, so large frame-to-frame motions were 4x rarer than in the data.
+    let (sd0, per_rad) = jitter_by_yaw(&steady_dx, r.rest_euler_rad[1]);
+    r.steady_dx_sd_px = sd0;
+    r.steady_dx_sd_per_rad_px = per_rad;
+    r.shape_jitter_px = sd0 / 2f64.sqrt();
+    let (event_sd, window_sd) = pose_spreads(&straight);
+    r.euler_event_sd_rad = event_sd;
+    r.euler_window_sd_rad = window_sd;
     // Both the pose and the landmarks are noisy, so ordinary least squares
     // would shrink the slope toward 0: reduced major axis (ratio of spreads,
     // sign of the covariance) over frames where the head is turning.
@@ -331,6 +499,21 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
         let var: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
         r.likelihood_per_yaw = if var > 0.0 { (-cov / var).max(0.0) } else { 0.0 };
     }
+
+    // How fast heads turn: the rise of every glance.
+    let (mut rises, mut peaks) = (Vec::new(), Vec::new());
+    for ep in episodes {
+        let dev = yaw_deviation(ep);
+        for g in glances(&dev) {
+            let target = 0.9 * g.peak_rad.abs();
+            if let Some(k) = (g.start..g.end).find(|&k| dev[k].is_some_and(|x| x.abs() >= target)) {
+                rises.push((k - g.start) as f64 / FPS);
+                peaks.push(g.peak_rad.abs());
+            }
+        }
+    }
+    r.glance_rise_s = Summary::of(&rises);
+    r.glance_peak_abs_rad = Summary::of(&peaks);
 
     // Glances before each maneuver class.
     r.lchange = fit_class(&of(Maneuver::LChange), Some(true));
@@ -392,6 +575,35 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     Ok((apply(base, &r), r))
 }
 
+/// Rise time of the head model with natural frequency `w` for a glance of
+/// `size_rad`, measured as [`fit_profile`] measures the real glances.
+fn step_rise_s(head: &crate::head::profile::HeadDynamics, w: f64, size_rad: f64) -> f64 {
+    use crate::head::plan::{Fixation, FixationCause, GazePlan};
+    use crate::head::profile::Direction;
+    let params = crate::head::profile::HeadDynamics { natural_frequency_rad_s: w, sway_sd_rad: 0.0, ..head.clone() };
+    let model = crate::head::HeadModel { params: &params };
+    let plan = GazePlan {
+        road: Some(Direction { yaw_rad: 0.0, pitch_rad: 0.0 }),
+        fixations: vec![Fixation {
+            start_s: 0.0,
+            end_s: 10.0,
+            target: crate::head::target::GazeTarget::LeftMirror,
+            direction: Direction { yaw_rad: size_rad, pitch_rad: 0.0 },
+            cause: FixationCause::Distraction,
+        }],
+    };
+    let mut state = crate::head::HeadState::default();
+    let mut rng = crate::rng::Rng::new(1);
+    let mut yaws = Vec::new();
+    for _ in 0..250 {
+        yaws.push(model.step(&mut state, &plan, 1.0 / FPS, &mut rng).yaw_rad);
+    }
+    let peak = yaws.iter().cloned().fold(0.0, f64::max);
+    let start = yaws.iter().position(|&y| y > GLANCE_THRESHOLD_RAD / 3.0).unwrap_or(0);
+    let end = yaws.iter().position(|&y| y >= 0.9 * peak).unwrap_or(start);
+    (end.saturating_sub(start)) as f64 / FPS
+}
+
 fn dist(s: &Summary, fallback: DurationDist, floor_s: f64) -> DurationDist {
     if s.n < 3 {
         return fallback;
@@ -449,7 +661,18 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     }
     p.tracker.landmark_jitter_px = round(r.landmark_jitter_px, 3);
     p.tracker.shape_jitter_px = round(r.shape_jitter_px, 3);
+    p.tracker.shape_jitter_per_rad_px = round(r.steady_dx_sd_per_rad_px / 2f64.sqrt(), 3);
     p.tracker.euler_sd_rad = r.euler_step_sd_rad.map(|x| round(x, 4));
+    // A bias per drive: the spread of straight events' median pose (the
+    // median ignores glances, which the model makes on top).
+    p.tracker.euler_bias_sd_rad = r.euler_event_sd_rad.map(|x| round(x, 4));
+    // Pitch and roll wander within an event that the head model lacks
+    // (yaw's comes from glances and sway): an OU drift whose window-mean
+    // spread over a 6 s event matches the real one.
+    let unit = ou_window_sd_per_unit(p.tracker.euler_drift_time_constant_s, 150);
+    if unit > 0.0 {
+        p.tracker.euler_drift_sd_rad = [round(r.euler_window_sd_rad[0] / unit, 4), 0.0, round(r.euler_window_sd_rad[2] / unit, 4)];
+    }
     p.tracker.likelihood_mean = round(r.likelihood.mean, 3);
     p.tracker.likelihood_sd = round(r.likelihood.sd, 3);
     p.tracker.likelihood_per_yaw = round(r.likelihood_per_yaw, 3);
@@ -458,6 +681,17 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.tracker.loss_rate_turned_per_min = round(r.loss_turned_per_min, 3);
     p.tracker.loss_duration = round_dist(dist(&r.loss_duration_s, base.tracker.loss_duration, 0.04));
     p.head.max_rate_rad_s = round(r.yaw_rate_p99_rad_s.clamp(1.0, 6.0), 3);
+    // The head's natural frequency: the one whose step response (of the
+    // median glance size) rises in the median real rise time.
+    if r.glance_rise_s.n >= 20 && r.glance_rise_s.median > 0.0 {
+        let rise = |w: f64| step_rise_s(&p.head, w, r.glance_peak_abs_rad.median);
+        let (mut lo, mut hi) = (1.0f64, 30.0f64);
+        for _ in 0..40 {
+            let mid = (lo * hi).sqrt();
+            if rise(mid) > r.glance_rise_s.median { lo = mid } else { hi = mid }
+        }
+        p.head.natural_frequency_rad_s = round((lo * hi).sqrt(), 2);
+    }
 
     // Cues: lead times, fixations, omission, target yaws.
     for (fit, spec) in [(&r.lchange, &mut p.cues.lchange), (&r.rchange, &mut p.cues.rchange), (&r.lturn, &mut p.cues.lturn), (&r.rturn, &mut p.cues.rturn)] {
@@ -467,6 +701,16 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
             // No glance at all means every cue was left out: p^n.
             let none = 1.0 - fit.with_glance as f64 / fit.events as f64;
             spec.omit_probability = round(none.powf(1.0 / spec.sequence.len() as f64).clamp(0.0, 1.0), 3);
+            // Events still looking to the side of the sequence's last cue
+            // as the maneuver starts; only events with a cue can, so the
+            // share is over those (1 - none).
+            if let Some(&last) = spec.sequence.last() {
+                let left = base.targets.direction(last).yaw_rad > 0.0;
+                let held = if left { fit.ends_left } else { fit.ends_right } as f64 / fit.events as f64;
+                if none < 1.0 {
+                    spec.hold_probability = round((held / (1.0 - none)).clamp(0.0, 1.0), 3);
+                }
+            }
         }
     }
     let t = &mut p.targets;
@@ -513,4 +757,30 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
         }
     }
     p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_quantile_inverts_the_cdf() {
+        assert!(normal_quantile(0.5).abs() < 1e-6);
+        assert!((normal_quantile(0.975) - 1.959_964).abs() < 1e-4);
+        assert!((normal_quantile(0.025) + 1.959_964).abs() < 1e-4);
+    }
+
+    #[test]
+    fn jitter_by_yaw_recovers_a_normal_spread_and_its_growth() {
+        // dx ~ N(0, (1 + 2 d)^2) at |yaw - rest| = d.
+        let mut rng = crate::rng::Rng::new(5);
+        let frames: Vec<(f64, f64)> = (0..40_000)
+            .map(|i| {
+                let d = 0.7 * (i % 100) as f64 / 100.0;
+                (0.3 + d, (1.0 + 2.0 * d) * crate::head::sample::normal(&mut rng))
+            })
+            .collect();
+        let (sd0, slope) = jitter_by_yaw(&frames, 0.3);
+        assert!((sd0 - 1.0).abs() < 0.1 && (slope - 2.0).abs() < 0.3, "{sd0} {slope}");
+    }
 }
