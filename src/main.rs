@@ -12,6 +12,9 @@ mod suite;
 
 use std::process::ExitCode;
 
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use clap::{Parser, Subcommand};
 
 /// b4c: a testbed for driver-maneuver anticipation.
