@@ -360,10 +360,9 @@ fn sumo_angle(heading_rad: f64) -> f64 {
     (90.0 - heading_rad.to_degrees()).rem_euclid(360.0)
 }
 
-/// Run the scenario; writes the recording (if `out`) only when it all worked.
-pub fn run(env: &PythonEnv, sc: &Scenario, opts: &RunOptions) -> Result<RunOutput, SimError> {
-    let wall = Instant::now();
-    // Profile and knobs first: a bad override fails before SUMO starts.
+/// The scenario and driver profile as `opts` make them: the profile
+/// overrides, then the stress knobs.
+pub fn as_run(sc: &Scenario, opts: &RunOptions) -> Result<(Scenario, DriverProfile), SimError> {
     let mut sc = sc.clone();
     let base = match &opts.profile {
         Some(p) => p.clone(),
@@ -371,6 +370,14 @@ pub fn run(env: &PythonEnv, sc: &Scenario, opts: &RunOptions) -> Result<RunOutpu
     };
     let profile = base.with_overrides(&opts.driver_overrides).map_err(|e| SimError::Profile(e.to_string()))?;
     let profile = knobs::apply(&opts.knobs, &mut sc, &profile)?;
+    Ok((sc, profile))
+}
+
+/// Run the scenario; writes the recording (if `out`) only when it all worked.
+pub fn run(env: &PythonEnv, sc: &Scenario, opts: &RunOptions) -> Result<RunOutput, SimError> {
+    let wall = Instant::now();
+    // Profile and knobs first: a bad override fails before SUMO starts.
+    let (sc, profile) = as_run(sc, opts)?;
     let sc = &sc;
     let tools = SumoTools::locate(env)?;
     let params = CarParams::default();

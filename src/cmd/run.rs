@@ -98,10 +98,17 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     opts.driver_overrides = a.driver;
     opts.knobs = a.set;
     opts.keep_inputs = a.keep_inputs;
-    // The bench times the full run and then SUMO alone in this process;
-    // the second would skip the interpreter start and libsumo import the
-    // first pays, so both come after it.
+    // The bench times SUMO alone, the full run and SUMO alone again in
+    // this process; the later ones would skip the interpreter start and
+    // libsumo import the first pays, so all come after it.
     let interpreter_start_s = if a.bench { Some(sim::sumo::preload(&env)?) } else { None };
+    // SUMO alone is timed first, in a process the full run has not yet
+    // touched (the ratio's reference), and again after it.
+    let alone_first_s = if a.bench {
+        Some(run::sumo_alone(&env, &run::as_run(&sc, &opts)?.0, &opts.work_dir).context("timing SUMO alone")?)
+    } else {
+        None
+    };
     let output = run::run(&env, &sc, &opts)?;
     let summary = &output.summary;
     // Written before the summary is printed, so a failure to write it fails
@@ -116,13 +123,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     };
     if a.bench {
         // SUMO alone on the scenario as run (traffic-density applied).
-        let alone = run::sumo_alone(&env, &output.scenario, &opts.work_dir).context("timing SUMO alone")?;
+        let after_s = run::sumo_alone(&env, &output.scenario, &opts.work_dir).context("timing SUMO alone")?;
+        let alone = alone_first_s.unwrap_or(after_s);
         let bench = serde_json::json!({
             "scenario": sc.name,
             "simulated_s": summary.simulated_s,
             "wall_s": summary.wall_s,
             "real_time_factor": summary.real_time_factor,
             "sumo_alone_wall_s": alone,
+            "sumo_alone_after_run_wall_s": after_s,
             "sumo_alone_real_time_factor": sc.duration_s / alone.max(1e-9),
             "full_over_sumo_alone": summary.wall_s / alone.max(1e-9),
             // Excluded from both wall times above.
