@@ -13,13 +13,13 @@
 //! a box and a likelihood only.
 
 use anticipator::features::WINDOW_FRAMES;
-use anticipator::{Episode, Maneuver};
+use anticipator::{Episode, InsideFrame, Maneuver};
 use serde::Serialize;
 
-use crate::cabin::{CabinCamera, Face3d};
+use crate::cabin::{simulate_inside, CabinCamera, Face3d};
 use crate::head::profile::DriverProfile;
 use crate::head::sample::DurationDist;
-use crate::head::HeadPose;
+use crate::head::{CueIntention, HeadPose};
 
 /// A deviation of the driver-frame yaw from the episode's median beyond
 /// this counts as a glance (about 8.6 degrees: well above tracker noise,
@@ -114,8 +114,12 @@ pub struct CalibrationReport {
     /// Mean over straight-driving events of the spread of the 0.8 s
     /// window means of the pose within the event.
     pub euler_window_sd_rad: [f64; 3],
-    /// Mean horizontal landmark motion per radian of yaw change (px/rad).
-    pub dx_per_yaw_px: f64,
+    /// Window-mean horizontal motion (px a frame) per radian of window-mean
+    /// yaw change a window ([`motion_per_yaw`]).
+    pub window_dx_per_yaw_px: f64,
+    /// The face's pivot behind the eyes (m) at which the fitted profile's
+    /// simulated drive has the real window slope.
+    pub pivot_behind_m: f64,
     pub yaw_rate_p99_rad_s: f64,
     /// Glances' rise: from leaving the median by a third of the glance
     /// threshold to 90 % of the peak (s), and their peak size (rad).
@@ -248,10 +252,47 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
     }
 }
 
+/// Head turning as the extractor sees it, over consecutive window-long
+/// blocks of frames: for each block with one on either side, the change of
+/// the mean yaw from the block before to the block after, halved (rad per
+/// window), and the block's mean horizontal motion (px a frame). Blocks
+/// with fewer than half their frames tracked are skipped.
+fn window_turns(frames: &[InsideFrame]) -> Vec<(f64, f64)> {
+    let mean = |xs: &mut dyn Iterator<Item = f64>| {
+        let (sum, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+        (n * 2 >= WINDOW_FRAMES).then(|| sum / n as f64)
+    };
+    let blocks: Vec<(Option<f64>, Option<f64>)> = (0..frames.len() / WINDOW_FRAMES)
+        .map(|b| {
+            let range = b * WINDOW_FRAMES..(b + 1) * WINDOW_FRAMES;
+            let yaw = mean(&mut frames[range.clone()].iter().filter_map(|f| f.head_euler_rad.map(|e| e[1])));
+            let dx = mean(&mut range.filter_map(|i| mean_dx(frames, i)));
+            (yaw, dx)
+        })
+        .collect();
+    blocks
+        .windows(3)
+        .filter_map(|w| Some(((w[2].0? - w[0].0?) / 2.0, w[1].1?)))
+        .collect()
+}
+
+/// Least-squares slope of the motion on the yaw change over
+/// [`window_turns`] (px a frame per radian a window); 0 with too few.
+/// Window means average the pose estimate's frame noise away, so the
+/// slope is not shrunk by it. Fitted frame by frame instead (reduced major
+/// axis over frames turning by more than 0.01 rad a frame), the real slope
+/// came out far below the window-level one, and the model's face moved a
+/// third as far per window of glance as the real one.
+fn motion_per_yaw(turns: &[(f64, f64)]) -> f64 {
+    let sxy: f64 = turns.iter().map(|(a, b)| a * b).sum();
+    let sxx: f64 = turns.iter().map(|(a, _)| a * a).sum();
+    if sxx > 0.0 && turns.len() >= 10 { sxy / sxx } else { 0.0 }
+}
+
 /// Per-frame mean horizontal motion of the matched points from frame i to
 /// i+1 (the extractor's m_i), where both frames have matches.
-fn mean_dx(ep: &Episode, i: usize) -> Option<f64> {
-    let (a, b) = (&ep.inside.get(i)?.match_next_px, &ep.inside.get(i + 1)?.match_prev_px);
+fn mean_dx(frames: &[InsideFrame], i: usize) -> Option<f64> {
+    let (a, b) = (&frames.get(i)?.match_next_px, &frames.get(i + 1)?.match_prev_px);
     if a.is_empty() || a.len() != b.len() {
         return None;
     }
@@ -398,7 +439,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let mut euler: [Vec<f64>; 3] = Default::default();
     let mut euler_step: [Vec<f64>; 3] = Default::default();
     let (mut resid, mut still_dx, mut steady_dx) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut dyaw, mut dxs) = (Vec::new(), Vec::new());
+    let mut turns = Vec::new();
     let (mut lk, mut lk_lost, mut lk_yaw) = (Vec::new(), Vec::new(), Vec::new());
     let mut yaw_rates = Vec::new();
     for ep in episodes {
@@ -426,15 +467,13 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
                 lk_yaw.push((e[1], l));
             }
             let next = ep.inside.get(i + 1).and_then(|n| n.head_euler_rad);
-            if let (Some(n), Some(m)) = (next, mean_dx(ep, i)) {
+            if let (Some(n), Some(m)) = (next, mean_dx(&ep.inside, i)) {
                 if (n[1] - e[1]).abs() < STEADY_YAW_STEP_RAD {
                     steady_dx.push((e[1], m));
                 }
-                dyaw.push(n[1] - e[1]);
-                dxs.push(m);
                 yaw_rates.push(((n[1] - e[1]) * FPS).abs());
-                let before = i.checked_sub(1).and_then(|p| mean_dx(ep, p));
-                let after = mean_dx(ep, i + 1);
+                let before = i.checked_sub(1).and_then(|p| mean_dx(&ep.inside, p));
+                let after = mean_dx(&ep.inside, i + 1);
                 if before.is_some_and(|b| b.abs() < STILL_MOTION_PX) && m.abs() < STILL_MOTION_PX && after.is_some_and(|a| a.abs() < STILL_MOTION_PX) {
                     still_dx.push(m);
                     for k in 0..3 {
@@ -448,6 +487,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
                 }
             }
         }
+        turns.extend(window_turns(&ep.inside[ep.first_tracked_frame..=last]));
     }
     if w.len() < 100 {
         return Err(CalibrateError::TooLittle { what: "the face box", got: w.len(), need: 100 });
@@ -475,14 +515,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let (event_sd, window_sd) = pose_spreads(&straight);
     r.euler_event_sd_rad = event_sd;
     r.euler_window_sd_rad = window_sd;
-    // Both the pose and the landmarks are noisy, so ordinary least squares
-    // would shrink the slope toward 0: reduced major axis (ratio of spreads,
-    // sign of the covariance) over frames where the head is turning.
-    let moving: Vec<(f64, f64)> = dyaw.iter().zip(&dxs).filter(|(a, _)| a.abs() > 0.01).map(|(a, b)| (*a, *b)).collect();
-    let sxy: f64 = moving.iter().map(|(a, b)| a * b).sum();
-    let sxx: f64 = moving.iter().map(|(a, _)| a * a).sum();
-    let syy: f64 = moving.iter().map(|(_, b)| b * b).sum();
-    r.dx_per_yaw_px = if sxx > 0.0 && moving.len() >= 10 { sxy.signum() * (syy / sxx).sqrt() } else { 0.0 };
+    r.window_dx_per_yaw_px = motion_per_yaw(&turns);
     r.yaw_rate_p99_rad_s = {
         let mut v = yaw_rates;
         v.sort_by(f64::total_cmp);
@@ -572,11 +605,58 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     r.loss_turned_per_min = if turned_s > 1.0 { losses_turned as f64 / turned_s * 60.0 } else { base.tracker.loss_rate_turned_per_min };
     r.loss_duration_s = Summary::of(&loss_len);
 
-    Ok((apply(base, &r), r))
+    let profile = apply(base, &r);
+    let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
+    r.pivot_behind_m = profile.face.pivot_behind_m;
+    Ok((profile, r))
 }
 
 /// Rise time of the head model with natural frequency `w` for a glance of
 /// `size_rad`, measured as [`fit_profile`] measures the real glances.
+/// Simulated frames [`fit_pivot`] measures on: 40 minutes of driving.
+const PIVOT_SIM_FRAMES: usize = 60_000;
+
+/// The window slope ([`motion_per_yaw`]) of `profile`'s simulated inside
+/// stream: a drive with a maneuver of each kind in turn every 15 s, each
+/// decided 6 s ahead (their cues, plus the distraction glances), one seed.
+fn pivot_slope(profile: &DriverProfile) -> f64 {
+    const KINDS: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
+    let duration_s = PIVOT_SIM_FRAMES as f64 / profile.camera.frame_rate_hz;
+    let intentions: Vec<CueIntention> = (1..)
+        .map(|k| k as f64 * 15.0)
+        .take_while(|t| t + 6.0 < duration_s)
+        .enumerate()
+        .map(|(k, t)| CueIntention { maneuver: KINDS[k % 4], intention_time_s: t, maneuver_start_s: t + 6.0 })
+        .collect();
+    motion_per_yaw(&window_turns(&simulate_inside(PIVOT_SIM_FRAMES, &intentions, profile, 0xCA1B).frames))
+}
+
+/// The pivot behind the eyes at which `profile`'s simulated inside stream
+/// has `target` window slope: the pixels a glance sweeps grow with the
+/// pivot's distance, and the slope also depends on the cues, the head's
+/// dynamics and the tracker, so it is measured on the fitted profile
+/// ([`pivot_slope`]) rather than taken from the geometry alone. The slope
+/// is nearly proportional to the pivot, so a few proportional steps settle
+/// it. Both slopes are per radian of the tracker's Euler yaw, which falls
+/// as the driver looks left (so they are negative). Unchanged without a
+/// usable target.
+fn fit_pivot(mut profile: DriverProfile, target: f64) -> DriverProfile {
+    if !(target.is_finite() && target != 0.0) {
+        return profile;
+    }
+    let mut pivot = profile.face.pivot_behind_m.max(0.01);
+    for _ in 0..4 {
+        profile.face.pivot_behind_m = pivot;
+        let s = pivot_slope(&profile);
+        if !(s.is_finite() && s * target > 0.0) {
+            break;
+        }
+        pivot = (pivot * target / s).clamp(0.0, 0.3);
+    }
+    profile.face.pivot_behind_m = round(pivot, 4);
+    profile
+}
+
 fn step_rise_s(head: &crate::head::profile::HeadDynamics, w: f64, size_rad: f64) -> f64 {
     use crate::head::plan::{Fixation, FixationCause, GazePlan};
     use crate::head::profile::Direction;
@@ -632,7 +712,7 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.camera.elevation_rad = round(r.rest_euler_rad[0].clamp(-1.0, 1.0), 4);
     p.tracker.euler_offset_rad = [0.0, 0.0, round(r.rest_euler_rad[2], 4)];
     p.camera.face_centre_px = [round(r.face_centre_x_px.median, 1), round(r.face_centre_y_px.median, 1)];
-    // Pixel sweep per radian: set the pivot so the model's matches the data's.
+    // The face's width in pixels at rest, for the focal length.
     let sweep = |p: &DriverProfile, pivot: f64, focal: f64| {
         let mut q = p.clone();
         q.face.pivot_behind_m = pivot;
@@ -650,14 +730,6 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     let (_, w0) = sweep(&p, p.face.pivot_behind_m, 1000.0);
     if w0 > 0.0 && r.face_width_px.median > 0.0 {
         p.camera.focal_px = round(1000.0 * r.face_width_px.median / w0, 1);
-    }
-    // The real slope is per radian of Euler yaw, which falls as the driver
-    // looks left, while the model's is per radian of left yaw.
-    let target = -r.dx_per_yaw_px;
-    let (s0, _) = sweep(&p, 0.0, p.camera.focal_px);
-    let (s1, _) = sweep(&p, 0.2, p.camera.focal_px);
-    if (s1 - s0).abs() > 1e-9 && target.is_finite() {
-        p.face.pivot_behind_m = round(((target - s0) / (s1 - s0) * 0.2).clamp(0.0, 0.3), 4);
     }
     p.tracker.landmark_jitter_px = round(r.landmark_jitter_px, 3);
     p.tracker.shape_jitter_px = round(r.shape_jitter_px, 3);
@@ -782,5 +854,32 @@ mod tests {
             .collect();
         let (sd0, slope) = jitter_by_yaw(&frames, 0.3);
         assert!((sd0 - 1.0).abs() < 0.1 && (slope - 2.0).abs() < 0.3, "{sd0} {slope}");
+    }
+
+    #[test]
+    fn motion_per_yaw_is_the_slope_despite_motion_noise() {
+        // Windows turning by up to 0.4 rad, moving -15 px/rad plus 3 px noise.
+        let mut rng = crate::rng::Rng::new(9);
+        let turns: Vec<(f64, f64)> = (0..5_000)
+            .map(|i| {
+                let change = 0.4 * ((i % 81) as f64 - 40.0) / 40.0;
+                (change, -15.0 * change + 3.0 * crate::head::sample::normal(&mut rng))
+            })
+            .collect();
+        let slope = motion_per_yaw(&turns);
+        assert!((slope + 15.0).abs() < 0.5, "{slope}");
+        assert_eq!(motion_per_yaw(&turns[..5]), 0.0, "too few windows give no slope");
+    }
+
+    #[test]
+    fn fit_pivot_finds_the_pivot_that_made_a_slope() {
+        let mut p = DriverProfile::fitted_default().unwrap();
+        p.face.pivot_behind_m = 0.08;
+        let target = pivot_slope(&p);
+        assert!(target < 0.0, "the face moves left in the image as the yaw rises: {target}");
+        assert_eq!(fit_pivot(p.clone(), f64::NAN).face.pivot_behind_m, 0.08, "no target leaves the pivot");
+        p.face.pivot_behind_m = 0.03;
+        let fitted = fit_pivot(p, target).face.pivot_behind_m;
+        assert!((fitted - 0.08).abs() < 0.004, "{fitted}");
     }
 }
