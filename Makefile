@@ -38,7 +38,7 @@ test: setup setup-ray
 	B4C_REQUIRE_RAY=1 $(CARGO) test --workspace --locked
 
 bench: build
-	$(B4C) run --bench --out $(OUT)/bench-run.mcap
+	$(B4C) run --bench --repeat 5 --out $(OUT)/bench-run.mcap
 	$(B4C) bench train
 	$(B4C) bench infer
 	$(B4C) bench generate

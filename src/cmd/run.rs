@@ -30,6 +30,11 @@ pub struct RunArgs {
     /// (real-time factor, full run / SUMO alone)
     #[arg(long)]
     bench: bool,
+    /// With --bench: time this many rounds (SUMO alone, the full run, SUMO
+    /// alone again) and report each and their medians; one round's figures
+    /// drift by several per cent on a shared machine
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=50), requires = "bench")]
+    repeat: u32,
     /// Override a value of the driver profile by its dotted key (TOML
     /// value), after the scenario's [driver] table; repeatable, e.g.
     /// --driver distraction.rate_per_min=4
@@ -123,20 +128,38 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     };
     if a.bench {
         // SUMO alone on the scenario as run (traffic-density applied).
-        let after_s = run::sumo_alone(&env, &output.scenario, &opts.work_dir).context("timing SUMO alone")?;
-        let alone = alone_first_s.unwrap_or(after_s);
+        let alone = |what: &str| run::sumo_alone(&env, &output.scenario, &opts.work_dir).with_context(|| format!("timing SUMO alone {what}"));
+        let first_s = alone_first_s.context("SUMO alone was not timed before the run")?;
+        let mut rounds = vec![BenchRound::of(summary, first_s, alone("after the run")?)?];
+        for _ in 1..a.repeat {
+            let before_s = alone("before the run")?;
+            let again = run::run(&env, &sc, &opts)?;
+            rounds.push(BenchRound::of(&again.summary, before_s, alone("after the run")?)?);
+        }
+        let median = |f: fn(&BenchRound) -> f64| {
+            let mut v: Vec<f64> = rounds.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let ratio = median(|r| r.full_over_sumo_alone);
+        let wall_s = median(|r| r.wall_s);
+        let alone_s = median(|r| r.sumo_alone_wall_s);
+        // The stages of the round whose ratio is the median.
+        let stages = rounds.iter().find(|r| r.full_over_sumo_alone == ratio).map(|r| r.stages_s.clone());
         let bench = serde_json::json!({
             "scenario": sc.name,
             "simulated_s": summary.simulated_s,
-            "wall_s": summary.wall_s,
-            "real_time_factor": summary.real_time_factor,
-            "sumo_alone_wall_s": alone,
-            "sumo_alone_after_run_wall_s": after_s,
-            "sumo_alone_real_time_factor": sc.duration_s / alone.max(1e-9),
-            "full_over_sumo_alone": summary.wall_s / alone.max(1e-9),
-            // Excluded from both wall times above.
+            "rounds": rounds.len(),
+            "wall_s": wall_s,
+            "real_time_factor": summary.simulated_s / wall_s.max(1e-9),
+            "sumo_alone_wall_s": alone_s,
+            "sumo_alone_after_run_wall_s": median(|r| r.sumo_alone_after_run_wall_s),
+            "sumo_alone_real_time_factor": summary.simulated_s / alone_s.max(1e-9),
+            "full_over_sumo_alone": ratio,
+            // Excluded from every wall time here.
             "interpreter_start_s": interpreter_start_s,
-            "stages_s": summary.stages_s,
+            "stages_s": stages,
+            "each_round": rounds,
             "targets": {"real_time_factor_min": 40.0, "full_over_sumo_alone_max": 1.5},
         });
         println!("{}", serde_json::to_string_pretty(&bench)?);
@@ -151,4 +174,27 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         eprintln!("{}", crate::rerun_view::spawn_viewer(path));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// One bench round: SUMO alone, the full run, SUMO alone again (wall s).
+#[derive(serde::Serialize)]
+struct BenchRound {
+    wall_s: f64,
+    sumo_alone_wall_s: f64,
+    sumo_alone_after_run_wall_s: f64,
+    /// The full run over the SUMO-alone timing before it.
+    full_over_sumo_alone: f64,
+    stages_s: serde_json::Value,
+}
+
+impl BenchRound {
+    fn of(summary: &run::Summary, before_s: f64, after_s: f64) -> Result<BenchRound> {
+        Ok(BenchRound {
+            wall_s: summary.wall_s,
+            sumo_alone_wall_s: before_s,
+            sumo_alone_after_run_wall_s: after_s,
+            full_over_sumo_alone: summary.wall_s / before_s.max(1e-9),
+            stages_s: serde_json::to_value(&summary.stages_s)?,
+        })
+    }
 }
