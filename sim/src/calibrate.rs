@@ -132,6 +132,8 @@ pub struct CalibrationReport {
     pub distraction_per_min: f64,
     pub distraction_duration_s: Summary,
     pub distraction_left_share: f64,
+    /// Size of the straight events' glances, |peak deviation| (rad).
+    pub distraction_peak_abs_rad: Summary,
     pub loss_per_min: f64,
     pub loss_turned_per_min: f64,
     pub loss_duration_s: Summary,
@@ -151,7 +153,11 @@ struct Glance {
 /// Driver-frame yaw deviations (left positive) of an episode's tracked
 /// frames from its median, `None` where lost.
 fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
-    let frames = &ep.inside[ep.first_tracked_frame..=ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1))];
+    frame_yaw_deviation(&ep.inside[ep.first_tracked_frame..=ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1))])
+}
+
+/// [`yaw_deviation`] of a run of frames.
+fn frame_yaw_deviation(frames: &[InsideFrame]) -> Vec<Option<f64>> {
     let mut yaws: Vec<f64> = frames.iter().filter_map(|f| f.head_euler_rad.map(|e| e[1])).collect();
     if yaws.is_empty() {
         return vec![None; frames.len()];
@@ -556,6 +562,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
 
     // Distraction: glances while driving straight; track losses.
     let mut n_glances = 0usize;
+    let mut straight_peaks = Vec::new();
     let mut left = 0usize;
     let mut road_s = 0.0;
     let mut durations = Vec::new();
@@ -592,6 +599,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
             let g = glances(&dev);
             n_glances += g.len();
             left += g.iter().filter(|g| g.peak_rad > 0.0).count();
+            straight_peaks.extend(g.iter().map(|g| g.peak_rad.abs()));
             let away: f64 = g.iter().map(|g| (g.end - g.start) as f64 / FPS).sum();
             durations.extend(g.iter().map(|g| (g.end - g.start) as f64 / FPS));
             road_s += dev.len() as f64 / FPS - away;
@@ -599,6 +607,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     }
     r.distraction_per_min = if road_s > 0.0 { n_glances as f64 / road_s * 60.0 } else { 0.0 };
     r.distraction_duration_s = Summary::of(&durations);
+    r.distraction_peak_abs_rad = Summary::of(&straight_peaks);
     r.distraction_left_share = if n_glances > 0 { left as f64 / n_glances as f64 } else { 0.5 };
     let frontal_s = (tracked_s - turned_s).max(1.0);
     r.loss_per_min = (losses - losses_turned) as f64 / frontal_s * 60.0;
@@ -606,6 +615,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     r.loss_duration_s = Summary::of(&loss_len);
 
     let profile = apply(base, &r);
+    let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
     let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
     r.pivot_behind_m = profile.face.pivot_behind_m;
     Ok((profile, r))
@@ -613,6 +623,54 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
 
 /// Rise time of the head model with natural frequency `w` for a glance of
 /// `size_rad`, measured as [`fit_profile`] measures the real glances.
+/// The straight events' length the simulated straight drive is cut into.
+const STRAIGHT_EVENT_FRAMES: usize = 150;
+
+/// Distraction glances as the real straight events show them, measured on
+/// `profile`'s simulated straight drive (no maneuvers) cut into event-long
+/// pieces: the same detector ([`glances`] on each piece's deviation from
+/// its median) gives the rate per minute of road time and the median
+/// |peak|.
+fn simulated_distraction(profile: &DriverProfile) -> (f64, f64) {
+    let trace = simulate_inside(PIVOT_SIM_FRAMES, &[], profile, 0xD157);
+    let (mut peaks, mut road_s) = (Vec::new(), 0.0);
+    for piece in trace.frames.chunks(STRAIGHT_EVENT_FRAMES) {
+        let g = glances(&frame_yaw_deviation(piece));
+        // As for the real events: the piece's time less its glances'.
+        let away_s: f64 = g.iter().map(|g| (g.end - g.start) as f64 / FPS).sum();
+        road_s += piece.len() as f64 / FPS - away_s;
+        peaks.extend(g.iter().map(|g| g.peak_rad.abs()));
+    }
+    let rate = if road_s > 0.0 { peaks.len() as f64 / road_s * 60.0 } else { 0.0 };
+    (rate, Summary::of(&peaks).median)
+}
+
+/// The distraction rate and glance size at which the simulated straight
+/// drive shows the real events' rate and median glance ([`simulated_distraction`]):
+/// glances below the detector's threshold are not seen in either, so the
+/// process's own rate is above the detected one, and the targets' shared
+/// directions (made for the cues) overstate a glance on a straight road.
+/// Proportional steps on both; unchanged without usable targets.
+fn fit_distraction(mut profile: DriverProfile, rate_per_min: f64, peak_rad: f64) -> DriverProfile {
+    if !(rate_per_min.is_finite() && rate_per_min > 0.0 && peak_rad.is_finite() && peak_rad > GLANCE_THRESHOLD_RAD) {
+        return profile;
+    }
+    let (mut rate, mut scale) = (profile.distraction.rate_per_min.max(0.1), profile.distraction.yaw_scale);
+    for _ in 0..6 {
+        profile.distraction.rate_per_min = rate;
+        profile.distraction.yaw_scale = scale;
+        let (seen_rate, seen_peak) = simulated_distraction(&profile);
+        if !(seen_rate > 0.0 && seen_peak > 0.0) {
+            break;
+        }
+        rate = (rate * rate_per_min / seen_rate).clamp(0.1, 120.0);
+        scale = (scale * peak_rad / seen_peak).clamp(0.05, 2.0);
+    }
+    profile.distraction.rate_per_min = round(rate, 3);
+    profile.distraction.yaw_scale = round(scale, 3);
+    profile
+}
+
 /// Simulated frames [`fit_pivot`] measures on: 40 minutes of driving.
 const PIVOT_SIM_FRAMES: usize = 60_000;
 
@@ -869,6 +927,20 @@ mod tests {
         let slope = motion_per_yaw(&turns);
         assert!((slope + 15.0).abs() < 0.5, "{slope}");
         assert_eq!(motion_per_yaw(&turns[..5]), 0.0, "too few windows give no slope");
+    }
+
+    #[test]
+    fn fit_distraction_finds_the_rate_and_size_that_made_a_drive() {
+        let mut p = DriverProfile::fitted_default().unwrap();
+        p.distraction.rate_per_min = 6.0;
+        p.distraction.yaw_scale = 0.6;
+        let (rate, peak) = simulated_distraction(&p);
+        assert!(rate > 0.0 && peak > GLANCE_THRESHOLD_RAD, "{rate} {peak}");
+        p.distraction.rate_per_min = 12.0;
+        p.distraction.yaw_scale = 1.0;
+        let fitted = fit_distraction(p, rate, peak).distraction;
+        // One seed's detected rate wanders by several per cent.
+        assert!((fitted.rate_per_min - 6.0).abs() < 1.0 && (fitted.yaw_scale - 0.6).abs() < 0.06, "{fitted:?}");
     }
 
     #[test]

@@ -205,7 +205,7 @@ impl DistractionProcess<'_> {
                 start_s: t,
                 end_s,
                 target,
-                direction: Direction { yaw_rad: base.yaw_rad + tg.yaw_sd_rad * zy, pitch_rad: base.pitch_rad + tg.pitch_sd_rad * zp },
+                direction: Direction { yaw_rad: d.yaw_scale * (base.yaw_rad + tg.yaw_sd_rad * zy), pitch_rad: base.pitch_rad + tg.pitch_sd_rad * zp },
                 cause: FixationCause::Distraction,
             });
             t = end_s + exponential(rng, mean_gap_s);

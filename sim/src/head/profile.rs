@@ -251,6 +251,11 @@ pub struct Distraction {
     pub duration: DurationDist,
     /// Relative weights of the distraction targets (need not sum to 1).
     pub mix: DistractionMix,
+    /// How far toward its drawn direction (target plus scatter) a
+    /// distraction glance turns the head: the targets' directions are shared
+    /// with the maneuver cues, while glances on straight drives are smaller
+    /// (fitted by `b4c calibrate`).
+    pub yaw_scale: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -301,6 +306,7 @@ impl Default for Distraction {
             rate_per_min: 2.0,
             duration: DurationDist { mean_s: 0.9, sd_s: 0.4, min_s: 0.3, max_s: 2.5 },
             mix: DistractionMix::default(),
+            yaw_scale: 1.0,
         }
     }
 }
@@ -568,6 +574,9 @@ impl DriverProfile {
         let d = &self.distraction;
         if !(d.rate_per_min.is_finite() && (0.0..=120.0).contains(&d.rate_per_min)) {
             return bad("distraction.rate_per_min", "must be in [0, 120]");
+        }
+        if !(d.yaw_scale.is_finite() && d.yaw_scale > 0.0 && d.yaw_scale <= 2.0) {
+            return bad("distraction.yaw_scale", "must be in (0, 2]");
         }
         if let Some(p) = d.duration.problem() {
             return bad("distraction.duration", &p);
