@@ -474,7 +474,49 @@ impl From<ManeuverMsg> for Maneuver {
     }
 }
 
+/// The JSON of one inside frame, byte for byte what serde writes for it
+/// (the `/inside` message of episode and run files), but with matched
+/// points that repeat the landmarks copied from the landmarks' text rather
+/// than formatted again: every tracked frame of the reference tracker, and
+/// of the simulated one, has both sets of matches equal to its landmarks,
+/// two thirds of the numbers in a recording.
+pub fn inside_json(frame: &InsideFrame, out: &mut Vec<u8>) -> serde_json::Result<()> {
+    // Bit equality: 0.0 and -0.0 are equal numbers but different text.
+    let same = |pts: &[PointPx]| {
+        pts.len() == frame.landmarks_px.len()
+            && pts.iter().zip(&frame.landmarks_px).all(|(a, b)| {
+                a[0].to_bits() == b[0].to_bits() && a[1].to_bits() == b[1].to_bits()
+            })
+    };
+    out.extend_from_slice(b"{\"face_box_px\":");
+    serde_json::to_writer(&mut *out, &frame.face_box_px)?;
+    out.extend_from_slice(b",\"landmarks_px\":");
+    let landmarks = out.len();
+    serde_json::to_writer(&mut *out, &frame.landmarks_px)?;
+    let landmarks = landmarks..out.len();
+    for (key, pts) in [
+        (&b",\"match_prev_px\":"[..], &frame.match_prev_px),
+        (&b",\"match_next_px\":"[..], &frame.match_next_px),
+    ] {
+        out.extend_from_slice(key);
+        if same(pts) {
+            out.extend_from_within(landmarks.clone());
+        } else {
+            serde_json::to_writer(&mut *out, pts)?;
+        }
+    }
+    out.extend_from_slice(b",\"head_euler_rad\":");
+    serde_json::to_writer(&mut *out, &frame.head_euler_rad)?;
+    out.extend_from_slice(b",\"likelihood\":");
+    serde_json::to_writer(&mut *out, &frame.likelihood)?;
+    out.push(b'}');
+    Ok(())
+}
+
 impl<'a> InsideMsg<'a> {
+    /// The serde form [`inside_json`] is checked against; the writers use
+    /// `inside_json`.
+    #[cfg(test)]
     fn of(frame: &'a InsideFrame) -> Self {
         let InsideFrame {
             face_box_px,
@@ -641,7 +683,7 @@ fn write_checked<W: Write + Seek>(w: W, checked: Checked<'_>) -> Result<(), Kind
         // the file, which streaming MCAP readers expect.
         let stamp =
             Stamp { channel_id: ids.inside, topic: schema::INSIDE_TOPIC, sequence, time_ns };
-        stamp.write(&mut out, &InsideMsg::of(inside), &mut buf)?;
+        stamp.write_json(&mut out, &mut buf, |b| inside_json(inside, b))?;
         let stamp =
             Stamp { channel_id: ids.outside, topic: schema::OUTSIDE_TOPIC, sequence, time_ns };
         stamp.write(&mut out, &OutsideMsg::of(outside), &mut buf)?;
@@ -708,8 +750,18 @@ impl Stamp {
         body: &T,
         buf: &mut Vec<u8>,
     ) -> Result<(), Kind> {
+        self.write_json(out, buf, |b| serde_json::to_writer(b, body))
+    }
+
+    /// [`Stamp::write`] with the body's JSON written by `json`.
+    fn write_json<W: Write + Seek>(
+        &self,
+        out: &mut Writer<W>,
+        buf: &mut Vec<u8>,
+        json: impl FnOnce(&mut Vec<u8>) -> serde_json::Result<()>,
+    ) -> Result<(), Kind> {
         buf.clear();
-        serde_json::to_writer(&mut *buf, body).map_err(|cause| Kind::Json {
+        json(buf).map_err(|cause| Kind::Json {
             topic: self.topic,
             sequence: self.sequence,
             cause,
@@ -1153,6 +1205,40 @@ fn frame_index(n: u64) -> Result<usize, Kind> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn inside_json_is_what_serde_writes() {
+        let lm: Vec<PointPx> = (0..68).map(|k| [500.0 + k as f64 * 1.25, 300.5 - k as f64]).collect();
+        let mut other = lm.clone();
+        other[3][1] += 0.001;
+        let mut signed = lm.clone();
+        signed[0] = [0.0, 1.0];
+        let mut signed_neg = signed.clone();
+        signed_neg[0] = [-0.0, 1.0];
+        let tracked = |prev: Vec<PointPx>, next: Vec<PointPx>, landmarks: Vec<PointPx>| InsideFrame {
+            face_box_px: Some([480.0, 250.25, 340.0, 360.5]),
+            landmarks_px: landmarks,
+            match_prev_px: prev,
+            match_next_px: next,
+            head_euler_rad: Some([0.01, -0.3, 0.002]),
+            likelihood: Some(-0.25),
+        };
+        let frames = [
+            tracked(lm.clone(), lm.clone(), lm.clone()),
+            tracked(other.clone(), lm.clone(), lm.clone()),
+            tracked(lm.clone(), other.clone(), lm.clone()),
+            tracked(Vec::new(), lm.clone(), lm.clone()),
+            tracked(signed_neg.clone(), signed.clone(), signed.clone()),
+            InsideFrame { face_box_px: Some([1.0, 2.0, 3.0, 4.0]), likelihood: Some(0.0), ..InsideFrame::default() },
+            InsideFrame::default(),
+        ];
+        for f in &frames {
+            let mut ours = Vec::new();
+            inside_json(f, &mut ours).unwrap();
+            assert_eq!(String::from_utf8(ours.clone()).unwrap(), serde_json::to_string(&InsideMsg::of(f)).unwrap());
+            assert_eq!(ours, serde_json::to_vec(f).unwrap(), "the run file's /inside is the episode's");
+        }
+    }
     use std::io::Cursor;
 
     /// xorshift64: a few lines, seeded, enough to scatter test inputs.

@@ -376,7 +376,7 @@ fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
     for (i, f) in r.frames.iter().enumerate() {
         let seq = i as u32;
         let ns = frame_ns(i)?;
-        emit(ns, CH_INSIDE, seq, &r.drive.inside[i])?;
+        emit(ns, CH_INSIDE, seq, &InsideJson(&r.drive.inside[i]))?;
         emit(ns, CH_OUTSIDE, seq, &r.drive.outside[i])?;
         emit(ns, CH_STATE, seq, f)?;
         if let Some(h) = r.head_poses.get(i) {
@@ -443,6 +443,16 @@ mod erased {
         fn to_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
             serde_json::to_writer(out, self)
         }
+    }
+}
+
+/// An `/inside` body, as the episode files write it (same bytes as serde,
+/// matches that repeat the landmarks copied rather than formatted again).
+struct InsideJson<'a>(&'a anticipator::InsideFrame);
+
+impl erased::Ser for InsideJson<'_> {
+    fn to_json(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
+        episode_mcap::inside_json(self.0, out)
     }
 }
 
