@@ -15,34 +15,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{b4c, stderr, stdout};
+use common::{b4c, stderr, stdout, GRID_SCENARIO as SCENARIO};
 
-/// A two-lane grid with a scripted lane change and turn, so the drive has
-/// ground truth and intentions to mark.
-const SCENARIO: &str = r#"
-name = "rerun-test"
-seed = 7
-duration_s = 30
-[network]
-kind = "grid"
-grid_size = 3
-grid_block_m = 400
-grid_lanes = 2
-grid_traffic_lights = false
-[traffic]
-random_trips_per_hour = 600
-[ego]
-route = ["A0A1", "A1A2"]
-start_lane = 0
-start_pos_m = 20
-start_speed_kmh = 40
-policy = "script"
-lead_time_s = 3.0
-script = [
-  { at_s = 8.0, action = "change_left" },
-  { at_s = 20.0, action = "change_right" },
-]
-"#;
 
 /// Reads an .rrd with rerun-sdk and prints, per entity: archetypes, rows,
 /// static or not, timelines, and the scalar values (first per row).

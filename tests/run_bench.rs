@@ -10,26 +10,8 @@ mod common;
 
 use std::path::Path;
 
-use common::{b4c, stderr, stdout};
+use common::{b4c, stderr, stdout, GRID_SCENARIO};
 
-const SCENARIO: &str = r#"
-name = "bench-test"
-seed = 3
-duration_s = 20
-[network]
-kind = "grid"
-grid_size = 3
-grid_block_m = 400
-grid_lanes = 2
-grid_traffic_lights = false
-[traffic]
-random_trips_per_hour = 600
-[ego]
-route = ["A0A1", "A1A2"]
-start_lane = 0
-start_pos_m = 20
-start_speed_kmh = 40
-"#;
 
 fn venv_ready() -> bool {
     if Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python").exists() {
@@ -53,7 +35,7 @@ fn bench_reports_each_round_and_their_medians() {
     }
     let dir = tempfile::tempdir().expect("tempdir");
     let scenario = dir.path().join("bench-test.toml");
-    std::fs::write(&scenario, SCENARIO).expect("write scenario");
+    std::fs::write(&scenario, GRID_SCENARIO).expect("write scenario");
     let out = dir.path().join("run.mcap");
     let o = b4c()
         .arg("run")
@@ -83,8 +65,8 @@ fn bench_reports_each_round_and_their_medians() {
     assert_eq!(field(&v, "wall_s"), median(all("wall_s")));
     assert_eq!(field(&v, "sumo_alone_wall_s"), median(all("sumo_alone_wall_s")));
     assert_eq!(field(&v, "full_over_sumo_alone"), median(all("full_over_sumo_alone")));
-    assert!((field(&v, "real_time_factor") - 20.0 / field(&v, "wall_s")).abs() < 1e-6);
-    assert_eq!(field(&v, "simulated_s"), 20.0);
+    assert!((field(&v, "real_time_factor") - 30.0 / field(&v, "wall_s")).abs() < 1e-6);
+    assert_eq!(field(&v, "simulated_s"), 30.0);
 }
 
 #[test]

@@ -43,3 +43,30 @@ pub fn json_line(o: &Output) -> serde_json::Value {
     let line = out.lines().find(|l| l.starts_with('{')).unwrap_or_else(|| panic!("no JSON line in {out:?}"));
     serde_json::from_str(line).expect("valid JSON")
 }
+
+/// A 30 s drive on a two-lane grid with two scripted lane changes, so it
+/// has ground truth and intentions: the end-to-end tests' short real run.
+pub const GRID_SCENARIO: &str = r#"
+name = "grid-test"
+seed = 7
+duration_s = 30
+[network]
+kind = "grid"
+grid_size = 3
+grid_block_m = 400
+grid_lanes = 2
+grid_traffic_lights = false
+[traffic]
+random_trips_per_hour = 600
+[ego]
+route = ["A0A1", "A1A2"]
+start_lane = 0
+start_pos_m = 20
+start_speed_kmh = 40
+policy = "script"
+lead_time_s = 3.0
+script = [
+  { at_s = 8.0, action = "change_left" },
+  { at_s = 20.0, action = "change_right" },
+]
+"#;
