@@ -770,22 +770,15 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.camera.elevation_rad = round(r.rest_euler_rad[0].clamp(-1.0, 1.0), 4);
     p.tracker.euler_offset_rad = [0.0, 0.0, round(r.rest_euler_rad[2], 4)];
     p.camera.face_centre_px = [round(r.face_centre_x_px.median, 1), round(r.face_centre_y_px.median, 1)];
-    // The face's width in pixels at rest, for the focal length.
-    let sweep = |p: &DriverProfile, pivot: f64, focal: f64| {
+    // Focal length: the box width scales with it (the landmarks' width at
+    // rest, seen with a 1000 px focal length).
+    let w0 = {
         let mut q = p.clone();
-        q.face.pivot_behind_m = pivot;
-        q.camera.focal_px = focal;
+        q.camera.focal_px = 1000.0;
         let face = Face3d::from_spec(&q.face);
-        let cam = CabinCamera::new(&q.camera, &face);
-        let a = cam.project(&face, &HeadPose::default());
-        let b = cam.project(&face, &HeadPose { yaw_rad: 0.01, ..HeadPose::default() });
-        let dx = a.iter().zip(&b).map(|(u, v)| v[0] - u[0]).sum::<f64>() / a.len() as f64 / 0.01;
-        let xs: Vec<f64> = a.iter().map(|u| u[0]).collect();
-        let width = xs.iter().cloned().fold(f64::MIN, f64::max) - xs.iter().cloned().fold(f64::MAX, f64::min);
-        (dx, width)
+        let xs: Vec<f64> = CabinCamera::new(&q.camera, &face).project(&face, &HeadPose::default()).iter().map(|u| u[0]).collect();
+        xs.iter().cloned().fold(f64::MIN, f64::max) - xs.iter().cloned().fold(f64::MAX, f64::min)
     };
-    // Focal length: the box width scales with it.
-    let (_, w0) = sweep(&p, p.face.pivot_behind_m, 1000.0);
     if w0 > 0.0 && r.face_width_px.median > 0.0 {
         p.camera.focal_px = round(1000.0 * r.face_width_px.median / w0, 1);
     }
