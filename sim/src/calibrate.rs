@@ -1,8 +1,11 @@
 //! Fits a driver profile to real `params` episodes: face size and place in
 //! pixels, the camera's direction (from the head pose at rest), landmark
-//! jitter, the pixel sweep per radian of yaw, the glances before each
-//! maneuver class (size, lead time, duration, how often none), distraction
-//! glances while driving straight, track losses and the likelihood.
+//! jitter, the glances before each maneuver class (size, lead time,
+//! duration, how often none), distraction glances while driving straight,
+//! track losses and the likelihood. Two fits run the fitted profile's own
+//! head, camera and tracker ([`simulate_inside`]) and measure it as the
+//! real events are measured: the distraction rate and glance size, and the
+//! face's pivot (the pixels a glance sweeps per radian, window by window).
 //!
 //! Pure computation over [`Episode`]s; reading the files is the caller's.
 //!
@@ -621,8 +624,10 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     Ok((profile, r))
 }
 
-/// Rise time of the head model with natural frequency `w` for a glance of
-/// `size_rad`, measured as [`fit_profile`] measures the real glances.
+/// Simulated frames the fits by simulation ([`fit_distraction`],
+/// [`fit_pivot`]) measure on: 40 minutes of driving, one seed each.
+const FIT_SIM_FRAMES: usize = 60_000;
+
 /// The straight events' length the simulated straight drive is cut into.
 const STRAIGHT_EVENT_FRAMES: usize = 150;
 
@@ -632,7 +637,7 @@ const STRAIGHT_EVENT_FRAMES: usize = 150;
 /// its median) gives the rate per minute of road time and the median
 /// |peak|.
 fn simulated_distraction(profile: &DriverProfile) -> (f64, f64) {
-    let trace = simulate_inside(PIVOT_SIM_FRAMES, &[], profile, 0xD157);
+    let trace = simulate_inside(FIT_SIM_FRAMES, &[], profile, 0xD157);
     let (mut peaks, mut road_s) = (Vec::new(), 0.0);
     for piece in trace.frames.chunks(STRAIGHT_EVENT_FRAMES) {
         let g = glances(&frame_yaw_deviation(piece));
@@ -671,22 +676,20 @@ fn fit_distraction(mut profile: DriverProfile, rate_per_min: f64, peak_rad: f64)
     profile
 }
 
-/// Simulated frames [`fit_pivot`] measures on: 40 minutes of driving.
-const PIVOT_SIM_FRAMES: usize = 60_000;
 
 /// The window slope ([`motion_per_yaw`]) of `profile`'s simulated inside
 /// stream: a drive with a maneuver of each kind in turn every 15 s, each
 /// decided 6 s ahead (their cues, plus the distraction glances), one seed.
 fn pivot_slope(profile: &DriverProfile) -> f64 {
     const KINDS: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
-    let duration_s = PIVOT_SIM_FRAMES as f64 / profile.camera.frame_rate_hz;
+    let duration_s = FIT_SIM_FRAMES as f64 / profile.camera.frame_rate_hz;
     let intentions: Vec<CueIntention> = (1..)
         .map(|k| k as f64 * 15.0)
         .take_while(|t| t + 6.0 < duration_s)
         .enumerate()
         .map(|(k, t)| CueIntention { maneuver: KINDS[k % 4], intention_time_s: t, maneuver_start_s: t + 6.0 })
         .collect();
-    motion_per_yaw(&window_turns(&simulate_inside(PIVOT_SIM_FRAMES, &intentions, profile, 0xCA1B).frames))
+    motion_per_yaw(&window_turns(&simulate_inside(FIT_SIM_FRAMES, &intentions, profile, 0xCA1B).frames))
 }
 
 /// The pivot behind the eyes at which `profile`'s simulated inside stream
@@ -715,6 +718,8 @@ fn fit_pivot(mut profile: DriverProfile, target: f64) -> DriverProfile {
     profile
 }
 
+/// Rise time of the head model with natural frequency `w` for a glance of
+/// `size_rad`, measured as [`fit_profile`] measures the real glances.
 fn step_rise_s(head: &crate::head::profile::HeadDynamics, w: f64, size_rad: f64) -> f64 {
     use crate::head::plan::{Fixation, FixationCause, GazePlan};
     use crate::head::profile::Direction;
