@@ -14,6 +14,10 @@ pub struct Polyline {
     pub points: Vec<[f64; 2]>,
     /// `s[i]`: arc length at `points[i]`.
     pub s: Vec<f64>,
+    /// Heading of segment `i` (points `i` to `i + 1`), computed once: the
+    /// controller's bend look-ahead reads about 120 headings a frame, and
+    /// their atan2 was most of its time.
+    headings: Vec<f64>,
 }
 
 /// Where a point projects on a polyline.
@@ -40,41 +44,42 @@ impl Polyline {
             }
             s.push(acc);
         }
-        Polyline { points, s }
+        let headings = points.windows(2).map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0])).collect();
+        Polyline { points, s, headings }
     }
 
     pub fn length(&self) -> f64 {
         self.s.last().copied().unwrap_or(0.0)
     }
 
-    fn segment_heading(&self, i: usize) -> f64 {
+    /// The segment holding arc length `s` (the end segments past the
+    /// ends); `None` with fewer than two points.
+    fn segment_at(&self, s: f64) -> Option<usize> {
         let n = self.points.len();
         if n < 2 {
-            return 0.0;
+            return None;
         }
-        let i = i.min(n - 2);
-        let (a, b) = (self.points[i], self.points[i + 1]);
-        (b[1] - a[1]).atan2(b[0] - a[0])
+        Some(match self.s.binary_search_by(|v| v.total_cmp(&s)) {
+            Ok(i) => i.min(n - 2),
+            Err(i) => i.saturating_sub(1).min(n - 2),
+        })
     }
 
     /// Point and heading at arc length `s` (clamped; extrapolated past the
     /// ends along the end segments).
     pub fn at(&self, s: f64) -> ([f64; 2], f64) {
-        let n = self.points.len();
-        if n == 0 {
-            return ([0.0, 0.0], 0.0);
-        }
-        if n == 1 {
-            return (self.points[0], 0.0);
-        }
-        let i = match self.s.binary_search_by(|v| v.total_cmp(&s)) {
-            Ok(i) => i.min(n - 2),
-            Err(i) => i.saturating_sub(1).min(n - 2),
+        let Some(i) = self.segment_at(s) else {
+            return (self.points.first().copied().unwrap_or([0.0, 0.0]), 0.0);
         };
-        let h = self.segment_heading(i);
+        let h = self.headings[i];
         let ds = s - self.s[i];
         let a = self.points[i];
         ([a[0] + ds * h.cos(), a[1] + ds * h.sin()], h)
+    }
+
+    /// Heading at arc length `s`, as [`Polyline::at`] gives it.
+    pub fn heading_at(&self, s: f64) -> f64 {
+        self.segment_at(s).map_or(0.0, |i| self.headings[i])
     }
 
     /// Nearest foot point of `p`.
@@ -109,8 +114,8 @@ impl Polyline {
     /// Signed curvature (1/m) around arc length `s`, from the heading change
     /// over a window of `half_window_m` each side.
     pub fn curvature(&self, s: f64, half_window_m: f64) -> f64 {
-        let (_, h0) = self.at(s - half_window_m);
-        let (_, h1) = self.at(s + half_window_m);
+        let h0 = self.heading_at(s - half_window_m);
+        let h1 = self.heading_at(s + half_window_m);
         wrap_angle(h1 - h0) / (2.0 * half_window_m)
     }
 }
