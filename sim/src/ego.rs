@@ -106,6 +106,9 @@ impl EgoBody {
         // each of our sub-steps anyway; rapier's default of 4 spent three
         // quarters of the physics stage integrating a free body in quarters.
         world.integration_parameters.num_solver_iterations = 1;
+        // No continuous collision detection: the body has no collider to
+        // sweep, and the CCD pass still cost 8 % of each step.
+        world.integration_parameters.max_ccd_substeps = 0;
         let inertia = params.yaw_inertia_kgm2 as f32;
         let mass = MassProperties::new(Vector::ZERO, params.mass_kg as f32, Vector::new(inertia, inertia, inertia));
         let body = RigidBodyBuilder::dynamic()
