@@ -93,14 +93,17 @@ impl Tracker<'_> {
             s.euler_gain[i] * euler_true_rad[i] + s.euler_offset_rad[i] + bias[i] + drift[i] + s.euler_sd_rad[i] * normal(rng)
         });
         let likelihood = s.likelihood_mean - s.likelihood_per_yaw * euler_true_rad[1].abs() + s.likelihood_sd * normal(rng);
-        reported(InsideFrame {
+        let mut frame = reported(InsideFrame {
             face_box_px: face_box,
-            match_prev_px: points.clone(),
-            match_next_px: points.clone(),
             landmarks_px: points,
             head_euler_rad: Some(euler),
             likelihood: Some(likelihood),
-        })
+            ..InsideFrame::default()
+        });
+        // The matches are the landmarks, rounded once.
+        frame.match_prev_px = frame.landmarks_px.clone();
+        frame.match_next_px = frame.landmarks_px.clone();
+        frame
     }
 }
 
