@@ -166,28 +166,38 @@ pub fn cut_episodes(
     outside: &[OutsideFrame],
     events: &[GroundTruth],
 ) -> Vec<Episode> {
-    let drive = drive_id(scenario, seed);
-    let mut out = Vec::new();
-    for g in events {
-        let f = g.start_frame;
-        if f < EPISODE_FRAMES_BEFORE || f >= inside.len().min(outside.len()) {
-            continue;
-        }
-        let lo = f - EPISODE_FRAMES_BEFORE;
-        let ins = inside[lo..=f].to_vec();
-        let first_tracked = ins.iter().position(|x| !x.landmarks_px.is_empty()).unwrap_or(EPISODE_FRAMES_BEFORE);
-        out.push(Episode {
-            id: format!("{drive}_{lo}_{f}"),
-            source: Source::Synthetic { scenario: scenario.to_string(), seed },
-            maneuver: g.maneuver,
-            frame_rate_hz: 1.0 / STEP_S,
-            first_tracked_frame: first_tracked.min(EPISODE_FRAMES_BEFORE),
-            maneuver_start_frame: EPISODE_FRAMES_BEFORE,
-            inside: ins,
-            outside: annotated(&outside[lo..=f], &outside[f]),
-        });
+    events.iter().filter_map(|g| cut_episode(scenario, seed, inside, outside, g.start_frame, g.maneuver)).collect()
+}
+
+/// The episode of a maneuver starting at drive frame `start_frame`: the
+/// 6 s up to and including it. `None` when the drive does not hold them.
+/// The run file keeps only each episode's frames and maneuver, and reading
+/// it cuts the episode again with this.
+pub fn cut_episode(
+    scenario: &str,
+    seed: u64,
+    inside: &[InsideFrame],
+    outside: &[OutsideFrame],
+    start_frame: usize,
+    maneuver: Maneuver,
+) -> Option<Episode> {
+    let f = start_frame;
+    if f < EPISODE_FRAMES_BEFORE || f >= inside.len().min(outside.len()) {
+        return None;
     }
-    out
+    let lo = f - EPISODE_FRAMES_BEFORE;
+    let ins = inside[lo..=f].to_vec();
+    let first_tracked = ins.iter().position(|x| !x.landmarks_px.is_empty()).unwrap_or(EPISODE_FRAMES_BEFORE);
+    Some(Episode {
+        id: format!("{}_{lo}_{f}", drive_id(scenario, seed)),
+        source: Source::Synthetic { scenario: scenario.to_string(), seed },
+        maneuver,
+        frame_rate_hz: 1.0 / STEP_S,
+        first_tracked_frame: first_tracked.min(EPISODE_FRAMES_BEFORE),
+        maneuver_start_frame: EPISODE_FRAMES_BEFORE,
+        inside: ins,
+        outside: annotated(&outside[lo..=f], &outside[f]),
+    })
 }
 
 /// A cut episode's outside frames with the lane position and intersection

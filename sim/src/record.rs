@@ -15,23 +15,27 @@
 //! | `/scene/roads` | `foxglove.SceneUpdate` | once at 0: every lane's centre line |
 //! | `/intentions` | `b4c.Intention` | at the intention's time |
 //! | `/ground_truth` | `b4c.GroundTruth` | at the maneuver's start |
-//! | `/episodes` | `b4c.EpisodeRef` | at the cut episode's last frame |
+//! | `/episodes` | `b4c.EpisodeRef` | at the cut episode's last frame: its id, maneuver and drive frames |
 //! | `/head/true` | `b4c.HeadPose` | every frame: the head model's true pose |
 //!
-//! Each cut episode is also an attachment `episodes/<id>.mcap`: a complete
-//! episode file as `anticipator::episode_mcap` writes it, so
-//! `read_episode_from_bytes` reads it. The file as a whole reads with
-//! `anticipator::episode_mcap::read_episode` as the continuous drive.
+//! A cut episode is 6 s of the drive, so the file keeps only its reference
+//! (`/episodes`): [`read_run`] cuts it again from the drive with the same
+//! function the run used ([`crate::labels::cut_episode`]), frame for
+//! frame the episode the run made. (Earlier files also held each episode
+//! as an attachment, a second copy of 63 % of the drive's inside stream
+//! that took 40 % of the time spent writing the file.) The file as a whole
+//! reads with `anticipator::episode_mcap::read_episode` as the continuous
+//! drive.
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Cursor, Write};
+use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use anticipator::episode_mcap::{self, schema};
-use anticipator::Episode;
+use anticipator::{Episode, Source};
 use mcap::records::{MessageHeader, Metadata};
-use mcap::{Attachment, Compression, WriteOptions};
+use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 use serde_json::{json, Value};
 
@@ -113,7 +117,7 @@ const EGO_STATE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020
 const INTENTION_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.Intention","description":"A maneuver the driver decided on: kind (lchange, rchange, lturn, rturn), time_s, cause (route, script, sumo_strategic, sumo_speed_gain, sumo_keep_right), executed_s (when b4c began executing it) and abandoned.","type":"object","properties":{"id":{"type":"integer"},"maneuver":{"type":"string"},"time_s":{"type":"number"},"cause":{"type":"string"},"executed_s":{"type":["number","null"]},"abandoned":{"type":"boolean"}}}"#;
 const GROUND_TRUTH_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.GroundTruth","description":"A maneuver as the ego's motion shows it (or a sampled straight-driving event, end_action): start_frame and start_s of the drive, end_frame, and the intention it carried out.","type":"object","properties":{"maneuver":{"type":"string"},"start_frame":{"type":"integer"},"start_s":{"type":"number"},"end_frame":{"type":"integer"},"intention":{"type":["integer","null"]}}}"#;
 const HEAD_TRUE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.HeadPose","description":"The driver's true head orientation (head model, driver frame: yaw positive left, pitch positive up, roll positive right ear down), radians; /inside carries the tracker's noisy estimate of it.","type":"object","properties":{"yaw_rad":{"type":"number"},"pitch_rad":{"type":"number"},"roll_rad":{"type":"number"}}}"#;
-const EPISODE_REF_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EpisodeRef","description":"A cut episode: its id, maneuver, the drive frames it spans and the attachment holding it as a b4c episode MCAP file.","type":"object","properties":{"id":{"type":"string"},"maneuver":{"type":"string"},"first_frame":{"type":"integer"},"last_frame":{"type":"integer"},"attachment":{"type":"string"}}}"#;
+const EPISODE_REF_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EpisodeRef","description":"A cut episode: its id, maneuver and the drive frames it spans (the 6 s ending at the maneuver start, last_frame); sim::record::read_run cuts it from the drive.","type":"object","properties":{"id":{"type":"string"},"maneuver":{"type":"string"},"first_frame":{"type":"integer"},"last_frame":{"type":"integer"}}}"#;
 
 const TIME_DEF: &str = r#"{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}}"#;
 fn vec3_def() -> &'static str {
@@ -312,10 +316,6 @@ fn header_json(ep: &Episode) -> Value {
     })
 }
 
-fn attachment_name(ep: &Episode) -> String {
-    format!("episodes/{}.mcap", ep.id)
-}
-
 /// One message, serialised.
 struct Msg {
     time_ns: u64,
@@ -365,7 +365,7 @@ fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
         let mut it = range.split('_').map(|v| v.parse::<usize>().unwrap_or(0));
         let (first, last) = (it.next().unwrap_or(0), it.next().unwrap_or(0));
         sparse.push((ns_of(last as f64 * crate::scenario::STEP_S), CH_EPISODES, k as u32, Box::new(json!({"id": ep.id, "maneuver": ep.maneuver,
-            "first_frame": first, "last_frame": last, "attachment": attachment_name(ep)}))));
+            "first_frame": first, "last_frame": last}))));
     }
     sparse.sort_by_key(|m| m.0);
     let mut sparse = sparse.into_iter().peekable();
@@ -463,10 +463,9 @@ const PIPELINE_DEPTH: usize = 512;
 /// Write the run to `path` through a temporary file renamed into place
 /// once complete: a failed run leaves no file behind.
 ///
-/// Three threads, all producing the same bytes as one would: the cut
-/// episodes' files are encoded on one (they are independent of the message
-/// stream), the messages are serialised on another, and this one writes
-/// (and compresses) them in order as they come.
+/// Two threads, producing the same bytes as one would: the messages are
+/// serialised on one, and this one writes (and compresses) them in order
+/// as they come.
 pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
@@ -476,16 +475,6 @@ pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
         .tempfile_in(dir)
         .map_err(|e| SimError::io(format!("cannot create a temporary file in {}", dir.display()), e))?;
     std::thread::scope(|scope| -> Result<(), SimError> {
-        let episodes = scope.spawn(|| -> Result<Vec<(&Episode, Vec<u8>)>, SimError> {
-            r.episodes
-                .iter()
-                .map(|ep| {
-                    let mut buf = Cursor::new(Vec::new());
-                    episode_mcap::write_episode_to(&mut buf, ep).map_err(|e| SimError::Record(e.to_string()))?;
-                    Ok((ep, buf.into_inner()))
-                })
-                .collect()
-        });
         let (to_writer, from_serialiser) = std::sync::mpsc::sync_channel::<Msg>(PIPELINE_DEPTH);
         // Written bodies come back for reuse: no allocation per message.
         let (recycle, recycled) = std::sync::mpsc::channel::<Vec<u8>>();
@@ -498,9 +487,7 @@ pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
                 to_writer.send(Msg { time_ns, channel, sequence, body }).map_err(|_| SimError::Record("the run writer stopped".into()))
             })
         });
-        let written = write_messages(tmp.as_file(), r, from_serialiser, &recycle, || {
-            episodes.join().unwrap_or_else(|_| Err(SimError::Record("the episode encoder thread panicked".into())))
-        });
+        let written = write_messages(tmp.as_file(), r, from_serialiser, &recycle);
         let serialised = serialiser.join().unwrap_or_else(|_| Err(SimError::Record("the run serialiser thread panicked".into())));
         // The writer's error is the cause when both failed.
         written.and(serialised)
@@ -511,13 +498,12 @@ pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
 }
 
 /// The MCAP container around the message stream: metadata, channels, the
-/// messages as they arrive, then the cut episodes as attachments.
-fn write_messages<'r>(
+/// messages as they arrive.
+fn write_messages(
     file: &std::fs::File,
     r: &RunRecord<'_>,
     messages: std::sync::mpsc::Receiver<Msg>,
     recycle: &std::sync::mpsc::Sender<Vec<u8>>,
-    attachments: impl FnOnce() -> Result<Vec<(&'r Episode, Vec<u8>)>, SimError>,
 ) -> Result<(), SimError> {
     let rec = |e: mcap::McapError| SimError::Record(e.to_string());
     let options = WriteOptions::new()
@@ -548,22 +534,10 @@ fn write_messages<'r>(
         let schema_id = w.add_schema(name, schema::SCHEMA_ENCODING, text.as_bytes()).map_err(rec)?;
         ids.push(w.add_channel(schema_id, topic, schema::MESSAGE_ENCODING, &BTreeMap::new()).map_err(rec)?);
     }
-    let mut last_ns = 0;
     for m in messages {
         let header = MessageHeader { channel_id: ids[m.channel], sequence: m.sequence, log_time: m.time_ns, publish_time: m.time_ns };
         w.write_to_known_channel(&header, &m.body).map_err(rec)?;
-        last_ns = m.time_ns;
         let _ = recycle.send(m.body);
-    }
-    for (ep, data) in &attachments()? {
-        w.attach(&Attachment {
-            log_time: last_ns,
-            create_time: 0,
-            name: attachment_name(ep),
-            media_type: "application/x-mcap; profile=b4c.episode".into(),
-            data: Cow::Borrowed(data),
-        })
-        .map_err(rec)?;
     }
     w.finish().map_err(rec)?;
     w.into_inner().flush().map_err(|e| SimError::io("flushing the run file", e))?;
@@ -584,26 +558,145 @@ pub struct RunFile {
 
 pub fn read_run(path: &Path) -> Result<RunFile, SimError> {
     let bytes = std::fs::read(path).map_err(|e| SimError::io(format!("cannot read {}", path.display()), e))?;
-    let drive = episode_mcap::read_episode_from_bytes(&bytes).map_err(|e| SimError::Record(e.to_string()))?;
+    let drive = episode_mcap::read_episode_from_bytes(&bytes).map_err(|e| SimError::Record(format!("{}: {e}", path.display())))?;
     let rec = |e: mcap::McapError| SimError::Record(format!("{}: {e}", path.display()));
+    let bad = |what: String| SimError::Record(format!("{}: {what}", path.display()));
     let mut intentions = Vec::new();
     let mut ground_truth = Vec::new();
     let mut ego = Vec::new();
+    let mut refs = Vec::new();
     for m in mcap::MessageStream::new(&bytes).map_err(rec)? {
         let m = m.map_err(rec)?;
-        let target = match m.channel.topic.as_str() {
-            "/intentions" => &mut intentions,
-            "/ground_truth" => &mut ground_truth,
-            "/ego/state" => &mut ego,
-            _ => continue,
-        };
-        target.push(serde_json::from_slice(&m.data).map_err(|e| SimError::Record(e.to_string()))?);
+        match m.channel.topic.as_str() {
+            "/intentions" => intentions.push(serde_json::from_slice(&m.data).map_err(|e| bad(format!("/intentions: {e}")))?),
+            "/ground_truth" => ground_truth.push(serde_json::from_slice(&m.data).map_err(|e| bad(format!("/ground_truth: {e}")))?),
+            "/ego/state" => ego.push(serde_json::from_slice(&m.data).map_err(|e| bad(format!("/ego/state: {e}")))?),
+            "/episodes" => refs.push(serde_json::from_slice::<EpisodeRef>(&m.data).map_err(|e| bad(format!("/episodes: {e}")))?),
+            _ => {}
+        }
     }
-    let summary = mcap::Summary::read(&bytes).map_err(rec)?.ok_or_else(|| SimError::Record("no summary".into()))?;
-    let mut episodes = Vec::new();
-    for index in &summary.attachment_indexes {
-        let a = mcap::read::attachment(&bytes, index).map_err(rec)?;
-        episodes.push(episode_mcap::read_episode_from_bytes(&a.data).map_err(|e| SimError::Record(e.to_string()))?);
-    }
+    let Source::Synthetic { scenario, seed } = &drive.source else {
+        return Err(bad("the drive is not a simulated one".into()));
+    };
+    let episodes = refs
+        .iter()
+        .map(|r| {
+            let ep = crate::labels::cut_episode(scenario, *seed, &drive.inside, &drive.outside, r.last_frame, r.maneuver)
+                .ok_or_else(|| bad(format!("episode {} ends at frame {}, outside the drive's {} frames or under 6 s into it", r.id, r.last_frame, drive.frame_count())))?;
+            if ep.id != r.id {
+                return Err(bad(format!("episode {} does not match its frames (they make {})", r.id, ep.id)));
+            }
+            Ok(ep)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(RunFile { drive, episodes, intentions, ground_truth, ego })
+}
+
+/// A `/episodes` message as read back.
+#[derive(serde::Deserialize)]
+struct EpisodeRef {
+    id: String,
+    maneuver: anticipator::Maneuver,
+    last_frame: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anticipator::{InsideFrame, Maneuver, OutsideFrame};
+
+    fn ego(i: usize) -> EgoFrame {
+        let x_m = i as f64;
+        EgoFrame {
+            time_s: i as f64 * crate::scenario::STEP_S,
+            x_m,
+            y_m: 0.0,
+            heading_rad: 0.0,
+            speed_ms: 25.0,
+            yaw_rate: 0.0,
+            steer_rad: 0.0,
+            latitude: None,
+            longitude: None,
+            lane_id: "e_0".into(),
+            lane_no: 1,
+            total_lanes: 2,
+            left_lane: true,
+            right_lane: false,
+            lateral_m: 0.0,
+            junction_distance_m: None,
+            intersection: false,
+            target_speed_ms: 25.0,
+            sumo_x_m: x_m,
+            sumo_y_m: 0.0,
+            coupling_error_m: 0.0,
+            leader: None,
+            left_leader: None,
+            left_follower: None,
+            right_leader: None,
+            right_follower: None,
+        }
+    }
+
+    fn streams(n: usize) -> (Vec<InsideFrame>, Vec<OutsideFrame>) {
+        let inside = (0..n).map(|i| InsideFrame { likelihood: Some(i as f64), ..InsideFrame::default() }).collect();
+        let outside = (0..n).map(|i| OutsideFrame { speed_kmh: Some(i as f64), ..OutsideFrame::default() }).collect();
+        (inside, outside)
+    }
+
+    /// A drive of `n` frames holding `episodes`.
+    fn write(path: &Path, n: usize, episodes: &[Episode]) -> Result<(), SimError> {
+        let (inside, outside) = streams(n);
+        let drive = Episode {
+            id: "sim7_t_drive".into(),
+            source: Source::Synthetic { scenario: "t".into(), seed: 7 },
+            maneuver: Maneuver::EndAction,
+            frame_rate_hz: 1.0 / crate::scenario::STEP_S,
+            first_tracked_frame: n - 1,
+            maneuver_start_frame: n - 1,
+            inside,
+            outside,
+        };
+        let frames: Vec<EgoFrame> = (0..n).map(ego).collect();
+        write_run(path, &RunRecord {
+            scenario_name: "t",
+            seed: 7,
+            scenario_toml: "",
+            profile_toml: "",
+            sumo_version: "test",
+            frames: &frames,
+            drive: &drive,
+            intentions: &[],
+            ground_truth: &[],
+            episodes,
+            head_poses: &[],
+            roads: Vec::new(),
+            car_length_m: 4.5,
+            car_width_m: 1.8,
+        })
+    }
+
+    #[test]
+    fn episodes_read_back_as_the_run_cut_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        let (inside, outside) = streams(400);
+        let cut = |f, m| crate::labels::cut_episode("t", 7, &inside, &outside, f, m).expect("cut");
+        let episodes = vec![cut(150, Maneuver::LTurn), cut(399, Maneuver::RChange)];
+        write(&path, 400, &episodes).expect("write");
+        let read = read_run(&path).expect("read");
+        assert_eq!(read.episodes, episodes);
+        assert_eq!(read.drive.frame_count(), 400);
+    }
+
+    #[test]
+    fn an_episode_beyond_the_drive_is_an_error_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        let (inside, outside) = streams(400);
+        let ep = crate::labels::cut_episode("t", 7, &inside, &outside, 300, Maneuver::LChange).expect("cut");
+        write(&path, 200, std::slice::from_ref(&ep)).expect("write");
+        let e = read_run(&path).err().expect("a reference past the drive");
+        let msg = e.to_string();
+        assert!(msg.contains(&ep.id) && msg.contains("outside the drive's 200 frames"), "{msg}");
+    }
 }
