@@ -9,7 +9,8 @@
 //!   junctions signalised or priority;
 //! - `mixed`: the freeway with an off-ramp `off1` into the grid south of
 //!   it, an on-ramp `on1` back, and a second off-ramp `off2` into the grid
-//!   again, so a drive alternates freeway and city.
+//!   again (a loop ramp: it leaves past the grid), so a drive alternates
+//!   freeway and city.
 
 use std::fmt::Write as _;
 use std::fs;
@@ -22,7 +23,7 @@ use crate::scenario::{NetworkKind, NetworkSpec};
 use crate::sumo::{SumoTools, LIBSUMO_VERSION};
 
 /// Bump when the generated layout changes, so caches are not reused.
-const GENERATOR_VERSION: u32 = 3;
+const GENERATOR_VERSION: u32 = 4;
 
 /// Geographic origin of generated networks (network point 0, 0): they have
 /// no projection of their own (the eclipse-sumo wheel ships no proj.db), so
@@ -53,6 +54,8 @@ struct Edge {
     lanes: u32,
     speed_ms: f64,
     priority: i32,
+    /// Points between the end nodes; empty: a straight edge.
+    shape: Vec<[f64; 2]>,
 }
 
 #[derive(Default)]
@@ -73,7 +76,19 @@ impl Plain {
             lanes,
             speed_ms: speed_kmh / 3.6,
             priority,
+            shape: Vec::new(),
         });
+    }
+    /// An edge through `via` (netconvert's `shape`, end nodes added).
+    #[allow(clippy::too_many_arguments)]
+    fn curved_edge(&mut self, id: &str, from: &str, to: &str, lanes: u32, speed_kmh: f64, priority: i32, via: Vec<[f64; 2]>) {
+        self.edge(id, from, to, lanes, speed_kmh, priority);
+        if let Some(e) = self.edges.last_mut() {
+            e.shape = via;
+        }
+    }
+    fn node_xy(&self, id: &str) -> Option<[f64; 2]> {
+        self.nodes.iter().find(|n| n.id == id).map(|n| [n.x, n.y])
     }
 
     fn nodes_xml(&self) -> String {
@@ -89,11 +104,18 @@ impl Plain {
     fn edges_xml(&self) -> String {
         let mut s = String::from("<edges>\n");
         for e in &self.edges {
-            let _ = writeln!(
+            let _ = write!(
                 s,
-                "  <edge id=\"{}\" from=\"{}\" to=\"{}\" numLanes=\"{}\" speed=\"{:.3}\" priority=\"{}\"/>",
+                "  <edge id=\"{}\" from=\"{}\" to=\"{}\" numLanes=\"{}\" speed=\"{:.3}\" priority=\"{}\"",
                 e.id, e.from, e.to, e.lanes, e.speed_ms, e.priority
             );
+            if !e.shape.is_empty() {
+                let ends = [&e.from, &e.to].map(|n| self.node_xy(n).unwrap_or([0.0, 0.0]));
+                let pts: Vec<String> =
+                    std::iter::once(ends[0]).chain(e.shape.iter().copied()).chain(std::iter::once(ends[1])).map(|p| format!("{:.2},{:.2}", p[0], p[1])).collect();
+                let _ = write!(s, " shape=\"{}\"", pts.join(" "));
+            }
+            s.push_str("/>\n");
         }
         s.push_str("</edges>\n");
         s
@@ -127,6 +149,24 @@ fn freeway(p: &mut Plain, spec: &NetworkSpec, ramp_points: &[f64]) -> Vec<String
         .map(|r| {
             let i = xs.iter().position(|x| (x - r).abs() < 1.0).unwrap_or(0);
             ids[i].clone()
+        })
+        .collect()
+}
+
+/// The second off-ramp leaves the freeway past the grid, so it loops
+/// back: off to the right at a shallow angle, a half circle to the right,
+/// then west at `to_y` (the grid node's y) into the grid's east side. A
+/// straight edge from the freeway node to the grid left the carriageway
+/// at 167 degrees, a hairpin no car takes: the ego, at full lock and
+/// 2 m/s, ran 3 m wide of it into a ramp vehicle.
+fn loop_back(from_x: f64, to_y: f64) -> Vec<[f64; 2]> {
+    let start = [from_x + 60.0, -12.0];
+    let radius = (start[1] - to_y) / 2.0;
+    let centre = [start[0], start[1] - radius];
+    (0..=12)
+        .map(|k| {
+            let a = std::f64::consts::PI * f64::from(k) / 12.0;
+            [centre[0] + radius * a.sin(), centre[1] + radius * a.cos()]
         })
         .collect()
 }
@@ -192,7 +232,7 @@ fn build(spec: &NetworkSpec) -> Plain {
             let ramp = 60.0;
             p.edge("off1", &at[0], &grid_name(0, 0), 1, ramp, 3);
             p.edge("on1", &grid_name(n - 1, 0), &at[1], 1, ramp, 3);
-            p.edge("off2", &at[2], &grid_name(n - 1, 1), 1, ramp, 3);
+            p.curved_edge("off2", &at[2], &grid_name(n - 1, 1), 1, ramp, 3, loop_back(off2, top - b));
         }
         NetworkKind::File => {}
     }
@@ -288,5 +328,28 @@ mod tests {
         let mut other = spec.clone();
         other.grid_lanes = 1;
         assert_ne!(k1, cache_key(&other, &build(&other)));
+    }
+
+    /// Headings (degrees) of an edge's segments, end nodes included.
+    fn headings_deg(p: &Plain, id: &str) -> Vec<f64> {
+        let e = p.edges.iter().find(|e| e.id == id).expect(id);
+        let ends = [&e.from, &e.to].map(|n| p.node_xy(n).expect("node"));
+        let pts: Vec<[f64; 2]> = std::iter::once(ends[0]).chain(e.shape.iter().copied()).chain(std::iter::once(ends[1])).collect();
+        pts.windows(2).map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]).to_degrees()).collect()
+    }
+
+    #[test]
+    fn ramps_leave_and_join_at_shallow_angles_and_bend_gently() {
+        let p = build(&NetworkSpec::default());
+        // The freeway runs east (heading 0).
+        for (id, leaving) in [("off1", true), ("on1", false), ("off2", true)] {
+            let h = headings_deg(&p, id);
+            let at_freeway = if leaving { h[0] } else { h[h.len() - 1] };
+            assert!(at_freeway.abs() < 30.0, "{id} meets the freeway at {at_freeway} deg: {h:?}");
+            for w in h.windows(2) {
+                let turn = (w[1] - w[0] + 540.0) % 360.0 - 180.0;
+                assert!(turn.abs() <= 16.0, "{id} bends {turn} deg at once: {h:?}");
+            }
+        }
     }
 }
