@@ -193,6 +193,16 @@ fn sumo_runs_in_process() {
     assert_eq!(sumo.vehicle_road_id("car0").unwrap(), "A0A1");
     assert_eq!(sumo.vehicle_lane_index("car1").unwrap(), 1);
     assert_eq!(sumo.vehicle_lane_id("car1").unwrap(), "A0A1_1");
+    // Sides as the driver sees them: car1, on lane 1 behind car0 on lane
+    // 0 (SUMO numbers lanes from the right), is car0's left follower, and
+    // car0 is car1's right leader.
+    assert_eq!(sumo.vehicle_lane_index("car0").unwrap(), 0);
+    let around0 = sumo.neighbourhood("car0", 150.0).unwrap();
+    assert_eq!(around0.left_follower.as_ref().map(|n| n.id.as_str()), Some("car1"), "{around0:?}");
+    assert!(around0.right_follower.is_none() && around0.right_leader.is_none() && around0.left_leader.is_none(), "{around0:?}");
+    let around1 = sumo.neighbourhood("car1", 150.0).unwrap();
+    assert_eq!(around1.right_leader.as_ref().map(|n| n.id.as_str()), Some("car0"), "{around1:?}");
+    assert!(around1.left_follower.is_none() && around1.left_leader.is_none(), "{around1:?}");
 
     // Phase 3: the network and the control calls.
     assert_eq!(sumo.edge_lane_count("A0A1").unwrap(), 2);

@@ -112,8 +112,9 @@ pub struct Advice {
     pub lane_change: Option<(i32, i32)>,
 }
 
-/// `getNeighbors` mode bits.
-const NEIGHBOURS_LEFT: i32 = 1;
+/// `getNeighbors` mode bits: bit 0 is the side (0 left, 1 right), bit 1
+/// the direction (0 followers, 1 leaders).
+const NEIGHBOURS_RIGHT: i32 = 1;
 const NEIGHBOURS_LEADERS: i32 = 2;
 
 /// The leader within `distance` m, if any: `_libsumo` says none with an
@@ -530,7 +531,7 @@ impl Sumo {
     }
 
     /// Neighbours on the adjacent lanes: SUMO's `getNeighbors` mode bits
-    /// (1: left instead of right, 2: leaders instead of followers); pairs of
+    /// (1: right instead of left, 2: leaders instead of followers); pairs of
     /// vehicle id and gap (m).
     pub fn vehicle_neighbors(&mut self, id: &str, mode: i32) -> Result<Vec<(String, f64)>, SumoError> {
         self.with(|py, lib| {
@@ -559,10 +560,10 @@ impl Sumo {
             Ok(Neighbourhood {
                 position: position(id)?,
                 leader: placed(leader(py, lib, id, leader_distance_m)?)?,
-                left_leader: nearest(NEIGHBOURS_LEFT | NEIGHBOURS_LEADERS)?,
-                left_follower: nearest(NEIGHBOURS_LEFT)?,
-                right_leader: nearest(NEIGHBOURS_LEADERS)?,
-                right_follower: nearest(0)?,
+                left_leader: nearest(NEIGHBOURS_LEADERS)?,
+                left_follower: nearest(0)?,
+                right_leader: nearest(NEIGHBOURS_RIGHT | NEIGHBOURS_LEADERS)?,
+                right_follower: nearest(NEIGHBOURS_RIGHT)?,
             })
         })
     }
