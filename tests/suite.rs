@@ -73,3 +73,17 @@ fn malformed_suites_are_located_errors() {
         assert!(o.status.success() && stdout(&o).contains("Usage:"), "{args:?}");
     }
 }
+
+#[test]
+fn drives_that_once_collided_stay_clear() {
+    let tmp = tempfile::tempdir().unwrap();
+    let suite = root().join("scenarios/suites/traffic.toml");
+    let junit = tmp.path().join("traffic.xml");
+    let o = run(&["suite", "run", suite.to_str().unwrap(), "--jobs", "2", "--junit", junit.to_str().unwrap()]);
+    assert!(o.status.success(), "traffic suite failed:\n{}\n{}", stdout(&o), stderr(&o));
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    for seed in [4, 41] {
+        assert!(xml.contains(&format!("classname=\"traffic.default-s{seed}\"")), "{xml}");
+    }
+    assert!(xml.contains("name=\"ego_collisions &lt;= 0\"") && !xml.contains("<failure"), "{xml}");
+}

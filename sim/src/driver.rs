@@ -70,6 +70,26 @@ pub struct Segment {
     pub route_index: usize,
 }
 
+/// Whether each neighbouring lane has room beside the ego: its nearest
+/// leader and follower, if any, are both clear of SUMO's minimum gap
+/// (SUMO reports a collision under it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Beside {
+    pub left: bool,
+    pub right: bool,
+}
+
+impl Beside {
+    pub const CLEAR: Beside = Beside { left: true, right: true };
+
+    /// From the gaps (m, beyond SUMO's minimum gap) of each side's nearest
+    /// leader and follower.
+    pub fn from_gaps(left: [Option<f64>; 2], right: [Option<f64>; 2]) -> Beside {
+        let clear = |gaps: [Option<f64>; 2]| gaps.iter().flatten().all(|&g| g >= 0.0);
+        Beside { left: clear(left), right: clear(right) }
+    }
+}
+
 pub struct Driver {
     spec: EgoSpec,
     rng: Rng,
@@ -237,7 +257,10 @@ impl Driver {
     /// `s_front`; `s_steer` is how far along the path the controller's
     /// steering already looks (its curvature feed-forward); `wish` is SUMO's
     /// lane-change state (left, right) for the ego, if read.
-    pub fn step(&mut self, net: &RoadNet, t: f64, s_front: f64, s_steer: f64, speed: f64, wish: Option<(i32, i32)>) {
+    /// `beside`: whether the lane to the left and to the right has room
+    /// beside the ego (see [`Beside`]); a driver pushes in only there.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(&mut self, net: &RoadNet, t: f64, s_front: f64, s_steer: f64, speed: f64, wish: Option<(i32, i32)>, beside: Beside) {
         // Advance along the path: the body is on the segment under its front axle.
         let seg = self.segment_at(s_front);
         if seg.dir.is_none() && seg.lane != self.lane {
@@ -400,7 +423,12 @@ impl Driver {
                 let room = to_end > speed * self.spec.lane_change_s + 5.0 || target.is_some_and(leads_on);
                 let cause = self.intentions[i].cause;
                 // A driver who must leave pushes in after waiting a while.
-                let forced = cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && t - due > 3.0);
+                // Never into a car alongside: SUMO's blocked bit is its
+                // own safety rule, pushing in overrides it, and SUMO moves
+                // its ego over the marking onto whoever is there.
+                let room_beside = if dir > 0 { beside.left } else { beside.right };
+                let forced = room_beside
+                    && (cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && t - due > 3.0));
                 match target {
                     Some(target) if room && (!blocked || forced) => {
                         let proj = net.lanes[target].shape.project(self.path.at(s_front).0);
@@ -473,4 +501,19 @@ impl Driver {
 /// forks): the approach lane's limit is at most 70 km/h.
 pub fn is_turn_junction(net: &RoadNet, approach_lane: usize, j: &crate::network::Junction) -> bool {
     j.is_intersection() && net.lanes[approach_lane].speed_ms <= 70.0 / 3.6 + 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Beside;
+
+    #[test]
+    fn a_side_has_room_only_when_its_leader_and_follower_are_clear() {
+        assert_eq!(Beside::from_gaps([None, None], [None, None]), Beside::CLEAR);
+        // A car alongside: its gap runs negative (it overlaps the ego).
+        let b = Beside::from_gaps([Some(30.0), Some(-3.5)], [Some(0.0), None]);
+        assert_eq!(b, Beside { left: false, right: true });
+        let b = Beside::from_gaps([Some(12.0), Some(4.0)], [Some(-0.1), Some(50.0)]);
+        assert_eq!(b, Beside { left: true, right: false });
+    }
 }

@@ -11,6 +11,7 @@ pub mod demand;
 pub mod driver;
 pub mod ego;
 pub mod error;
+pub mod following;
 pub mod labels;
 pub mod netgen;
 pub mod network;

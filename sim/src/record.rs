@@ -68,7 +68,8 @@ pub struct EgoFrame {
     pub lateral_m: f64,
     pub junction_distance_m: Option<f64>,
     pub intersection: bool,
-    /// SUMO's target speed for the ego (m/s).
+    /// The ego's target speed (m/s): SUMO's, capped by b4c's safe speed
+    /// for the leader (`following`).
     pub target_speed_ms: f64,
     /// SUMO's position of the ego (front bumper) and its distance to the
     /// body's front bumper.

@@ -6,7 +6,9 @@
 //! exact position, lateral offset included), so traffic reacts to where the
 //! car physically is; SUMO in turn gives the body its target speed
 //! (`getSpeedWithoutTraCI`: car following, signals, speed limits) and its
-//! lane-change wishes. Why this way: the lateral motion of a lane change and
+//! lane-change wishes; b4c caps that speed with its own safe speed for the
+//! leader the outside stream sees ([`crate::following`]), as SUMO's
+//! planning for a placed vehicle can miss one. Why this way: the lateral motion of a lane change and
 //! the yaw of a turn must be physical, and SUMO's own lane changes are
 //! instantaneous; a body chasing SUMO's ego would lag it by speed x latency.
 //!
@@ -27,9 +29,10 @@ use crate::cabin::{simulate_inside, InsideTrace};
 use crate::demand::{self, EGO_TYPE};
 use crate::head::{CueIntention, DriverProfile};
 use crate::knobs::{self, KnobSetting};
-use crate::driver::Driver;
+use crate::driver::{Beside, Driver};
 use crate::ego::{CarParams, Controller, EgoBody, Reference};
 use crate::error::SimError;
+use crate::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::labels::{self, GroundTruth, Motion};
 use crate::netgen;
 use crate::network::RoadNet;
@@ -454,6 +457,8 @@ fn drive(
     let mut collisions = 0usize;
     let geo = net.projection != "!";
     let mut last_cmd_front = front;
+    let following = SafeFollowing::default();
+    let mut leader_watch = LeaderWatch::default();
 
     for k in 0..=n_frames {
         let t = k as f64 * STEP_S;
@@ -475,14 +480,22 @@ fn drive(
         let on_lane = driver.segment_at(driver.path.project(st.front_xy(&params)).s).dir.is_none();
         let advice = timers.time(Stage::SumoRead, || sumo.advice(EGO_ID, on_lane)).map_err(|e| removed(t, e))?;
         let wish = advice.lane_change;
-        target_speed = advice.speed_ms;
+        let last = frames.last();
+        let gap = |n: &Option<Neighbour>| n.as_ref().map(|n| n.gap_m);
+        let beside = last.map_or(Beside::CLEAR, |f| {
+            Beside::from_gaps([gap(&f.left_leader), gap(&f.left_follower)], [gap(&f.right_leader), gap(&f.right_follower)])
+        });
+        let seen = last.and_then(|f| f.leader.as_ref());
+        let sighting = seen.map(|n| LeaderSighting { id: &n.id, gap_m: n.gap_m, xy_m: [n.x_m, n.y_m] });
+        let cap = timers.time(Stage::Driver, || leader_watch.cap_ms(&following, sighting, STEP_S));
+        target_speed = cap.map_or(advice.speed_ms, |c| advice.speed_ms.min(c));
 
         // The driver decides.
         timers.time(Stage::Driver, || {
             let front_axle = [st.xy[0] + params.lf_m * st.heading_rad.cos(), st.xy[1] + params.lf_m * st.heading_rad.sin()];
             let s_front = driver.path.project(front_axle).s;
             let s_steer = driver.path.project(st.xy).s + controller.steering_reach_m(st.speed_ms);
-            driver.step(net, t, s_front, s_steer, st.speed_ms, wish);
+            driver.step(net, t, s_front, s_steer, st.speed_ms, wish, beside);
         });
         if driver.route_dirty {
             let road = sumo.vehicle_road_id(EGO_ID).map_err(|e| removed(t, e))?;
