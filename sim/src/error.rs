@@ -26,6 +26,9 @@ pub enum SimError {
     Knob(#[from] crate::knobs::KnobError),
     #[error("recording: {0}")]
     Record(String),
+    /// The body's physics thread died (a bug: it panicked).
+    #[error(transparent)]
+    Physics(#[from] crate::stepper::StepperStopped),
     #[error("{what}: {message}")]
     Io { what: String, message: String },
 }

@@ -419,7 +419,8 @@ fn show(c: &BTreeMap<Maneuver, usize>) -> String {
 /// knobs (the run applies them to the scenario and the driver profile), no
 /// recording.
 fn run_options(work_dir: &Path, plan: &Plan) -> RunOptions {
-    RunOptions { knobs: plan.knobs.clone(), preflight: run::PreflightPolicy::OncePerNetwork, ..RunOptions::new(work_dir) }
+    // Its workers fill the cores already: the body steps inline.
+    RunOptions { knobs: plan.knobs.clone(), preflight: run::PreflightPolicy::OncePerNetwork, body_thread: false, ..RunOptions::new(work_dir) }
 }
 
 /// The `shard_size` episodes of shard `shard`, in order (the last shard of

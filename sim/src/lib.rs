@@ -20,6 +20,7 @@ pub mod record;
 pub mod rng;
 pub mod run;
 pub mod scenario;
+pub mod stepper;
 pub mod sumo;
 
 pub use error::SimError;

@@ -30,9 +30,10 @@ use crate::demand::{self, EGO_TYPE};
 use crate::head::{CueIntention, DriverProfile};
 use crate::knobs::{self, KnobSetting};
 use crate::driver::{Beside, Driver};
-use crate::ego::{CarParams, Controller, EgoBody, Reference};
+use crate::ego::{CarParams, Controller, EgoBody, EgoState, Reference};
 use crate::error::SimError;
 use crate::following::{LeaderSighting, LeaderWatch, SafeFollowing};
+use crate::stepper::{Stepper, StepperStopped};
 use crate::labels::{self, GroundTruth, Motion};
 use crate::netgen;
 use crate::network::RoadNet;
@@ -142,6 +143,10 @@ pub struct RunOptions {
     /// When SUMO's arguments are dry-run in a child `sumo` first (see
     /// `sumo::preflight`).
     pub preflight: PreflightPolicy,
+    /// Step the body on a thread of its own while SUMO steps (see
+    /// [`crate::stepper`]); the same bytes either way. Off for runs that
+    /// fill every core already (`b4c generate`'s workers).
+    pub body_thread: bool,
 }
 
 /// When a run dry-runs SUMO's arguments in a child process before starting
@@ -179,6 +184,7 @@ impl RunOptions {
             knobs: Vec::new(),
             keep_inputs: false,
             preflight: PreflightPolicy::Always,
+            body_thread: true,
         }
     }
 }
@@ -250,7 +256,8 @@ pub struct RunOutput {
     pub scenario: Scenario,
     pub profile: DriverProfile,
     /// The head model's ground truth: plan, cue onsets, true head poses
-    /// (one per frame).
+    /// (one per frame). Its tracked frames moved to `drive.inside` (a
+    /// copy cost 0.06 s of the run), so `inside.frames` is empty.
     pub inside: InsideTrace,
     pub frames: Vec<EgoFrame>,
     pub motions: Vec<Motion>,
@@ -443,7 +450,8 @@ fn drive(
     let heading = (90.0 - sumo.vehicle_angle(EGO_ID)?).to_radians();
     let half = params.length_m / 2.0;
     let centre = [front.x - half * heading.cos(), front.y - half * heading.sin()];
-    let mut body = EgoBody::new(params, centre, heading, sumo.vehicle_speed(EGO_ID)?);
+    let body = EgoBody::new(params, centre, heading, sumo.vehicle_speed(EGO_ID)?);
+    let mut st = body.state();
     timers.0[Stage::Start as usize] += started.elapsed().as_secs_f64();
     let controller = Controller::default();
 
@@ -459,86 +467,107 @@ fn drive(
     let mut last_cmd_front = front;
     let following = SafeFollowing::default();
     let mut leader_watch = LeaderWatch::default();
+    let threaded = opts.body_thread && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
 
-    for k in 0..=n_frames {
-        let t = k as f64 * STEP_S;
-        // Observe the state at t (after the previous frame's SUMO step).
-        let st = body.state();
-        let (frame, motion, out) = timers.time(Stage::Observe, || {
-            observer.observe(net, &driver, &mut sumo, &st, &params, t, target_speed, last_cmd_front, geo)
-        });
-        let (frame, motion, out) = (frame.map_err(|e| removed(t, e))?, motion, out);
-        max_err = max_err.max(frame.coupling_error_m);
-        frames.push(frame);
-        motions.push(motion);
-        outside.push(out);
-        if k == n_frames || driver.route_ended {
-            break;
-        }
+    // The body runs a frame ahead on a thread of its own (see `stepper`):
+    // `ahead` is its state at t + dt once known.
+    std::thread::scope(|scope| -> Result<(), SimError> {
+        let mut stepper = if threaded { Stepper::spawn(scope, body) } else { Stepper::inline(body) };
+        let mut ahead: Option<EgoState> = None;
+        for k in 0..=n_frames {
+            let t = k as f64 * STEP_S;
+            // Observe the state at t (after the previous frame's SUMO step).
+            let (frame, motion, out) = timers.time(Stage::Observe, || {
+                observer.observe(net, &driver, &mut sumo, &st, &params, t, target_speed, last_cmd_front, geo)
+            });
+            let (frame, motion, out) = (frame.map_err(|e| removed(t, e))?, motion, out);
+            max_err = max_err.max(frame.coupling_error_m);
+            frames.push(frame);
+            motions.push(motion);
+            outside.push(out);
+            if k == n_frames || driver.route_ended {
+                break;
+            }
 
-        // SUMO's view: target speed and lane-change wishes.
-        let on_lane = driver.segment_at(driver.path.project(st.front_xy(&params)).s).dir.is_none();
-        let advice = timers.time(Stage::SumoRead, || sumo.advice(EGO_ID, on_lane)).map_err(|e| removed(t, e))?;
-        let wish = advice.lane_change;
-        let last = frames.last();
-        let gap = |n: &Option<Neighbour>| n.as_ref().map(|n| n.gap_m);
-        let beside = last.map_or(Beside::CLEAR, |f| {
-            Beside::from_gaps([gap(&f.left_leader), gap(&f.left_follower)], [gap(&f.right_leader), gap(&f.right_follower)])
-        });
-        let seen = last.and_then(|f| f.leader.as_ref());
-        let sighting = seen.map(|n| LeaderSighting { id: &n.id, gap_m: n.gap_m, xy_m: [n.x_m, n.y_m] });
-        let cap = timers.time(Stage::Driver, || leader_watch.cap_ms(&following, sighting, STEP_S));
-        target_speed = cap.map_or(advice.speed_ms, |c| advice.speed_ms.min(c));
+            // SUMO's view: target speed and lane-change wishes.
+            let on_lane = driver.segment_at(driver.path.project(st.front_xy(&params)).s).dir.is_none();
+            let advice = timers.time(Stage::SumoRead, || sumo.advice(EGO_ID, on_lane)).map_err(|e| removed(t, e))?;
+            let wish = advice.lane_change;
+            let last = frames.last();
+            let gap = |n: &Option<Neighbour>| n.as_ref().map(|n| n.gap_m);
+            let beside = last.map_or(Beside::CLEAR, |f| {
+                Beside::from_gaps([gap(&f.left_leader), gap(&f.left_follower)], [gap(&f.right_leader), gap(&f.right_follower)])
+            });
+            let seen = last.and_then(|f| f.leader.as_ref());
+            let sighting = seen.map(|n| LeaderSighting { id: &n.id, gap_m: n.gap_m, xy_m: [n.x_m, n.y_m] });
+            let cap = timers.time(Stage::Driver, || leader_watch.cap_ms(&following, sighting, STEP_S));
+            target_speed = cap.map_or(advice.speed_ms, |c| advice.speed_ms.min(c));
 
-        // The driver decides.
-        timers.time(Stage::Driver, || {
-            let front_axle = [st.xy[0] + params.lf_m * st.heading_rad.cos(), st.xy[1] + params.lf_m * st.heading_rad.sin()];
-            let s_front = driver.path.project(front_axle).s;
-            let s_steer = driver.path.project(st.xy).s + controller.steering_reach_m(st.speed_ms);
-            driver.step(net, t, s_front, s_steer, st.speed_ms, wish, beside);
-        });
-        if driver.route_dirty {
-            let road = sumo.vehicle_road_id(EGO_ID).map_err(|e| removed(t, e))?;
-            if net.edge_id(&road) == Some(driver.route[driver.cur]) {
-                let ids = driver.sumo_route(net);
-                // SUMO refuses a route it cannot take from where its ego
-                // is (mid-junction); the route stays dirty and is sent again
-                // on the next frame.
-                if sumo.set_route(EGO_ID, &ids).is_ok() {
-                    driver.route_dirty = false;
+            // The driver decides.
+            timers.time(Stage::Driver, || {
+                let front_axle = [st.xy[0] + params.lf_m * st.heading_rad.cos(), st.xy[1] + params.lf_m * st.heading_rad.sin()];
+                let s_front = driver.path.project(front_axle).s;
+                let s_steer = driver.path.project(st.xy).s + controller.steering_reach_m(st.speed_ms);
+                driver.step(net, t, s_front, s_steer, st.speed_ms, wish, beside);
+            });
+            if driver.route_dirty {
+                let road = sumo.vehicle_road_id(EGO_ID).map_err(|e| removed(t, e))?;
+                if net.edge_id(&road) == Some(driver.route[driver.cur]) {
+                    let ids = driver.sumo_route(net);
+                    // SUMO refuses a route it cannot take from where its ego
+                    // is (mid-junction); the route stays dirty and is sent again
+                    // on the next frame.
+                    if sumo.set_route(EGO_ID, &ids).is_ok() {
+                        driver.route_dirty = false;
+                    }
                 }
             }
+
+            // Physics: the body's state at t + dt (stepped on the first frame,
+            // else already there), and the command for its step on to t + 2 dt,
+            // which runs while SUMO steps.
+            let next = timers.time(Stage::Physics, || -> Result<EgoState, StepperStopped> {
+                let command_at = |from: &EgoState, t_s: f64| {
+                    let plan = |dt_s: f64| driver.offset(t_s + dt_s);
+                    let reference = Reference { path: &driver.path, offset: &plan, target_speed_ms: target_speed };
+                    controller.command(from, &params, &reference)
+                };
+                let next = match ahead.take() {
+                    Some(next) => next,
+                    None => {
+                        stepper.submit(command_at(&st, t))?;
+                        stepper.collect()?
+                    }
+                };
+                stepper.submit(command_at(&next, t + STEP_S))?;
+                Ok(next)
+            })
+            .map_err(SimError::from)?;
+
+            // Coupling: SUMO's ego goes where the body is.
+            let f = next.front_xy(&params);
+            timers.time(Stage::Couple, || {
+                let lane = &net.lanes[driver.lane];
+                let edge = &net.edges[lane.edge].id;
+                sumo.move_to_xy(EGO_ID, edge, lane.index as i32, XY { x: f[0], y: f[1] }, Some(sumo_angle(next.heading_rad)), 2, EGO_MATCH_THRESHOLD_M)
+            })
+            .map_err(|e| removed(t, e))?;
+            last_cmd_front = XY { x: f[0], y: f[1] };
+
+            timers.time(Stage::SumoStep, || -> Result<(), SumoError> {
+                let counts = sumo.step_counted()?;
+                departed += counts.departed;
+                // The list only in the rare step with a collision.
+                if counts.colliding > 0 && sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
+                    collisions += 1;
+                }
+                Ok(())
+            })?;
+            ahead = Some(timers.time(Stage::Physics, || stepper.collect()).map_err(SimError::from)?);
+            st = next;
         }
-
-        // Physics: the controller and the body, to t + dt.
-        timers.time(Stage::Physics, || {
-            let plan = |dt_s: f64| driver.offset(t + dt_s);
-            let reference = Reference { path: &driver.path, offset: &plan, target_speed_ms: target_speed };
-            let cmd = controller.command(&st, &params, &reference);
-            body.step(cmd);
-        });
-
-        // Coupling: SUMO's ego goes where the body is.
-        let next = body.state();
-        let f = next.front_xy(&params);
-        timers.time(Stage::Couple, || {
-            let lane = &net.lanes[driver.lane];
-            let edge = &net.edges[lane.edge].id;
-            sumo.move_to_xy(EGO_ID, edge, lane.index as i32, XY { x: f[0], y: f[1] }, Some(sumo_angle(next.heading_rad)), 2, EGO_MATCH_THRESHOLD_M)
-        })
-        .map_err(|e| removed(t, e))?;
-        last_cmd_front = XY { x: f[0], y: f[1] };
-
-        timers.time(Stage::SumoStep, || -> Result<(), SumoError> {
-            let counts = sumo.step_counted()?;
-            departed += counts.departed;
-            // The list only in the rare step with a collision.
-            if counts.colliding > 0 && sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
-                collisions += 1;
-            }
-            Ok(())
-        })?;
-    }
+        stepper.finish().map_err(SimError::from)
+    })?;
     timers.time(Stage::Start, || sumo.close())?;
 
     let simulated_s = (frames.len() - 1) as f64 * STEP_S;
@@ -546,7 +575,7 @@ fn drive(
     // The driver's head: cues hang on each carried-out intention, ending at
     // the maneuver's labelled start (its executed time if no label
     // matched); abandoned intentions give no cues.
-    let inside = timers.time(Stage::Inside, || {
+    let mut inside = timers.time(Stage::Inside, || {
         let cues = cue_intentions(&driver.intentions, &maneuvers);
         simulate_inside(outside.len(), &cues, &profile, sc.seed)
     });
@@ -565,7 +594,7 @@ fn drive(
         frame_rate_hz: 1.0 / STEP_S,
         first_tracked_frame: outside.len() - 1,
         maneuver_start_frame: outside.len() - 1,
-        inside: inside.frames.clone(),
+        inside: std::mem::take(&mut inside.frames),
         outside,
     };
     let mut all_gt: Vec<GroundTruth> = maneuvers.iter().chain(&straight).cloned().collect();

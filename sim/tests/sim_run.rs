@@ -117,9 +117,10 @@ fn simulated_runs() {
     }
     // The inside stream: one tracker frame per frame, mostly tracked, and
     // the cut episodes carry the same frames as the drive at their place.
-    assert_eq!(r.inside.frames.len(), r.frames.len());
+    assert!(r.inside.frames.is_empty(), "the tracked frames are the drive's");
+    assert_eq!(r.drive.inside.len(), r.frames.len());
     assert_eq!(r.inside.head_poses.len(), r.frames.len());
-    let tracked = r.inside.frames.iter().filter(|f| f.landmarks_px.len() == 68).count();
+    let tracked = r.drive.inside.iter().filter(|f| f.landmarks_px.len() == 68).count();
     assert!(tracked * 10 > r.frames.len() * 8, "{tracked} of {} frames tracked", r.frames.len());
     // Every carried-out intention got a cue plan (the default profile omits
     // a cue rarely, never all of them for all three maneuvers).
@@ -145,17 +146,21 @@ fn simulated_runs() {
     }
     let read = sim::record::read_run(&out1).expect("read run");
     assert_eq!(read.drive.frame_count(), r.frames.len());
-    assert_eq!(read.drive.inside, r.inside.frames);
+    assert_eq!(read.drive.inside, r.drive.inside);
     assert_eq!(read.episodes.len(), r.episodes.len());
     assert_eq!(read.episodes, r.episodes);
     // The anticipator reads the file as the continuous drive.
     let drive = anticipator::episode_mcap::read_episode(&out1).expect("anticipator reads the run");
     assert_eq!(drive.outside, read.drive.outside);
 
-    // Phase 2: determinism, same bytes.
+    // Phase 2: determinism, same bytes; also with the body stepped on the
+    // run's own thread instead of its physics thread.
     let out2 = work.path().join("b.mcap");
     run::run(&env, &sc, &opts(Some(out2.clone()))).expect("second run");
     assert!(std::fs::read(&out1).unwrap() == std::fs::read(&out2).unwrap(), "two runs differ");
+    let out3 = work.path().join("c.mcap");
+    run::run(&env, &sc, &RunOptions { body_thread: false, ..opts(Some(out3.clone())) }).expect("inline run");
+    assert!(std::fs::read(&out1).unwrap() == std::fs::read(&out3).unwrap(), "the body's thread changes the run");
 
     // Phase 3: bad inputs fail with a clear error and leave no file.
     let bad = work.path().join("bad.mcap");

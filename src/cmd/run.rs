@@ -57,6 +57,12 @@ pub struct RunArgs {
     /// Open the --rerun file in a Rerun viewer when one is installed
     #[arg(long, requires = "rerun")]
     spawn: bool,
+    /// Threads for the drive: 1 runs everything on one; 2 steps the ego's
+    /// physics on a second thread while SUMO steps (it polls, keeping that
+    /// core busy). The recording is the same either way [default: 2 when
+    /// the machine has two cores or more, else 1]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=2))]
+    threads: Option<u32>,
 }
 
 fn parse_override(s: &str) -> Result<(String, String), String> {
@@ -103,6 +109,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     opts.driver_overrides = a.driver;
     opts.knobs = a.set;
     opts.keep_inputs = a.keep_inputs;
+    opts.body_thread = a.threads.map_or(true, |n| n > 1);
     // The bench times SUMO alone, the full run and SUMO alone again in
     // this process; the later ones would skip the interpreter start and
     // libsumo import the first pays, so all come after it.

@@ -79,9 +79,16 @@ fn reusable(p: &RunPlan) -> Option<RunResult> {
 }
 
 /// The child's summary: `b4c run` prints one pretty JSON object.
-fn child_summary(exe: &Path, p: &RunPlan) -> Result<serde_json::Value, String> {
-    let out = Command::new(exe)
-        .args(&p.args)
+fn child_summary(exe: &Path, p: &RunPlan, jobs: usize) -> Result<serde_json::Value, String> {
+    let mut cmd = Command::new(exe);
+    cmd.args(&p.args);
+    // Parallel children fill the cores already; a polling physics thread
+    // each would take turns with their SUMO. Not part of `args`: the run is
+    // the same either way, so `--reuse` matches it.
+    if jobs > 1 {
+        cmd.args(["--threads", "1"]);
+    }
+    let out = cmd
         .stdin(Stdio::null())
         .output()
         .map_err(|e| format!("cannot start {}: {e}", exe.display()))?;
@@ -93,7 +100,7 @@ fn child_summary(exe: &Path, p: &RunPlan) -> Result<serde_json::Value, String> {
     serde_json::from_str(&text[start..]).map_err(|e| format!("b4c run printed an unreadable summary: {e}"))
 }
 
-fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, model: &anticipator::model::Model, reuse: bool) -> RunResult {
+fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, model: &anticipator::model::Model, reuse: bool, jobs: usize) -> RunResult {
     let t0 = Instant::now();
     let mut r = RunResult {
         id: p.id.clone(),
@@ -112,7 +119,7 @@ fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, model: &anticipator::model::M
             r.reused = true;
             s.summary.ok_or_else(String::new)
         }
-        None => child_summary(exe, p),
+        None => child_summary(exe, p, jobs),
     };
     match summary {
         Ok(s) => {
@@ -155,7 +162,7 @@ pub fn execute(
     }
     let bar = crate::progress::bar(plans.len() as u64, "runs");
     let results = map_jobs(plans, jobs, |p| {
-        let r = run_one(&exe, suite, p, model, reuse);
+        let r = run_one(&exe, suite, p, model, reuse, jobs);
         bar.inc(1);
         r
     });
