@@ -118,6 +118,9 @@ pub struct Driver {
     /// SUMO must be told the route again.
     pub route_dirty: bool,
     pub route_ended: bool,
+    /// A lane change that must happen waits for a car alongside to pass:
+    /// the driver drops back behind it (see `run`).
+    pub make_room: bool,
 }
 
 const PATH_AHEAD_M: f64 = 400.0;
@@ -144,6 +147,7 @@ impl Driver {
             last_change_end: f64::NEG_INFINITY,
             route_dirty: false,
             route_ended: false,
+            make_room: false,
         };
         d.extend_route(net);
         d.rebuild_path(net);
@@ -261,6 +265,7 @@ impl Driver {
     /// beside the ego (see [`Beside`]); a driver pushes in only there.
     #[allow(clippy::too_many_arguments)]
     pub fn step(&mut self, net: &RoadNet, t: f64, s_front: f64, s_steer: f64, speed: f64, wish: Option<(i32, i32)>, beside: Beside) {
+        self.make_room = false;
         // Advance along the path: the body is on the segment under its front axle.
         let seg = self.segment_at(s_front);
         if seg.dir.is_none() && seg.lane != self.lane {
@@ -411,9 +416,11 @@ impl Driver {
                 let edge = &net.edges[net.lanes[self.lane].edge];
                 let idx = net.lanes[self.lane].index as i64 + i64::from(dir);
                 let target = (idx >= 0).then(|| edge.lanes.get(idx as usize).copied()).flatten();
+                // Without SUMO's view this frame (just off a junction), as
+                // blocked: a frame's wait.
                 let blocked = match wish {
                     Some((l, r)) => (if dir > 0 { l } else { r }) & lca::BLOCKED != 0,
-                    None => false,
+                    None => true,
                 };
                 // Room: the lane change may run on into the next edge when
                 // the target lane leads on along the route.
@@ -423,14 +430,13 @@ impl Driver {
                 let room = to_end > speed * self.spec.lane_change_s + 5.0 || target.is_some_and(leads_on);
                 let cause = self.intentions[i].cause;
                 // A driver who must leave pushes in after waiting a while.
-                // Never into a car alongside: SUMO's blocked bit is its
-                // own safety rule, pushing in overrides it, and SUMO moves
+                let forced = cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && t - due > 3.0);
+                // Never into a car alongside, pushing in or not: SUMO moves
                 // its ego over the marking onto whoever is there.
                 let room_beside = if dir > 0 { beside.left } else { beside.right };
-                let forced = room_beside
-                    && (cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && t - due > 3.0));
+                self.make_room = forced && room && target.is_some() && !room_beside;
                 match target {
-                    Some(target) if room && (!blocked || forced) => {
+                    Some(target) if room && room_beside && (!blocked || forced) => {
                         let proj = net.lanes[target].shape.project(self.path.at(s_front).0);
                         self.lane_change = Some(LaneChange {
                             start_s: t,

@@ -51,6 +51,11 @@ pub const EGO_ID: &str = "ego";
 /// fails.
 pub const EGO_MATCH_THRESHOLD_M: f64 = 10.0;
 
+/// How far under its own speed (m/s) the driver sets its target while it
+/// waits for a car alongside to pass before a lane change it must make:
+/// about 3 m/s^2 at the controller's speed gain.
+pub const MAKE_ROOM_MS: f64 = 1.5;
+
 /// How far ahead the outside stream looks for the leader.
 pub const LEADER_RANGE_M: f64 = 150.0;
 
@@ -510,6 +515,9 @@ fn drive(
                 let s_steer = driver.path.project(st.xy).s + controller.steering_reach_m(st.speed_ms);
                 driver.step(net, t, s_front, s_steer, st.speed_ms, wish, beside);
             });
+            if driver.make_room {
+                target_speed = target_speed.min((st.speed_ms - MAKE_ROOM_MS).max(0.0));
+            }
             if driver.route_dirty {
                 let road = sumo.vehicle_road_id(EGO_ID).map_err(|e| removed(t, e))?;
                 if net.edge_id(&road) == Some(driver.route[driver.cur]) {
