@@ -8,13 +8,16 @@
 //! (`getSpeedWithoutTraCI`: car following, signals, speed limits) and its
 //! lane-change wishes; b4c caps that speed with its own safe speed for the
 //! leader the outside stream sees ([`crate::following`]), as SUMO's
-//! planning for a placed vehicle can miss one. Why this way: the lateral motion of a lane change and
-//! the yaw of a turn must be physical, and SUMO's own lane changes are
-//! instantaneous; a body chasing SUMO's ego would lag it by speed x latency.
+//! planning for a placed vehicle can miss one. Why this way: the lateral
+//! motion of a lane change and the yaw of a turn must be physical, and
+//! SUMO's own lane changes are instantaneous; a body chasing SUMO's ego
+//! would lag it by speed x latency. The body runs one frame ahead of SUMO,
+//! its step on a thread of its own ([`crate::stepper`]).
 //!
 //! A frame is the list of stages of [`Stage`], each timed:
 //! `sumo_read` (SUMO's view of the ego), `driver` (decisions), `physics`
-//! (controller and rapier), `couple` (moveToXY), `sumo_step`, `observe`
+//! (the controller, and rapier's step or the hand-over to its thread),
+//! `couple` (moveToXY), `sumo_step`, `observe`
 //! (outside stream), and after the loop `label`, `inside` (the driver's
 //! head, cabin camera and face tracker over the whole drive, cues hung on
 //! the intentions) and `record`.
