@@ -171,19 +171,27 @@ pub fn load(path: &Path) -> Result<Model, ModelError> {
         }
         Err(e) => return Err(io_err(&cp)(e)),
     };
-    let card = parse_card(&card_text).map_err(|problem| ModelError::BadCard { path: cp.display().to_string(), problem })?;
-    let hash = sha256_hex(&bytes);
+    from_parts(&shown, &cp.display().to_string(), &card_text, &bytes)
+}
+
+/// Builds a model from a card's text and the bytes of its weights file, as
+/// [`load`] does once both are read; `weights_name` and `card_name` name
+/// them in errors. Separate from the file reading so the fuzz targets and
+/// the corpus replay test reach the card and safetensors parsers directly.
+pub fn from_parts(weights_name: &str, card_name: &str, card_text: &str, bytes: &[u8]) -> Result<Model, ModelError> {
+    let shown = weights_name.to_string();
+    let card = parse_card(card_text).map_err(|problem| ModelError::BadCard { path: card_name.to_string(), problem })?;
+    let hash = sha256_hex(bytes);
     if hash != card.weights_sha256 {
         return Err(ModelError::Mismatch {
             path: shown,
             problem: format!(
-                "SHA-256 {hash} but the card {} names {} (weights and card from different runs?)",
-                cp.display(),
+                "SHA-256 {hash} but the card {card_name} names {} (weights and card from different runs?)",
                 card.weights_sha256
             ),
         });
     }
-    let members = read_members(&bytes, &card).map_err(|problem| ModelError::Mismatch { path: shown.clone(), problem })?;
+    let members = read_members(bytes, &card).map_err(|problem| ModelError::Mismatch { path: shown.clone(), problem })?;
     Model::new(card, members)
 }
 
