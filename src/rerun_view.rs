@@ -343,10 +343,9 @@ fn log_events(rec: &RecordingStream, run: &RunOutput, dt_s: f64) -> Result<()> {
     }
     for i in &run.intentions {
         set_time(rec, i.time_s);
-        let fate = match (i.executed_s, i.abandoned) {
-            (_, true) => "abandoned".to_string(),
-            (Some(t), false) => format!("executed at {t:.2} s"),
-            (None, false) => "not executed".to_string(),
+        let fate = match i.executed_s {
+            Some(t) => format!("{} (begun at {t:.2} s)", i.fate.name()),
+            None => i.fate.name().to_string(),
         };
         rec.log(
             "events/intentions",

@@ -87,3 +87,16 @@ fn drives_that_once_collided_stay_clear() {
     }
     assert!(xml.contains("name=\"ego_collisions &lt;= 0\"") && !xml.contains("<failure"), "{xml}");
 }
+
+#[test]
+fn ground_truth_holds_on_every_network_kind() {
+    let tmp = tempfile::tempdir().unwrap();
+    let suite = root().join("scenarios/suites/ground_truth.toml");
+    let junit = tmp.path().join("gt.xml");
+    let out = tmp.path().join("runs");
+    let o = run(&["suite", "run", suite.to_str().unwrap(), "--jobs", "2", "--out", out.to_str().unwrap(), "--junit", junit.to_str().unwrap()]);
+    assert!(o.status.success(), "ground-truth suite failed:\n{}\n{}", stdout(&o), stderr(&o));
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), 32, "{xml}");
+    assert!(!xml.contains("<failure"), "{xml}");
+}

@@ -11,6 +11,7 @@
 use anticipator::Maneuver;
 use serde::Serialize;
 
+use crate::detect::{heading_change_rad, turn_of};
 use crate::network::{Polyline, RoadNet};
 use crate::rng::Rng;
 use crate::scenario::{EgoSpec, Policy, ScriptAction};
@@ -36,6 +37,54 @@ pub enum Cause {
     SumoKeepRight,
 }
 
+/// What became of an intention.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fate {
+    /// Decided, not yet due or under way when the drive ended.
+    Pending,
+    /// Carried out, and the maneuver is labelled.
+    Executed,
+    /// Begun, but the detector saw no such maneuver (the run says so).
+    NotSeen,
+    /// Begun, and the drive ended before it could be finished.
+    Unfinished,
+    /// The road has no lane that way (a left change from the leftmost lane).
+    NoLane,
+    /// The target lane never had room within 10 s of falling due.
+    Blocked,
+    /// A scripted turn with no junction turning that way on the route ahead.
+    NoJunction,
+    /// The car was past the junction before the turn began.
+    Missed,
+}
+
+impl Fate {
+    pub const ALL: [Fate; 8] = [
+        Fate::Pending,
+        Fate::Executed,
+        Fate::NotSeen,
+        Fate::Unfinished,
+        Fate::NoLane,
+        Fate::Blocked,
+        Fate::NoJunction,
+        Fate::Missed,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Fate::Pending => "pending",
+            Fate::Executed => "executed",
+            Fate::NotSeen => "not_seen",
+            Fate::Unfinished => "unfinished",
+            Fate::NoLane => "no_lane",
+            Fate::Blocked => "blocked",
+            Fate::NoJunction => "no_junction",
+            Fate::Missed => "missed",
+        }
+    }
+}
+
 /// A maneuver the driver decided on.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Intention {
@@ -46,17 +95,42 @@ pub struct Intention {
     /// When b4c began executing it (lane change: the lateral move; turn:
     /// the front axle entering the junction), if it did.
     pub executed_s: Option<f64>,
-    /// Given up (the lane never became free, or the road ran out).
+    /// Given up (see `fate` for why).
     pub abandoned: bool,
+    pub fate: Fate,
 }
 
-/// A lane change being executed.
+/// Slowest speed (m/s) at which a lane change may start, and SUMO's target
+/// speed too: no driver edges over in a standing or crawling queue.
+pub const MIN_LANE_CHANGE_SPEED_MS: f64 = 2.5;
+
+/// A lane change being executed. Its progress runs with the distance
+/// driven, not the clock: a car that slows mid-change moves over more
+/// slowly, as a driver steering a path does, instead of crabbing across
+/// the marking at a crawl.
 #[derive(Debug, Clone, Copy)]
 struct LaneChange {
-    start_s: f64,
-    duration_s: f64,
     /// Lateral offset of the start position from the target lane's centre.
     offset0_m: f64,
+    /// Progress (0 to 1) at time `at_s`, and its rate (1/s) since.
+    progress: f64,
+    at_s: f64,
+    rate_per_s: f64,
+    /// The speed at which the change takes its nominal duration.
+    ref_speed_ms: f64,
+    duration_s: f64,
+}
+
+impl LaneChange {
+    fn progress_at(&self, t: f64) -> f64 {
+        (self.progress + (t - self.at_s) * self.rate_per_s).clamp(0.0, 1.0)
+    }
+    /// Advance to time `t`, then run on at the rate speed `speed_ms` gives.
+    fn advance(&mut self, t: f64, speed_ms: f64) {
+        self.progress = self.progress_at(t);
+        self.at_s = t;
+        self.rate_per_s = (speed_ms / self.ref_speed_ms).clamp(0.0, 1.5) / self.duration_s;
+    }
 }
 
 /// One lane of the path and where it starts along the path.
@@ -235,12 +309,13 @@ impl Driver {
     pub fn offset(&self, t: f64) -> (f64, f64, f64) {
         match self.lane_change {
             Some(lc) => {
-                let tau = ((t - lc.start_s) / lc.duration_s).clamp(0.0, 1.0);
+                let tau = lc.progress_at(t);
                 let pi = std::f64::consts::PI;
                 let moving = tau < 1.0;
+                let r = lc.rate_per_s;
                 let off = lc.offset0_m * 0.5 * (1.0 + (pi * tau).cos());
-                let rate = if moving { -lc.offset0_m * 0.5 * pi * (pi * tau).sin() / lc.duration_s } else { 0.0 };
-                let accel = if moving { -lc.offset0_m * 0.5 * pi * pi * (pi * tau).cos() / (lc.duration_s * lc.duration_s) } else { 0.0 };
+                let rate = if moving { -lc.offset0_m * 0.5 * pi * (pi * tau).sin() * r } else { 0.0 };
+                let accel = if moving { -lc.offset0_m * 0.5 * pi * pi * (pi * tau).cos() * r * r } else { 0.0 };
                 (off, rate, accel)
             }
             None => (0.0, 0.0, 0.0),
@@ -253,8 +328,18 @@ impl Driver {
 
     fn intend(&mut self, maneuver: Maneuver, t: f64, cause: Cause) -> usize {
         let id = self.intentions.len() as u32;
-        self.intentions.push(Intention { id, maneuver, time_s: t, cause, executed_s: None, abandoned: false });
+        self.intentions.push(Intention { id, maneuver, time_s: t, cause, executed_s: None, abandoned: false, fate: Fate::Pending });
         self.intentions.len() - 1
+    }
+
+    fn execute(&mut self, i: usize, t: f64) {
+        self.intentions[i].executed_s = Some(t);
+        self.intentions[i].fate = Fate::Executed;
+    }
+
+    fn abandon(&mut self, i: usize, fate: Fate) {
+        self.intentions[i].abandoned = true;
+        self.intentions[i].fate = fate;
     }
 
     /// One decision step at time `t`, with the front axle at path arc length
@@ -263,9 +348,23 @@ impl Driver {
     /// lane-change state (left, right) for the ego, if read.
     /// `beside`: whether the lane to the left and to the right has room
     /// beside the ego (see [`Beside`]); a driver pushes in only there.
+    /// `target_speed`: SUMO's (capped) target speed for the ego.
     #[allow(clippy::too_many_arguments)]
-    pub fn step(&mut self, net: &RoadNet, t: f64, s_front: f64, s_steer: f64, speed: f64, wish: Option<(i32, i32)>, beside: Beside) {
+    pub fn step(
+        &mut self,
+        net: &RoadNet,
+        t: f64,
+        s_front: f64,
+        s_steer: f64,
+        speed: f64,
+        target_speed: f64,
+        wish: Option<(i32, i32)>,
+        beside: Beside,
+    ) {
         self.make_room = false;
+        if let Some(lc) = &mut self.lane_change {
+            lc.advance(t, speed);
+        }
         // Advance along the path: the body is on the segment under its front axle.
         let seg = self.segment_at(s_front);
         if seg.dir.is_none() && seg.lane != self.lane {
@@ -278,7 +377,7 @@ impl Driver {
             return;
         }
         if let Some(lc) = self.lane_change {
-            if t >= lc.start_s + lc.duration_s {
+            if lc.progress >= 1.0 {
                 self.lane_change = None;
                 self.last_change_end = t;
             }
@@ -287,25 +386,16 @@ impl Driver {
         let on_lane = seg.dir.is_none();
         let to_end = if on_lane { lane_len - (s_front - seg.s0) } else { 0.0 };
 
-        // Turn at the junction ahead: intention a lead time before it.
-        if on_lane && self.pending_turn.is_none() && self.last_turn_for != Some(self.cur + 1) {
-            if let Some(&next) = self.route.get(self.cur + 1) {
-                if let Some(c) = net.connection_to_edge(self.lane, next) {
-                    let at = net.junction(&net.edges[net.lanes[self.lane].edge].to);
-                    let turn = match c.dir {
-                        'l' => Some(Maneuver::LTurn),
-                        'r' => Some(Maneuver::RTurn),
-                        _ => None,
-                    };
-                    if let (Some(m), Some(j)) = (turn, at) {
-                        if is_turn_junction(net, self.lane, j) && to_end <= (speed * self.spec.lead_time_s).max(12.0) {
-                            let cause = if self.script_turn.is_some() { Cause::Script } else { Cause::Route };
-                            self.script_turn = None;
-                            let i = self.intend(m, t, cause);
-                            self.pending_turn = Some((i, self.cur + 1));
-                            self.last_turn_for = Some(self.cur + 1);
-                        }
-                    }
+        // Turn at a junction ahead: intention a lead time before it.
+        if self.pending_turn.is_none() {
+            let reach_m = (speed * self.spec.lead_time_s).max(12.0);
+            if let Some((m, ri)) = self.turn_ahead(net, s_front, reach_m) {
+                if self.last_turn_for.is_none_or(|r| r < ri) {
+                    let cause = if self.script_turn.is_some() { Cause::Script } else { Cause::Route };
+                    self.script_turn = None;
+                    let i = self.intend(m, t, cause);
+                    self.pending_turn = Some((i, ri));
+                    self.last_turn_for = Some(ri);
                 }
             }
         }
@@ -316,9 +406,10 @@ impl Driver {
             let steer_seg = self.segment_at(s_steer);
             let reached = |g: Segment| g.dir.is_some() && g.route_index == ri;
             if (reached(seg) || reached(steer_seg)) && t > self.intentions[i].time_s {
-                self.intentions[i].executed_s = Some(t);
+                self.execute(i, t);
                 self.pending_turn = None;
             } else if self.cur >= ri {
+                self.abandon(i, Fate::Missed);
                 self.pending_turn = None;
             }
         }
@@ -343,8 +434,13 @@ impl Driver {
                     if t + 1e-9 >= step.at_s {
                         self.script_done[k] = true;
                         let left = step.action == ScriptAction::TurnLeft;
-                        self.script_turn = Some((t, left));
-                        self.plan_scripted_turn(net, left);
+                        if self.plan_scripted_turn(net, left) {
+                            self.script_turn = Some((t, left));
+                        } else {
+                            let m = if left { Maneuver::LTurn } else { Maneuver::RTurn };
+                            let i = self.intend(m, t, Cause::Script);
+                            self.abandon(i, Fate::NoJunction);
+                        }
                     }
                 }
             }
@@ -435,21 +531,29 @@ impl Driver {
                 // its ego over the marking onto whoever is there.
                 let room_beside = if dir > 0 { beside.left } else { beside.right };
                 self.make_room = forced && room && target.is_some() && !room_beside;
+                let moving = speed >= MIN_LANE_CHANGE_SPEED_MS && target_speed >= MIN_LANE_CHANGE_SPEED_MS;
                 match target {
-                    Some(target) if room && room_beside && (!blocked || forced) => {
+                    Some(target) if room && room_beside && moving && (!blocked || forced) => {
                         let proj = net.lanes[target].shape.project(self.path.at(s_front).0);
                         self.lane_change = Some(LaneChange {
-                            start_s: t,
-                            duration_s: self.spec.lane_change_s,
                             offset0_m: proj.lateral_m,
+                            progress: 0.0,
+                            at_s: t,
+                            rate_per_s: 1.0 / self.spec.lane_change_s,
+                            ref_speed_ms: speed.max(MIN_LANE_CHANGE_SPEED_MS),
+                            duration_s: self.spec.lane_change_s,
                         });
                         self.lane = target;
-                        self.intentions[i].executed_s = Some(t);
+                        self.execute(i, t);
                         self.pending_change = None;
                         self.rebuild_path(net);
                     }
-                    _ if t - due > 10.0 || target.is_none() => {
-                        self.intentions[i].abandoned = true;
+                    None => {
+                        self.abandon(i, Fate::NoLane);
+                        self.pending_change = None;
+                    }
+                    _ if t - due > 10.0 => {
+                        self.abandon(i, Fate::Blocked);
                         self.pending_change = None;
                     }
                     _ => {}
@@ -485,28 +589,54 @@ impl Driver {
         }
     }
 
+    /// The first turn on the path that the car has not left the junction
+    /// of, if its junction begins within `reach_m` of `s_front`: the turn
+    /// and the route index of the edge it turns onto. Every turn through a
+    /// junction, chosen or forced (a grid's corner), is one, by the
+    /// detector's definition; so is one past an edge too short to stand on
+    /// (a turn lane's stub), which a look at the next junction only would
+    /// miss.
+    fn turn_ahead(&self, net: &RoadNet, s_front: f64, reach_m: f64) -> Option<(Maneuver, usize)> {
+        let normal: Vec<&Segment> = self.segments.iter().filter(|g| g.dir.is_none()).collect();
+        for w in normal.windows(2) {
+            let (g, h) = (w[0], w[1]);
+            let junction_at = g.s0 + net.lanes[g.lane].shape.length();
+            if h.s0 <= s_front {
+                continue;
+            }
+            if junction_at - s_front > reach_m {
+                return None;
+            }
+            if let Some(m) = turn_of(heading_change_rad(net, g.lane, h.lane)) {
+                return Some((m, h.route_index));
+            }
+        }
+        None
+    }
+
     /// Re-route so that the next junction where the turn is possible
-    /// turns that way.
-    fn plan_scripted_turn(&mut self, net: &RoadNet, left: bool) {
-        let want = if left { 'l' } else { 'r' };
+    /// turns that way; false when no junction on the route ahead does.
+    fn plan_scripted_turn(&mut self, net: &RoadNet, left: bool) -> bool {
+        let want = if left { Maneuver::LTurn } else { Maneuver::RTurn };
         for k in self.cur..self.route.len().saturating_sub(1) {
             let e = self.route[k];
-            if let Some(&(target, _)) = net.next_edges(e).iter().find(|&&(_, d)| d == want) {
+            let turning = net.edges[e]
+                .lanes
+                .iter()
+                .flat_map(|&l| net.connections_from(l))
+                .find(|c| turn_of(heading_change_rad(net, c.from, c.to)) == Some(want) && self.live[net.lanes[c.to].edge]);
+            if let Some(c) = turning {
+                let target = net.lanes[c.to].edge;
                 self.route.truncate(k + 1);
                 self.route.push(target);
                 self.extend_route(net);
                 self.route_dirty = true;
                 self.rebuild_path(net);
-                return;
+                return true;
             }
         }
+        false
     }
-}
-
-/// Turns are at intersections reached from streets (not freeway ramps'
-/// forks): the approach lane's limit is at most 70 km/h.
-pub fn is_turn_junction(net: &RoadNet, approach_lane: usize, j: &crate::network::Junction) -> bool {
-    j.is_intersection() && net.lanes[approach_lane].speed_ms <= 70.0 / 3.6 + 1e-9
 }
 
 #[cfg(test)]

@@ -26,6 +26,7 @@ use anticipator::rng::SplitMix64;
 use anticipator::{Episode, Maneuver};
 use serde::{Deserialize, Serialize};
 
+use crate::detect::Check;
 use crate::head::DriverProfile;
 use crate::knobs::{self, KnobSetting};
 use crate::python_env::PythonEnv;
@@ -71,8 +72,8 @@ const TAIL_S: f64 = 4.0;
 //   events, half of the turns; straight speeds 15-77 km/h (10th-90th
 //   percentile), turns slower;
 // - multi-lane streets, where the other half of the turns are (known turn
-//   speeds mostly under 40 km/h; the simulator labels turns only where the
-//   approach limit is at most 70 km/h, `driver::is_turn_junction`);
+//   speeds mostly under 40 km/h: no turn is scripted where the limit is
+//   over 70 km/h, though the grid's forced corner turns happen there too);
 // - fast multi-lane roads: straight events on multi-lane roads have a
 //   median speed of about 106 km/h, lane changes 75-94 km/h, and both
 //   changes are possible (a middle lane) in 36 % of straight events and
@@ -123,7 +124,7 @@ impl RoadKind {
 /// fits in a block and a scripted turn comes within its slot.
 const BLOCK_DRIVE_S: f64 = 22.0;
 const BLOCK_M: (f64, f64) = (250.0, 800.0);
-/// `driver::is_turn_junction`'s limit on the approach.
+/// Fastest street a drive scripts turns on: the real turns are on streets.
 const TURN_MAX_SPEED_KMH: f64 = 70.0;
 /// Share of real events whose speed is unknown over the whole event (the
 /// reference then uses 30 km/h): 27 % of straight, 18 % of left-change,
@@ -330,7 +331,7 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
         bag.remove(&Maneuver::LChange);
         bag.remove(&Maneuver::RChange);
     }
-    // No turns where the simulator would not label them as turns.
+    // No turns scripted on fast roads (see `TURN_MAX_SPEED_KMH`).
     if sc.network.kind == NetworkKind::Grid && sc.network.grid_speed_kmh > TURN_MAX_SPEED_KMH {
         bag.remove(&Maneuver::LTurn);
         bag.remove(&Maneuver::RTurn);
@@ -424,16 +425,18 @@ fn run_options(work_dir: &Path, plan: &Plan) -> RunOptions {
 }
 
 /// The `shard_size` episodes of shard `shard`, in order (the last shard of
-/// a data set uses a prefix). Runs SUMO: one drive, or more while a class
-/// quota is unmet.
-pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Path) -> Result<Vec<Episode>, GenerateError> {
+/// a data set uses a prefix), and the ground-truth check summed over its
+/// drives. Runs SUMO: one drive, or more while a class quota is unmet.
+pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Path) -> Result<(Vec<Episode>, Check), GenerateError> {
     let quotas = plan.quotas();
     let mut kept: Vec<Episode> = Vec::new();
+    let mut check = Check::default();
     for attempt in 0..MAX_DRIVES_PER_SHARD {
         let have = counts(&kept);
         let needs: BTreeMap<Maneuver, usize> = quotas.iter().map(|(&m, &q)| (m, q.saturating_sub(have.get(&m).copied().unwrap_or(0)))).collect();
         let sc = plan.drive_with(shard, attempt, &needs)?;
         let out = run::run(env, &sc, &run_options(work_dir, plan))?;
+        check += out.summary.check;
         let mut eps = out.episodes;
         eps.sort_by_key(|e| e.maneuver_start_frame_in_drive());
         for ep in eps {
@@ -454,7 +457,7 @@ pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Pat
         }
         if kept.len() >= plan.shard_size {
             kept.truncate(plan.shard_size);
-            return Ok(kept);
+            return Ok((kept, check));
         }
     }
     let want = match plan.mix {
@@ -479,6 +482,7 @@ impl DriveOrder for Episode {
 /// Makes shard `shard` of the data set in `dir` and writes its episodes
 /// that are not on disk yet (each durably, then its manifest line).
 /// `on_written` sees each new entry. Without SUMO when nothing is missing.
+/// Returns the episodes written and the check of the drives that made them.
 pub fn write_shard(
     env: &PythonEnv,
     plan: &Plan,
@@ -487,13 +491,13 @@ pub fn write_shard(
     shard: usize,
     work_dir: &Path,
     on_written: &mut dyn FnMut(&ManifestEntry),
-) -> Result<usize, GenerateError> {
+) -> Result<(usize, Check), GenerateError> {
     let indices = info.shard_indices(shard);
     let missing: Vec<usize> = indices.clone().filter(|&i| !dir.join(dataset::episode_file(i)).is_file()).collect();
     if missing.is_empty() {
-        return Ok(0);
+        return Ok((0, Check::default()));
     }
-    let episodes = shard_episodes(env, plan, shard, work_dir)?;
+    let (episodes, check) = shard_episodes(env, plan, shard, work_dir)?;
     for index in &missing {
         let ep = &episodes[index - indices.start];
         let bytes = dataset::encode_episode(ep)?;
@@ -502,7 +506,7 @@ pub fn write_shard(
         dataset::append_manifest(dir, &entry)?;
         on_written(&entry);
     }
-    Ok(missing.len())
+    Ok((missing.len(), check))
 }
 
 #[cfg(test)]

@@ -1,15 +1,18 @@
-//! Ground truth from the ego's recorded motion alone (not from what the
-//! driver intended), and episodes cut like the real ones.
+//! Ground truth: the maneuvers the ego physically made (`detect.rs`), each
+//! with the intention that carried it out, and episodes cut like the real
+//! ones.
 //!
-//! - A lane change starts when the ego begins to move laterally toward the
-//!   new lane: from the frame its centre crosses into the new lane, back
-//!   while its lateral speed toward it stays above 0.03 m/s.
-//! - A turn starts when its yaw rate departs from the approach lane's: from
-//!   the peak of the turn in the junction, back while the difference stays
-//!   above 0.03 rad/s.
+//! - A label is a detected lane change or turn, with its detected start,
+//!   that a carried-out intention of the same kind explains (a lane
+//!   change's executed within 1.5 s of the start; a turn's from 8 s
+//!   before its start to the junction's exit: creeping through a queue,
+//!   the car yaws seconds after its driver began the turn). A detected
+//!   maneuver no intention
+//!   explains has no cues before it: it is no label, the run's check
+//!   counts it (`unlabelled_maneuvers`), and no straight sample covers it.
 //! - Straight driving (`end_action`) is sampled from stretches with no
-//!   maneuver, intention or junction turn within the 6 s before nor the
-//!   2 s after.
+//!   detected maneuver and no intention within the 6 s of the episode, the
+//!   2 s before it, nor the 2 s after.
 //!
 //! Episodes are 6 s (150 frames) ending at the maneuver start, at 25 fps;
 //! their inside frames are copied from the drive's inside stream, so when
@@ -18,29 +21,29 @@
 use anticipator::{Episode, InsideFrame, Maneuver, OutsideFrame, Source};
 use serde::Serialize;
 
+use crate::detect::{Detected, STRAIGHT_CLEARANCE_FRAMES, STRAIGHT_WINDOW_FRAMES};
 use crate::driver::Intention;
 use crate::scenario::STEP_S;
 
 /// Frames before the maneuver start in a cut episode (6 s at 25 fps).
-pub const EPISODE_FRAMES_BEFORE: usize = 150;
+pub const EPISODE_FRAMES_BEFORE: usize = STRAIGHT_WINDOW_FRAMES;
 
-const LATERAL_SPEED_THRESHOLD: f64 = 0.03;
-const YAW_RATE_THRESHOLD: f64 = 0.03;
+/// How far an intention's execution may be from a detected lane change's
+/// start and still be what carried it out.
+const CHANGE_MATCH_S: f64 = 1.5;
+/// How long before a detected turn's start its intention may have been
+/// executed (the steering looks into the junction from then on).
+const TURN_EARLY_S: f64 = 8.0;
 
-/// What the labeller needs of each frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Motion {
-    /// Normal edge of the matched lane, or None inside a junction.
-    pub edge: Option<usize>,
-    /// Index of the matched lane on its edge (0 = rightmost).
-    pub lane_index: u32,
-    /// Offset from the matched lane's centre (m, left positive).
-    pub lateral_m: f64,
-    pub yaw_rate: f64,
-    /// Yaw rate the approach lane's own curvature gives at this speed.
-    pub lane_yaw_rate: f64,
-    /// Inside a junction on a connection turning 'l' or 'r'.
-    pub turn_dir: Option<char>,
+/// Whether an intention executed at `executed_s` can have carried out `d`;
+/// the gap to its start, to pick the nearest.
+fn explains(d: &Detected, executed_s: f64) -> Option<f64> {
+    let gap = executed_s - d.start_s;
+    let fits = match d.maneuver {
+        Maneuver::LTurn | Maneuver::RTurn => gap >= -TURN_EARLY_S && executed_s <= d.key_frame as f64 * STEP_S,
+        _ => gap.abs() < CHANGE_MATCH_S,
+    };
+    fits.then_some(gap.abs())
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -49,85 +52,45 @@ pub struct GroundTruth {
     pub start_frame: usize,
     pub start_s: f64,
     pub end_frame: usize,
-    /// The intention this maneuver carried out, if one matches.
+    /// The intention this maneuver carried out (none for straight events).
     pub intention: Option<u32>,
 }
 
-/// Lane changes and turns, in time order.
-pub fn label_maneuvers(m: &[Motion], intentions: &[Intention]) -> Vec<GroundTruth> {
+/// The detected maneuvers that carried-out intentions explain, in time
+/// order; each intention explains one maneuver at most.
+pub fn label_maneuvers(detected: &[Detected], intentions: &[Intention]) -> Vec<GroundTruth> {
+    let mut used = vec![false; intentions.len()];
     let mut out = Vec::new();
-    let dt = STEP_S;
-    for k in 1..m.len() {
-        let (a, b) = (&m[k - 1], &m[k]);
-        if a.edge.is_some() && a.edge == b.edge && a.lane_index != b.lane_index {
-            let left = b.lane_index > a.lane_index;
-            let sign = if left { 1.0 } else { -1.0 };
-            let v = |j: usize| (m[j].lateral_m - m[j - 1].lateral_m) / dt * sign;
-            let mut j = k - 1;
-            while j > 0 && m[j - 1].edge == a.edge && m[j - 1].lane_index == a.lane_index && v(j) > LATERAL_SPEED_THRESHOLD {
-                j -= 1;
-            }
-            let mut end = k;
-            while end + 1 < m.len() && m[end + 1].edge == b.edge && m[end + 1].lane_index == b.lane_index && v(end + 1) > LATERAL_SPEED_THRESHOLD {
-                end += 1;
-            }
-            // A real change: the ego kept to the old lane for a second
-            // before and keeps to the new one for a second after (a match
-            // that flips at a junction's exit is no maneuver).
-            let hold = (1.0 / dt) as usize;
-            let kept_before = k >= hold && (k - hold..k).all(|i| m[i].edge == a.edge && m[i].lane_index == a.lane_index);
-            let kept_after = k + hold <= m.len() && (k..k + hold).all(|i| m[i].edge == b.edge && m[i].lane_index == b.lane_index);
-            if !(kept_after && (kept_before || j + hold <= k)) {
-                continue;
-            }
-            let maneuver = if left { Maneuver::LChange } else { Maneuver::RChange };
-            out.push(GroundTruth { maneuver, start_frame: j, start_s: j as f64 * dt, end_frame: end, intention: None });
+    for d in detected {
+        let best = intentions
+            .iter()
+            .enumerate()
+            .filter(|(k, i)| !used[*k] && i.maneuver == d.maneuver && !i.abandoned)
+            .filter_map(|(k, i)| i.executed_s.and_then(|e| explains(d, e)).map(|gap| (k, gap)))
+            .min_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((k, _)) = best {
+            used[k] = true;
+            out.push(GroundTruth {
+                maneuver: d.maneuver,
+                start_frame: d.start_frame,
+                start_s: d.start_s,
+                end_frame: d.end_frame,
+                intention: Some(intentions[k].id),
+            });
         }
-    }
-    let mut k = 0;
-    while k < m.len() {
-        let Some(dir) = m[k].turn_dir else {
-            k += 1;
-            continue;
-        };
-        let a = k;
-        while k < m.len() && m[k].turn_dir == Some(dir) {
-            k += 1;
-        }
-        let b = k - 1;
-        let sign = if dir == 'l' { 1.0 } else { -1.0 };
-        let r = |j: usize| (m[j].yaw_rate - m[j].lane_yaw_rate) * sign;
-        let peak = (a..=b).max_by(|&x, &y| r(x).total_cmp(&r(y))).unwrap_or(a);
-        if r(peak) <= YAW_RATE_THRESHOLD * 3.0 {
-            continue;
-        }
-        let mut j = peak;
-        while j > 0 && r(j - 1) > YAW_RATE_THRESHOLD {
-            j -= 1;
-        }
-        let maneuver = if dir == 'l' { Maneuver::LTurn } else { Maneuver::RTurn };
-        out.push(GroundTruth { maneuver, start_frame: j, start_s: j as f64 * dt, end_frame: b, intention: None });
     }
     out.sort_by_key(|g| g.start_frame);
-    for g in &mut out {
-        g.intention = intentions
-            .iter()
-            .filter(|i| i.maneuver == g.maneuver && !i.abandoned)
-            .filter_map(|i| i.executed_s.map(|e| (i.id, (e - g.start_s).abs())))
-            .filter(|&(_, d)| d < 1.5)
-            .min_by(|x, y| x.1.total_cmp(&y.1))
-            .map(|(id, _)| id);
-    }
     out
 }
 
-/// Straight-driving events from stretches free of maneuvers.
-pub fn sample_straight(frame_count: usize, maneuvers: &[GroundTruth], intentions: &[Intention]) -> Vec<GroundTruth> {
-    let before = EPISODE_FRAMES_BEFORE;
-    let after = 50;
-    let busy: Vec<(usize, usize)> = maneuvers
+/// Straight-driving events from stretches free of maneuvers (every one
+/// detected, labelled or not) and intentions.
+pub fn sample_straight(frame_count: usize, detected: &[Detected], intentions: &[Intention]) -> Vec<GroundTruth> {
+    let before = EPISODE_FRAMES_BEFORE + STRAIGHT_CLEARANCE_FRAMES;
+    let after = STRAIGHT_CLEARANCE_FRAMES;
+    let busy: Vec<(usize, usize)> = detected
         .iter()
-        .map(|g| (g.start_frame, g.end_frame))
+        .map(|d| (d.start_frame, d.end_frame))
         .chain(intentions.iter().map(|i| {
             let f = (i.time_s / STEP_S).round() as usize;
             let e = i.executed_s.map_or(f + 100, |e| (e / STEP_S).round() as usize);
@@ -218,38 +181,44 @@ pub fn drive_id(scenario: &str, seed: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::driver::Cause;
 
-    fn straight(n: usize) -> Vec<Motion> {
-        vec![
-            Motion { edge: Some(0), lane_index: 0, lateral_m: 0.0, yaw_rate: 0.0, lane_yaw_rate: 0.0, turn_dir: None };
-            n
-        ]
+    fn intention(id: u32, maneuver: Maneuver, executed_s: Option<f64>, abandoned: bool) -> Intention {
+        Intention { id, maneuver, time_s: 1.0, cause: Cause::Script, executed_s, abandoned, fate: crate::driver::Fate::Executed }
     }
 
     #[test]
-    fn lane_change_starts_where_the_lateral_motion_starts() {
-        let mut m = straight(400);
-        // Cosine move of 3.2 m over 4 s starting at frame 200.
-        for (k, f) in m.iter_mut().enumerate().skip(200) {
-            let tau = ((k - 200) as f64 * STEP_S / 4.0).min(1.0);
-            let y = 3.2 * 0.5 * (1.0 - (std::f64::consts::PI * tau).cos());
-            if y > 1.6 {
-                f.lane_index = 1;
-                f.lateral_m = y - 3.2;
-            } else {
-                f.lateral_m = y;
-            }
-        }
-        let g = label_maneuvers(&m, &[]);
-        assert_eq!(g.len(), 1);
-        assert_eq!(g[0].maneuver, Maneuver::LChange);
-        assert!((g[0].start_s - 8.0).abs() <= 0.2, "{g:?}");
-        let ep = cut_episodes("t_x", 3, &vec![InsideFrame::default(); 400], &vec![OutsideFrame::default(); 400], &g);
+    fn labels_are_detected_maneuvers_an_intention_explains() {
+        let d = |m, f: usize| Detected { maneuver: m, start_frame: f, start_s: f as f64 * STEP_S, key_frame: f + 40, end_frame: f + 90 };
+        let detected = [d(Maneuver::LChange, 200), d(Maneuver::RTurn, 600), d(Maneuver::RChange, 1000)];
+        let intentions = [
+            intention(0, Maneuver::LChange, Some(8.1), false),
+            // The right turn's intention was given up: no label.
+            intention(1, Maneuver::RTurn, Some(24.0), true),
+            // A right change executed 3 s off the detected one: another maneuver.
+            intention(2, Maneuver::RChange, Some(43.0), false),
+        ];
+        let g = label_maneuvers(&detected, &intentions);
+        assert_eq!(g.len(), 1, "{g:?}");
+        assert_eq!((g[0].maneuver, g[0].start_frame, g[0].intention), (Maneuver::LChange, 200, Some(0)));
+        let ep = cut_episodes("t_x", 3, &vec![InsideFrame::default(); 1400], &vec![OutsideFrame::default(); 1400], &g);
         assert_eq!(ep[0].frame_count(), 151);
         assert_eq!(ep[0].drive_id(), "sim3_t-x");
         ep[0].validate().unwrap();
-        let s = sample_straight(400, &g, &[]);
-        // No straight event whose 6 s window or 2 s after overlaps the change.
-        assert!(s.iter().all(|e| e.start_frame + 50 < g[0].start_frame || e.start_frame - 150 > g[0].end_frame), "{s:?} {g:?}");
+        // No straight event whose 6 s, the 2 s before, or the 2 s after
+        // overlaps any detected maneuver, labelled or not.
+        // A turn crept through a queue: begun 4.5 s before the yaw shows,
+        // still its turn; one begun after the junction's exit is not.
+        let slow = [d(Maneuver::LTurn, 800)];
+        let g = label_maneuvers(&slow, &[intention(0, Maneuver::LTurn, Some(27.5), false)]);
+        assert_eq!(g.len(), 1, "{g:?}");
+        assert!(label_maneuvers(&slow, &[intention(0, Maneuver::LTurn, Some(33.7), false)]).is_empty());
+        let s = sample_straight(1400, &detected, &[]);
+        assert!(!s.is_empty());
+        for e in &s {
+            for x in &detected {
+                assert!(e.start_frame + 50 < x.start_frame || e.start_frame - 200 > x.end_frame, "{e:?} {x:?}");
+            }
+        }
     }
 }

@@ -28,5 +28,6 @@ pub use scenario::Scenario;
 pub mod head;
 pub mod knobs;
 pub mod cabin;
+pub mod detect;
 pub mod calibrate;
 pub mod generate;

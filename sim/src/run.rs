@@ -37,7 +37,8 @@ use crate::ego::{CarParams, Controller, EgoBody, EgoState, Reference};
 use crate::error::SimError;
 use crate::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::stepper::{Stepper, StepperStopped};
-use crate::labels::{self, GroundTruth, Motion};
+use crate::detect::{self, Check, Detected, TrackPoint};
+use crate::labels::{self, GroundTruth};
 use crate::netgen;
 use crate::network::RoadNet;
 use crate::python_env::PythonEnv;
@@ -61,6 +62,10 @@ pub const MAKE_ROOM_MS: f64 = 1.5;
 
 /// How far ahead the outside stream looks for the leader.
 pub const LEADER_RANGE_M: f64 = 150.0;
+
+/// A maneuver begun this close to the drive's end may be unfinished: a
+/// lane change's move and a slow turn through a junction take up to this.
+const UNFINISHED_S: f64 = 8.0;
 
 /// Distance to a junction under which the intersection flag is set.
 pub const INTERSECTION_RADIUS_M: f64 = 15.0;
@@ -249,6 +254,15 @@ pub struct Summary {
     /// Ground-truth maneuvers by kind (end_action: sampled straight events).
     pub maneuvers: ManeuverCounts,
     pub intentions: usize,
+    /// Intentions by what became of them (`driver::Fate`): a script's
+    /// maneuver the road cannot give shows here as `no_lane` or
+    /// `no_junction`.
+    pub intention_fates: std::collections::BTreeMap<String, usize>,
+    /// The detector's check of the labels (`detect.rs`).
+    #[serde(flatten)]
+    pub check: Check,
+    /// The detected maneuvers no label covers, to look at.
+    pub unlabelled: Vec<Detected>,
     pub episodes: usize,
     pub max_coupling_error_m: f64,
     pub ego_collisions: usize,
@@ -268,7 +282,8 @@ pub struct RunOutput {
     /// copy cost 0.06 s of the run), so `inside.frames` is empty.
     pub inside: InsideTrace,
     pub frames: Vec<EgoFrame>,
-    pub motions: Vec<Motion>,
+    /// Every maneuver the detector found in the ego's track.
+    pub detected: Vec<Detected>,
     pub intentions: Vec<crate::driver::Intention>,
     pub maneuvers: Vec<GroundTruth>,
     pub straight: Vec<GroundTruth>,
@@ -465,7 +480,6 @@ fn drive(
 
     let n_frames = (sc.duration_s / STEP_S).round() as usize;
     let mut frames: Vec<EgoFrame> = Vec::with_capacity(n_frames + 1);
-    let mut motions: Vec<Motion> = Vec::with_capacity(n_frames + 1);
     let mut outside: Vec<OutsideFrame> = Vec::with_capacity(n_frames + 1);
     let mut observer = Observer::default();
     let mut target_speed = sumo.vehicle_speed(EGO_ID)?;
@@ -485,13 +499,12 @@ fn drive(
         for k in 0..=n_frames {
             let t = k as f64 * STEP_S;
             // Observe the state at t (after the previous frame's SUMO step).
-            let (frame, motion, out) = timers.time(Stage::Observe, || {
-                observer.observe(net, &driver, &mut sumo, &st, &params, t, target_speed, last_cmd_front, geo)
+            let (frame, out) = timers.time(Stage::Observe, || {
+                observer.observe(net, &driver, &mut sumo, &st, t, target_speed, last_cmd_front, geo)
             });
-            let (frame, motion, out) = (frame.map_err(|e| removed(t, e))?, motion, out);
+            let frame = frame.map_err(|e| removed(t, e))?;
             max_err = max_err.max(frame.coupling_error_m);
             frames.push(frame);
-            motions.push(motion);
             outside.push(out);
             if k == n_frames || driver.route_ended {
                 break;
@@ -516,7 +529,7 @@ fn drive(
                 let front_axle = [st.xy[0] + params.lf_m * st.heading_rad.cos(), st.xy[1] + params.lf_m * st.heading_rad.sin()];
                 let s_front = driver.path.project(front_axle).s;
                 let s_steer = driver.path.project(st.xy).s + controller.steering_reach_m(st.speed_ms);
-                driver.step(net, t, s_front, s_steer, st.speed_ms, wish, beside);
+                driver.step(net, t, s_front, s_steer, st.speed_ms, target_speed, wish, beside);
             });
             if driver.make_room {
                 target_speed = target_speed.min((st.speed_ms - MAKE_ROOM_MS).max(0.0));
@@ -582,7 +595,21 @@ fn drive(
     timers.time(Stage::Start, || sumo.close())?;
 
     let simulated_s = (frames.len() - 1) as f64 * STEP_S;
-    let maneuvers = timers.time(Stage::Label, || labels::label_maneuvers(&motions, &driver.intentions));
+    let (detected, maneuvers) = timers.time(Stage::Label, || {
+        let track: Vec<TrackPoint> = frames.iter().map(TrackPoint::from).collect();
+        let detected = detect::detect(net, &track);
+        let maneuvers = labels::label_maneuvers(&detected, &driver.intentions);
+        (detected, maneuvers)
+    });
+    // Begun, but no maneuver of its kind followed: the run says so (a
+    // maneuver begun in the drive's last seconds may just not be done).
+    let end_s = (frames.len().max(1) - 1) as f64 * STEP_S;
+    for i in &mut driver.intentions {
+        if i.fate == crate::driver::Fate::Executed && !maneuvers.iter().any(|g| g.intention == Some(i.id)) {
+            let late = i.executed_s.is_some_and(|e| e + UNFINISHED_S > end_s);
+            i.fate = if late { crate::driver::Fate::Unfinished } else { crate::driver::Fate::NotSeen };
+        }
+    }
     // The driver's head: cues hang on each carried-out intention, ending at
     // the maneuver's labelled start (its executed time if no label
     // matched); abandoned intentions give no cues.
@@ -591,7 +618,7 @@ fn drive(
         simulate_inside(outside.len(), &cues, &profile, sc.seed)
     });
     let (straight, episodes) = timers.time(Stage::Label, || {
-        let straight = labels::sample_straight(motions.len(), &maneuvers, &driver.intentions);
+        let straight = labels::sample_straight(frames.len(), &detected, &driver.intentions);
         let inside = &inside.frames;
         let mut events: Vec<GroundTruth> = maneuvers.iter().chain(&straight).cloned().collect();
         events.sort_by_key(|g| g.start_frame);
@@ -638,6 +665,14 @@ fn drive(
         timers.time(Stage::Record, || record::write_run(out, &rec))?;
     }
     let count = |m: Maneuver| all_gt.iter().filter(|g| g.maneuver == m).count();
+    let label_starts: Vec<(Maneuver, f64)> = maneuvers.iter().map(|g| (g.maneuver, g.start_s)).collect();
+    let straight_ends: Vec<usize> = straight.iter().map(|g| g.start_frame).collect();
+    let check = detect::check(&detected, &label_starts, &straight_ends);
+    let unlabelled: Vec<Detected> = detected.iter().filter(|d| !detect::is_labelled(d, &label_starts)).copied().collect();
+    let mut intention_fates = std::collections::BTreeMap::new();
+    for i in &driver.intentions {
+        *intention_fates.entry(i.fate.name().to_string()).or_insert(0) += 1;
+    }
     let wall_s = wall.elapsed().as_secs_f64();
     let summary = Summary {
         scenario: sc.name.clone(),
@@ -654,6 +689,9 @@ fn drive(
             end_action: count(Maneuver::EndAction),
         },
         intentions: driver.intentions.len(),
+        intention_fates,
+        check,
+        unlabelled,
         episodes: episodes.len(),
         max_coupling_error_m: max_err,
         ego_collisions: collisions,
@@ -666,7 +704,7 @@ fn drive(
         profile,
         inside,
         frames,
-        motions,
+        detected,
         intentions: driver.intentions,
         maneuvers,
         straight,
@@ -717,7 +755,6 @@ pub fn sumo_alone(env: &PythonEnv, sc: &Scenario, work_dir: &Path) -> Result<f64
 struct Observer {
     last_matched: Option<usize>,
     last_lane_pos: Option<(u32, u32)>,
-    last_lane_yaw_rate: f64,
     since_junction_m: f64,
     odometer_m: f64,
     last_t: f64,
@@ -731,12 +768,11 @@ impl Observer {
         driver: &Driver,
         sumo: &mut Sumo,
         st: &crate::ego::EgoState,
-        params: &CarParams,
         t: f64,
         target_speed: f64,
         commanded_front: XY,
         geo: bool,
-    ) -> (Result<EgoFrame, SumoError>, Motion, OutsideFrame) {
+    ) -> (Result<EgoFrame, SumoError>, OutsideFrame) {
         let dt = t - self.last_t;
         self.last_t = t;
         self.odometer_m += st.speed_ms.max(0.0) * dt;
@@ -763,19 +799,11 @@ impl Observer {
         };
         self.last_matched = Some(matched);
         let mlane = &net.lanes[matched];
-        let mut turn_dir = None;
         let (lane_no, total) = if edge.internal {
-            let j = net.junction(&junction_of_internal(&edge.id));
-            let approach = driver.segments.iter().rev().find(|g| g.s0 <= seg.s0 && g.dir.is_none()).map(|g| g.lane);
-            if matches!(seg.dir, Some('l' | 'r')) && j.zip(approach).is_some_and(|(j, a)| crate::driver::is_turn_junction(net, a, j)) {
-                turn_dir = seg.dir;
-            }
             self.last_lane_pos.unwrap_or((1, 1))
         } else {
             let p = (mlane.index + 1, edge.lanes.len() as u32);
             self.last_lane_pos = Some(p);
-            let s_on = mlane.shape.project(st.xy).s;
-            self.last_lane_yaw_rate = mlane.shape.curvature(s_on, 2.0) * speed;
             p
         };
         // Distance to the next intersection along the path.
@@ -814,14 +842,6 @@ impl Observer {
         let intersection = inside_junction
             || junction_distance.is_some_and(|d| d <= INTERSECTION_RADIUS_M)
             || self.since_junction_m <= INTERSECTION_RADIUS_M;
-        let motion = Motion {
-            edge: (!edge.internal).then_some(lane.edge),
-            lane_index: mlane.index,
-            lateral_m: lateral,
-            yaw_rate: st.yaw_rate,
-            lane_yaw_rate: self.last_lane_yaw_rate,
-            turn_dir,
-        };
         let out = OutsideFrame {
             speed_kmh: Some(speed * 3.6),
             lane: Some(LanePosition { lane_no, total_lanes: total }),
@@ -840,7 +860,6 @@ impl Observer {
                 crate::netgen::local_lat_lon(st.xy)
             };
             let neighbour = |v: Option<Nearby>| v.map(|n| Neighbour { id: n.id, gap_m: n.gap_m, x_m: n.position.x, y_m: n.position.y });
-            let _ = params;
             Ok(EgoFrame {
                 time_s: t,
                 x_m: st.xy[0],
@@ -870,7 +889,7 @@ impl Observer {
                 right_follower: neighbour(around.right_follower),
             })
         })();
-        (frame, motion, out)
+        (frame, out)
     }
 }
 

@@ -149,6 +149,32 @@ fn simulated_runs() {
     assert_eq!(read.drive.inside, r.drive.inside);
     assert_eq!(read.episodes.len(), r.episodes.len());
     assert_eq!(read.episodes, r.episodes);
+    // The ground truth in the file against the detector run afresh on the
+    // file's own track (`/ego/state`): every detected maneuver labelled
+    // within 0.2 s, every label a detected maneuver.
+    let num = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
+    let track: Vec<sim::detect::TrackPoint> = read
+        .ego
+        .iter()
+        .map(|v| sim::detect::TrackPoint {
+            time_s: num(v, "time_s"),
+            xy_m: [num(v, "x_m"), num(v, "y_m")],
+            heading_rad: num(v, "heading_rad"),
+            speed_ms: num(v, "speed_ms"),
+        })
+        .collect();
+    let detected = sim::detect::detect(&r.net, &track);
+    let labels: Vec<(String, f64)> = read
+        .ground_truth
+        .iter()
+        .filter(|g| g["maneuver"] != "end_action")
+        .map(|g| (g["maneuver"].as_str().unwrap_or_default().to_string(), num(g, "start_s")))
+        .collect();
+    assert_eq!(detected.len(), 3, "{detected:?}");
+    assert_eq!(labels.len(), detected.len(), "{labels:?} {detected:?}");
+    for d in &detected {
+        assert!(labels.iter().any(|(m, s)| m == d.maneuver.name() && (s - d.start_s).abs() <= 0.2), "{d:?} not in {labels:?}");
+    }
     // The anticipator reads the file as the continuous drive.
     let drive = anticipator::episode_mcap::read_episode(&out1).expect("anticipator reads the run");
     assert_eq!(drive.outside, read.drive.outside);

@@ -131,6 +131,9 @@ pub struct Summary {
     pub wall_s: f64,
     pub episodes_per_s: f64,
     pub labels: std::collections::BTreeMap<String, usize>,
+    /// The ground-truth check (`sim::detect`) summed over the drives this
+    /// run made (resumed shards' drives are not run again).
+    pub ground_truth: sim::detect::Check,
     pub repair: dataset::RepairReport,
 }
 
@@ -258,7 +261,11 @@ pub fn prepare(req: &Request) -> Result<Prepared> {
 #[serde(tag = "event", rename_all = "snake_case")]
 enum WorkerEvent {
     Written { index: usize },
-    ShardDone { shard: usize },
+    ShardDone {
+        shard: usize,
+        #[serde(default)]
+        check: sim::detect::Check,
+    },
     Failed { shard: usize, error: String },
 }
 
@@ -282,18 +289,18 @@ pub fn worker(a: WorkerArgs) -> Result<ExitCode> {
     let writers = dataset::lock_file(dir, dataset::WRITERS_LOCK)?;
     writers.lock_shared()?;
     let env = sim::python_env::find()?;
-    let run_one = |shard: usize| -> Result<(), String> {
+    let run_one = |shard: usize| -> Result<sim::detect::Check, String> {
         if shard >= info.shard_count() {
             return Err(format!("shard {shard} does not exist (the data set has {})", info.shard_count()));
         }
         sim::generate::write_shard(&env, &plan, dir, &info, shard, &work, &mut |e| say(&WorkerEvent::Written { index: e.index }))
-            .map(|_| ())
+            .map(|(_, check)| check)
             .map_err(|e| e.to_string())
     };
     if let Some(shard) = a.shard {
         return match run_one(shard) {
-            Ok(()) => {
-                say(&WorkerEvent::ShardDone { shard });
+            Ok(check) => {
+                say(&WorkerEvent::ShardDone { shard, check });
                 Ok(ExitCode::SUCCESS)
             }
             Err(error) => {
@@ -334,7 +341,7 @@ pub fn worker(a: WorkerArgs) -> Result<ExitCode> {
     });
     for shard in rx {
         match run_one(shard) {
-            Ok(()) => say(&WorkerEvent::ShardDone { shard }),
+            Ok(check) => say(&WorkerEvent::ShardDone { shard, check }),
             Err(error) => say(&WorkerEvent::Failed { shard, error }),
         }
     }
@@ -371,8 +378,9 @@ pub fn generate(req: &Request) -> Result<Summary> {
     let jobs = req.jobs.min(todo.len()).max(1);
     let pb = if req.show_progress { progress::bar(missing as u64, "episodes") } else { indicatif::ProgressBar::hidden() };
     let mut made = 0usize;
+    let mut ground_truth = sim::detect::Check::default();
     if !todo.is_empty() {
-        made = run_workers(req, &todo, jobs, &pb)?;
+        (made, ground_truth) = run_workers(req, &todo, jobs, &pb)?;
     }
     pb.finish_and_clear();
     // Every writer has exited: check everything and write the manifest in
@@ -399,6 +407,7 @@ pub fn generate(req: &Request) -> Result<Summary> {
         wall_s,
         episodes_per_s: made as f64 / wall_s.max(1e-9),
         labels,
+        ground_truth,
         repair: prepared.repair,
     })
 }
@@ -422,8 +431,8 @@ fn spawn_worker(req: &Request) -> Result<Worker> {
 }
 
 /// Hands out `todo` one shard at a time to `jobs` workers; returns the
-/// episodes they wrote.
-fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::ProgressBar) -> Result<usize> {
+/// episodes they wrote and their drives' ground-truth check.
+fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::ProgressBar) -> Result<(usize, sim::detect::Check)> {
     let (tx, rx) = mpsc::channel::<FromWorker>();
     let mut workers = Vec::with_capacity(jobs);
     for w in 0..jobs {
@@ -455,6 +464,7 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
         }
     }
     let mut made = 0;
+    let mut check = sim::detect::Check::default();
     let mut failure: Option<String> = None;
     let quit = |worker: &mut Worker| {
         let _ = worker.send("quit");
@@ -473,7 +483,8 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
                 made += 1;
                 pb.inc(1);
             }
-            FromWorker::Event(w, WorkerEvent::ShardDone { .. }) => {
+            FromWorker::Event(w, WorkerEvent::ShardDone { check: c, .. }) => {
+                check += c;
                 busy[w] = false;
                 match next.next().filter(|_| failure.is_none()) {
                     Some(k) => {
@@ -509,5 +520,5 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
     if let Some(f) = failure {
         bail!("{f} (the episodes written so far are kept: run the same command again to resume)");
     }
-    Ok(made)
+    Ok((made, check))
 }

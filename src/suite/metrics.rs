@@ -31,6 +31,9 @@ pub const CATALOGUE: &[(&str, MetricInfo)] = &[
     ("maneuvers.rturn", COUNT),
     ("maneuvers.end_action", COUNT),
     ("intentions", COUNT),
+    ("physical_maneuvers", COUNT),
+    ("unlabelled_maneuvers", COUNT),
+    ("straight_overlaps", COUNT),
     ("episodes", COUNT),
     ("max_coupling_error_m", REAL),
     ("ego_collisions", COUNT),
@@ -51,18 +54,25 @@ pub const CATALOGUE: &[(&str, MetricInfo)] = &[
 /// Per-stage wall times are open-ended (`stages_s.sumo_step`): the stage
 /// list belongs to the simulator.
 const STAGE_PREFIX: &str = "stages_s.";
+/// Intentions by fate (`intention_fates.no_lane`), named by the driver's
+/// `Fate`.
+const FATE_PREFIX: &str = "intention_fates.";
 
 pub fn lookup(name: &str) -> Option<MetricInfo> {
     if let Some(stage) = name.strip_prefix(STAGE_PREFIX) {
         let ok = !stage.is_empty() && stage.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
         return ok.then_some(WALL);
     }
+    if let Some(fate) = name.strip_prefix(FATE_PREFIX) {
+        return sim::driver::Fate::ALL.iter().any(|f| f.name() == fate).then_some(COUNT);
+    }
     CATALOGUE.iter().find(|(n, _)| *n == name).map(|(_, i)| *i)
 }
 
 pub fn known_names() -> String {
-    let mut names: Vec<&str> = CATALOGUE.iter().map(|(n, _)| *n).collect();
-    names.push("stages_s.<stage>");
+    let mut names: Vec<String> = CATALOGUE.iter().map(|(n, _)| n.to_string()).collect();
+    names.extend(sim::driver::Fate::ALL.iter().map(|f| format!("{FATE_PREFIX}{}", f.name())));
+    names.push("stages_s.<stage>".into());
     names.join(", ")
 }
 
@@ -142,6 +152,9 @@ mod tests {
         assert_eq!(lookup("stages_s.sumo_step"), Some(WALL));
         assert_eq!(lookup("stages_s."), None);
         assert_eq!(lookup("anticipator.f2"), None);
+        assert_eq!(lookup("intention_fates.no_lane"), Some(COUNT));
+        assert_eq!(lookup("intention_fates.lost"), None);
+        assert_eq!(lookup("unlabelled_maneuvers"), Some(COUNT));
     }
 
     #[test]
