@@ -240,13 +240,17 @@ pub fn parse_card(text: &str) -> Result<ModelCard, String> {
 fn read_members(bytes: &[u8], card: &ModelCard) -> Result<Vec<Net>, String> {
     let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a safetensors file: {e}"))?;
     let specs = card.shape.tensors();
-    let expected = specs.len() * card.members;
-    if st.len() != expected {
-        return Err(format!("{} tensors, the card's shape needs {expected}", st.len()));
+    // `members` comes from the card: a count past usize is simply wrong.
+    let expected = specs.len().checked_mul(card.members);
+    if expected != Some(st.len()) {
+        return Err(format!("{} tensors, the card's shape needs {} x {} members", st.len(), specs.len(), card.members));
     }
     (0..card.members)
         .map(|k| {
-            let mut params = vec![0.0f32; card.shape.param_count()];
+            // Every tensor is checked against the card before the weights
+            // are allocated, so the card's shape cannot ask for more memory
+            // than the file holds.
+            let mut views = Vec::with_capacity(specs.len());
             for t in &specs {
                 let name = format!("m{k}.{}", t.name);
                 let view = st.tensor(&name).map_err(|_| format!("tensor {name} missing"))?;
@@ -258,6 +262,10 @@ fn read_members(bytes: &[u8], card: &ModelCard) -> Result<Vec<Net>, String> {
                         view.shape()
                     ));
                 }
+                views.push(view);
+            }
+            let mut params = vec![0.0f32; card.shape.param_count()];
+            for (t, view) in specs.iter().zip(&views) {
                 for (v, chunk) in params[t.range()].iter_mut().zip(view.data().chunks_exact(4)) {
                     *v = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
                 }

@@ -102,24 +102,31 @@ impl Shape {
     /// The tensors in the order they sit in the flat vector. LSTM gate
     /// columns are `[input, forget, cell, output]`, `hidden` each.
     pub fn tensors(&self) -> Vec<TensorSpec> {
-        let g = 4 * self.hidden;
-        let mut list: Vec<(&'static str, usize, usize)> = vec![
-            ("lstm.w_x", self.lstm_in(), g),
-            ("lstm.w_h", self.hidden, g),
-            ("lstm.b", 1, g),
-        ];
-        if self.arch == Arch::Fusion {
-            list.push(("fusion.w", self.head_in(), self.fusion));
+        // Every shape from outside passes `check` first, which refuses the
+        // ones whose sizes overflow; the rest are built by the trainer.
+        self.checked_tensors().expect("a shape whose tensor sizes overflow usize (Shape::check refuses it)")
+    }
+
+    /// [`Shape::tensors`], or `None` when a size or offset overflows
+    /// `usize`: a model card can name any dimensions.
+    fn checked_tensors(&self) -> Option<Vec<TensorSpec>> {
+        let g = self.hidden.checked_mul(4)?;
+        let fusion = self.arch == Arch::Fusion;
+        let lstm_in = if fusion { self.input_dims.checked_sub(self.outside_dims)? } else { self.input_dims };
+        let mut list: Vec<(&'static str, usize, usize)> =
+            vec![("lstm.w_x", lstm_in, g), ("lstm.w_h", self.hidden, g), ("lstm.b", 1, g)];
+        if fusion {
+            list.push(("fusion.w", self.hidden.checked_add(self.outside_dims)?, self.fusion));
             list.push(("fusion.b", 1, self.fusion));
         }
         list.push(("out.w", self.out_in(), self.outputs));
         list.push(("out.b", 1, self.outputs));
-        let mut offset = 0;
+        let mut offset = 0usize;
         list.into_iter()
             .map(|(name, rows, cols)| {
                 let t = TensorSpec { name, rows, cols, offset };
-                offset += rows * cols;
-                t
+                offset = offset.checked_add(rows.checked_mul(cols)?)?;
+                Some(t)
             })
             .collect()
     }
@@ -135,6 +142,9 @@ impl Shape {
         }
         if self.arch == Arch::Fusion && (self.fusion == 0 || self.outside_dims >= self.input_dims) {
             return Err(format!("a fusion network needs face and outside dimensions and fusion units: {self:?}"));
+        }
+        if self.checked_tensors().is_none() {
+            return Err(format!("shape {self:?} has more parameters than a usize counts"));
         }
         Ok(())
     }

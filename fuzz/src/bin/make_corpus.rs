@@ -16,7 +16,7 @@ use anticipator::model::{Model, ModelKind, Net, Shape};
 use anticipator::scoring::Setting;
 use anticipator::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};
 use matrw::__private::IndexMap;
-use matrw::{matfile, matvar, MatVariable, MatlabType, NumericArray, Structure};
+use matrw::{matfile, matvar, CellArray, MatVariable, MatlabType, NumericArray, Structure};
 use sim::record::{write_run, EgoFrame, RunRecord};
 
 fn main() {
@@ -228,10 +228,12 @@ fn synthetic_event() -> matrw::MatFile {
 
 /// A `data` cell of `dims x windows` matrices, as in `features/*.mat`.
 fn synthetic_features() -> matrw::MatFile {
-    matfile!(data: matvar!([
-        [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]],
-        [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]],
-    ]))
+    let event = |windows: usize| {
+        let values = (0..3 * windows).map(|v| v as f64 / 10.0).collect();
+        MatVariable::NumericArray(NumericArray::new(vec![3, windows], MatlabType::F64(values), None).expect("matrix"))
+    };
+    let cell = CellArray::new(vec![1, 2], vec![event(2), event(4)]).expect("cell");
+    matfile!(data: MatVariable::CellArray(cell))
 }
 
 fn mat_bytes(tmp: &Path, name: &str, file: matrw::MatFile, compress: bool) -> Vec<u8> {

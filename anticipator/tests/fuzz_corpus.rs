@@ -1,0 +1,150 @@
+//! Replays the committed fuzz corpus and every crasher (`fuzz/corpus/<target>/`,
+//! `fuzz/artifacts/<target>/`) through the entry points the anticipator's
+//! fuzz targets call, so a parser change that brings back a fixed crash, or
+//! panics on a seed, fails CI on stable without libFuzzer. Each input is
+//! decoded as its target decodes it (fuzz/fuzz_targets/*.rs,
+//! fuzz/src/harness.rs).
+
+use std::path::{Path, PathBuf};
+
+use anticipator::import::fold_pickle::{parse_fold_split, NdArray};
+use anticipator::import::params_mat::{parse_params, ParamsFile};
+use anticipator::import::{features_mat, pickle};
+use anticipator::model::io::{from_parts, sha256_hex};
+use anticipator::Maneuver;
+
+/// Every committed input of `target`: its seeds and its crashers.
+fn inputs(target: &str) -> Vec<(PathBuf, Vec<u8>)> {
+    let fuzz = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz");
+    let mut out = Vec::new();
+    for dir in [fuzz.join("corpus").join(target), fuzz.join("artifacts").join(target)] {
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for e in entries {
+            let path = e.expect("corpus entry").path();
+            if path.is_file() {
+                let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                out.push((path, bytes));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Runs `f` on every input of `target`, naming the input that panicked.
+fn replay(target: &str, min_seeds: usize, f: impl Fn(&[u8])) {
+    let inputs = inputs(target);
+    assert!(inputs.len() >= min_seeds, "fuzz/corpus/{target} holds {} inputs, expected at least {min_seeds}", inputs.len());
+    for (path, bytes) in &inputs {
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(bytes)));
+        assert!(outcome.is_ok(), "{} panicked", path.display());
+    }
+}
+
+#[test]
+fn pickle_corpus_never_panics() {
+    replay("pickle", 5, |data| {
+        if let Ok(v) = pickle::parse(data) {
+            let _ = NdArray::from_value(&v);
+        }
+    });
+}
+
+#[test]
+fn fold_pickle_corpus_never_panics_and_the_seeds_read() {
+    replay("fold_pickle", 4, |data| {
+        if let Ok(split) = parse_fold_split(data) {
+            for s in &split.sequences {
+                let _ = s.unpadded();
+            }
+            let _ = split.feature_dim();
+        }
+    });
+    // The synthetic seeds are valid folds: a corpus that no longer parses
+    // would fuzz only the error paths.
+    for (path, bytes) in inputs("fold_pickle").iter().filter(|(p, _)| p.to_string_lossy().contains("/corpus/")) {
+        let split = parse_fold_split(bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(!split.sequences.is_empty(), "{}", path.display());
+    }
+}
+
+#[test]
+fn mat_corpus_never_panics() {
+    let file = ParamsFile { path: "fuzz.mat".into(), maneuver: Maneuver::LChange, event_id: "fuzz".into() };
+    replay("mat", 3, |data| {
+        let _ = parse_params(data, &file);
+        let _ = features_mat::parse_feature_sequences(data);
+    });
+    let seed = |name: &str| inputs("mat").into_iter().find(|(p, _)| p.ends_with(name)).expect(name).1;
+    let ep = parse_params(&seed("synthetic-event.mat"), &file).expect("the synthetic event reads");
+    assert_eq!(ep.inside.len(), 3);
+    let seqs = features_mat::parse_feature_sequences(&seed("synthetic-features.mat")).expect("the synthetic features read");
+    assert_eq!(seqs.len(), 2);
+}
+
+#[test]
+fn episode_mcap_corpus_never_panics() {
+    replay("episode_mcap", 1, |data| {
+        let _ = anticipator::episode_mcap::read_episode_from_bytes(data);
+    });
+}
+
+/// As fuzz/src/harness.rs: card JSON, a NUL, the safetensors bytes; loaded
+/// as given and with the card naming the weights' hash.
+fn load_model_input(data: &[u8]) -> Option<anticipator::model::Model> {
+    let (card, weights) = match data.iter().position(|&b| b == 0) {
+        Some(i) => (&data[..i], &data[i + 1..]),
+        None => (data, &[][..]),
+    };
+    let card = std::str::from_utf8(card).ok()?;
+    let _ = from_parts("fuzz.safetensors", "fuzz.json", card, weights);
+    let mut v: serde_json::Value = serde_json::from_str(card).ok()?;
+    v.as_object_mut()?.insert("weights_sha256".into(), sha256_hex(weights).into());
+    from_parts("fuzz.safetensors", "fuzz.json", &v.to_string(), weights).ok()
+}
+
+#[test]
+fn model_corpus_never_panics_and_the_seeds_load() {
+    replay("model", 2, |data| {
+        let _ = load_model_input(data);
+    });
+    for (path, bytes) in inputs("model").iter().filter(|(p, _)| p.to_string_lossy().contains("/corpus/tiny")) {
+        assert!(load_model_input(bytes).is_some(), "{} does not load", path.display());
+    }
+}
+
+/// The tiny lane model's card and weights, with `edit` applied to the card
+/// and the card then naming the weights' hash.
+fn tiny_lane_with(edit: impl FnOnce(&mut serde_json::Value)) -> Result<anticipator::model::Model, anticipator::model::ModelError> {
+    let (_, data) = inputs("model").into_iter().find(|(p, _)| p.ends_with("tiny-lane")).expect("tiny-lane seed");
+    let nul = data.iter().position(|&b| b == 0).expect("card, NUL, weights");
+    let weights = &data[nul + 1..];
+    let mut card: serde_json::Value = serde_json::from_slice(&data[..nul]).expect("card JSON");
+    edit(&mut card);
+    card["weights_sha256"] = sha256_hex(weights).into();
+    from_parts("w.safetensors", "w.json", &card.to_string(), weights)
+}
+
+#[test]
+fn a_card_whose_shape_overflows_is_refused_not_a_panic() {
+    // Fuzz crasher (fuzz/artifacts/model/crash-hidden-overflow): 4 * hidden
+    // overflowed while laying out the tensors.
+    let e = tiny_lane_with(|c| c["shape"]["hidden"] = (1u64 << 62).into()).err().expect("refused");
+    assert!(e.to_string().contains("more parameters than a usize counts"), "{e}");
+}
+
+#[test]
+fn a_card_with_absurd_members_is_refused_not_a_panic() {
+    // Fuzz crasher (fuzz/artifacts/model/crash-members-overflow): tensors
+    // per member times members overflowed.
+    let e = tiny_lane_with(|c| c["members"] = (1u64 << 62).into()).err().expect("refused");
+    assert!(e.to_string().contains("members"), "{e}");
+}
+
+#[test]
+fn a_card_asking_for_more_weights_than_the_file_holds_is_refused_before_allocating() {
+    // A large but countable shape must fail on the tensor shapes, not by
+    // allocating its parameter count first.
+    let e = tiny_lane_with(|c| c["shape"]["hidden"] = (1u64 << 28).into()).err().expect("refused");
+    assert!(e.to_string().contains("expected F32"), "{e}");
+}
