@@ -114,11 +114,119 @@ pub struct RunRecord<'a> {
     pub car_width_m: f64,
 }
 
-const EGO_STATE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EgoState","description":"The ego car at one frame: body state (network coordinates, metres, radians counter-clockwise from east), matched lane numbered from the right, SUMO's target speed and position, and the nearest vehicles ahead and beside.","type":"object"}"#;
-const INTENTION_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.Intention","description":"A maneuver the driver decided on: kind (lchange, rchange, lturn, rturn), time_s, cause (route, script, sumo_strategic, sumo_speed_gain, sumo_keep_right), executed_s (when b4c began executing it) and abandoned.","type":"object","properties":{"id":{"type":"integer"},"maneuver":{"type":"string"},"time_s":{"type":"number"},"cause":{"type":"string"},"executed_s":{"type":["number","null"]},"abandoned":{"type":"boolean"}}}"#;
-const GROUND_TRUTH_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.GroundTruth","description":"A maneuver as the ego's motion shows it (or a sampled straight-driving event, end_action): start_frame and start_s of the drive, end_frame, and the intention it carried out.","type":"object","properties":{"maneuver":{"type":"string"},"start_frame":{"type":"integer"},"start_s":{"type":"number"},"end_frame":{"type":"integer"},"intention":{"type":["integer","null"]}}}"#;
-const HEAD_TRUE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.HeadPose","description":"The driver's true head orientation (head model, driver frame: yaw positive left, pitch positive up, roll positive right ear down), radians; /inside carries the tracker's noisy estimate of it.","type":"object","properties":{"yaw_rad":{"type":"number"},"pitch_rad":{"type":"number"},"roll_rad":{"type":"number"}}}"#;
-const EPISODE_REF_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"b4c.EpisodeRef","description":"A cut episode: its id, maneuver and the drive frames it spans (the 6 s ending at the maneuver start, last_frame); sim::record::read_run cuts it from the drive.","type":"object","properties":{"id":{"type":"string"},"maneuver":{"type":"string"},"first_frame":{"type":"integer"},"last_frame":{"type":"integer"}}}"#;
+// The b4c.* schemas name every field, require each and allow no other, so
+// a file's messages can be checked against the schemas it carries
+// (tests/recording_schemas.rs) and a field added to or dropped from a
+// message without its schema fails there. Maneuver and cause are the
+// serde names of `anticipator::Maneuver` and `driver::Cause`.
+const EGO_STATE_SCHEMA: &str = r##"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "b4c.EgoState",
+  "description": "The ego car at one frame: body state (network coordinates, metres, radians counter-clockwise from east), matched lane numbered from the right, SUMO's target speed and position, and the nearest vehicles ahead and beside.",
+  "type": "object",
+  "$defs": {
+    "neighbour": {
+      "description": "A nearby vehicle: its SUMO id, gap along the lane (m) and front bumper (network coordinates); null when there is none.",
+      "type": ["object", "null"],
+      "properties": {
+        "id": { "type": "string" },
+        "gap_m": { "type": "number" },
+        "x_m": { "type": "number" },
+        "y_m": { "type": "number" }
+      },
+      "required": ["id", "gap_m", "x_m", "y_m"],
+      "additionalProperties": false
+    }
+  },
+  "properties": {
+    "time_s": { "type": "number", "minimum": 0 },
+    "x_m": { "description": "Centre of mass.", "type": "number" },
+    "y_m": { "type": "number" },
+    "heading_rad": { "type": "number" },
+    "speed_ms": { "type": "number" },
+    "yaw_rate": { "description": "rad/s.", "type": "number" },
+    "steer_rad": { "type": "number" },
+    "latitude": { "type": ["number", "null"], "minimum": -90, "maximum": 90 },
+    "longitude": { "type": ["number", "null"], "minimum": -180, "maximum": 180 },
+    "lane_id": { "description": "Matched lane, SUMO id.", "type": "string" },
+    "lane_no": { "description": "Matched lane, 1 the rightmost.", "type": "integer", "minimum": 0 },
+    "total_lanes": { "type": "integer", "minimum": 0 },
+    "left_lane": { "description": "A lane to the left.", "type": "boolean" },
+    "right_lane": { "type": "boolean" },
+    "lateral_m": { "description": "Offset from the matched lane's centre, left positive.", "type": "number" },
+    "junction_distance_m": { "type": ["number", "null"] },
+    "intersection": { "type": "boolean" },
+    "target_speed_ms": { "description": "SUMO's, capped by b4c's safe speed for the leader.", "type": "number" },
+    "sumo_x_m": { "description": "SUMO's ego position (front bumper).", "type": "number" },
+    "sumo_y_m": { "type": "number" },
+    "coupling_error_m": { "description": "Distance from SUMO's ego to the body's front bumper.", "type": "number", "minimum": 0 },
+    "leader": { "$ref": "#/$defs/neighbour" },
+    "left_leader": { "$ref": "#/$defs/neighbour" },
+    "left_follower": { "$ref": "#/$defs/neighbour" },
+    "right_leader": { "$ref": "#/$defs/neighbour" },
+    "right_follower": { "$ref": "#/$defs/neighbour" }
+  },
+  "required": ["time_s", "x_m", "y_m", "heading_rad", "speed_ms", "yaw_rate", "steer_rad", "latitude", "longitude", "lane_id", "lane_no", "total_lanes", "left_lane", "right_lane", "lateral_m", "junction_distance_m", "intersection", "target_speed_ms", "sumo_x_m", "sumo_y_m", "coupling_error_m", "leader", "left_leader", "left_follower", "right_leader", "right_follower"],
+  "additionalProperties": false
+}"##;
+const INTENTION_SCHEMA: &str = r##"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "b4c.Intention",
+  "description": "A maneuver the driver decided on: kind, time_s, cause, executed_s (when b4c began executing it, null if it never did) and abandoned.",
+  "type": "object",
+  "properties": {
+    "id": { "type": "integer", "minimum": 0, "maximum": 4294967295 },
+    "maneuver": { "enum": ["lchange", "rchange", "lturn", "rturn"] },
+    "time_s": { "type": "number", "minimum": 0 },
+    "cause": { "enum": ["route", "script", "sumo_strategic", "sumo_speed_gain", "sumo_keep_right"] },
+    "executed_s": { "type": ["number", "null"] },
+    "abandoned": { "type": "boolean" }
+  },
+  "required": ["id", "maneuver", "time_s", "cause", "executed_s", "abandoned"],
+  "additionalProperties": false
+}"##;
+const GROUND_TRUTH_SCHEMA: &str = r##"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "b4c.GroundTruth",
+  "description": "A maneuver as the ego's motion shows it (or a sampled straight-driving event, end_action): start_frame and start_s of the drive, end_frame, and the id of the intention it carried out (null if none).",
+  "type": "object",
+  "properties": {
+    "maneuver": { "enum": ["end_action", "lchange", "rchange", "lturn", "rturn"] },
+    "start_frame": { "type": "integer", "minimum": 0 },
+    "start_s": { "type": "number", "minimum": 0 },
+    "end_frame": { "type": "integer", "minimum": 0 },
+    "intention": { "type": ["integer", "null"], "minimum": 0, "maximum": 4294967295 }
+  },
+  "required": ["maneuver", "start_frame", "start_s", "end_frame", "intention"],
+  "additionalProperties": false
+}"##;
+const HEAD_TRUE_SCHEMA: &str = r##"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "b4c.HeadPose",
+  "description": "The driver's true head orientation (head model, driver frame: yaw positive left, pitch positive up, roll positive right ear down), radians; /inside carries the tracker's noisy estimate of it.",
+  "type": "object",
+  "properties": {
+    "yaw_rad": { "type": "number" },
+    "pitch_rad": { "type": "number" },
+    "roll_rad": { "type": "number" }
+  },
+  "required": ["yaw_rad", "pitch_rad", "roll_rad"],
+  "additionalProperties": false
+}"##;
+const EPISODE_REF_SCHEMA: &str = r##"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "b4c.EpisodeRef",
+  "description": "A cut episode: its id, maneuver and the drive frames it spans (the 6 s ending at the maneuver start, last_frame); sim::record::read_run cuts it from the drive.",
+  "type": "object",
+  "properties": {
+    "id": { "type": "string" },
+    "maneuver": { "enum": ["end_action", "lchange", "rchange", "lturn", "rturn"] },
+    "first_frame": { "type": "integer", "minimum": 0 },
+    "last_frame": { "type": "integer", "minimum": 0 }
+  },
+  "required": ["id", "maneuver", "first_frame", "last_frame"],
+  "additionalProperties": false
+}"##;
 
 const TIME_DEF: &str = r#"{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}}"#;
 fn vec3_def() -> &'static str {
@@ -128,6 +236,11 @@ fn quat_def() -> &'static str {
     r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#
 }
 
+/// The schemas the file carries for its `foxglove.*` channels: each
+/// message's fields and types, a description for MCAP tools. Foxglove's
+/// viewer goes by the schema name; what it expects of each message is the
+/// official schema, which tests/recording_schemas.rs checks every message
+/// against.
 fn foxglove_schema(name: &str) -> String {
     let pose = format!(r#"{{"type":"object","properties":{{"position":{},"orientation":{}}}}}"#, vec3_def(), quat_def());
     let color = r#"{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#;
@@ -144,7 +257,7 @@ fn foxglove_schema(name: &str) -> String {
             r#""properties":{{"timestamp":{TIME_DEF},"frame_id":{{"type":"string"}},"latitude":{{"type":"number"}},"longitude":{{"type":"number"}},"altitude":{{"type":"number"}},"position_covariance":{{"type":"array","items":{{"type":"number"}}}},"position_covariance_type":{{"type":"integer"}}}}"#
         ),
         _ => format!(
-            r#""properties":{{"deletions":{{"type":"array"}},"entities":{{"type":"array","items":{{"type":"object","properties":{{"timestamp":{TIME_DEF},"frame_id":{{"type":"string"}},"id":{{"type":"string"}},"lifetime":{TIME_DEF},"frame_locked":{{"type":"boolean"}},"cubes":{{"type":"array","items":{{"type":"object","properties":{{"pose":{pose},"size":{},"color":{color}}}}}}},"lines":{{"type":"array","items":{{"type":"object","properties":{{"type":{{"type":"integer"}},"pose":{pose},"thickness":{{"type":"number"}},"scale_invariant":{{"type":"boolean"}},"points":{{"type":"array","items":{}}},"color":{color}}}}}}}}}}}}}}}"#,
+            r#""properties":{{"deletions":{{"type":"array"}},"entities":{{"type":"array","items":{{"type":"object","properties":{{"timestamp":{TIME_DEF},"frame_id":{{"type":"string"}},"id":{{"type":"string"}},"lifetime":{TIME_DEF},"frame_locked":{{"type":"boolean"}},"metadata":{{"type":"array"}},"arrows":{{"type":"array"}},"spheres":{{"type":"array"}},"cylinders":{{"type":"array"}},"triangles":{{"type":"array"}},"texts":{{"type":"array"}},"models":{{"type":"array"}},"cubes":{{"type":"array","items":{{"type":"object","properties":{{"pose":{pose},"size":{},"color":{color}}}}}}},"lines":{{"type":"array","items":{{"type":"object","properties":{{"type":{{"type":"integer"}},"pose":{pose},"thickness":{{"type":"number"}},"scale_invariant":{{"type":"boolean"}},"points":{{"type":"array","items":{}}},"color":{color},"colors":{{"type":"array"}},"indices":{{"type":"array"}}}}}}}}}}}}}}}}"#,
             vec3_def(),
             vec3_def()
         ),
@@ -246,8 +359,18 @@ struct Line {
     scale_invariant: bool,
     points: Vec<Vec3>,
     color: Color,
+    /// Per-point colours and indices into `points`: required by the
+    /// schema, empty for one colour and the points in order.
+    colors: Empty,
+    indices: Empty,
 }
 
+/// A primitive list b4c never fills. Foxglove's schemas require every
+/// list of a message, empty or not (a viewer may index any of them), so
+/// these are written as `[]` rather than left out.
+type Empty = [u8; 0];
+
+/// Every field Foxglove's `foxglove.SceneEntity` requires, in its order.
 #[derive(Serialize)]
 struct SceneEntity {
     timestamp: Stamp,
@@ -255,8 +378,37 @@ struct SceneEntity {
     id: &'static str,
     lifetime: Stamp,
     frame_locked: bool,
+    metadata: Empty,
+    arrows: Empty,
     cubes: Vec<Cube>,
+    spheres: Empty,
+    cylinders: Empty,
     lines: Vec<Line>,
+    triangles: Empty,
+    texts: Empty,
+    models: Empty,
+}
+
+impl SceneEntity {
+    /// An entity of cubes and lines in frame `map`.
+    fn new(ns: u64, id: &'static str, lifetime_ns: u64, cubes: Vec<Cube>, lines: Vec<Line>) -> SceneEntity {
+        SceneEntity {
+            timestamp: stamp(ns),
+            frame_id: "map",
+            id,
+            lifetime: stamp(lifetime_ns),
+            frame_locked: false,
+            metadata: [],
+            arrows: [],
+            cubes,
+            spheres: [],
+            cylinders: [],
+            lines,
+            triangles: [],
+            texts: [],
+            models: [],
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -346,9 +498,12 @@ fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
             scale_invariant: false,
             points: pts.iter().map(|p| Vec3 { x: p[0], y: p[1], z: 0.0 }).collect(),
             color: Color { r: 0.6, g: 0.6, b: 0.6, a: 1.0 },
+            colors: [],
+            indices: [],
         })
         .collect();
-    let roads = SceneEntity { timestamp: stamp(0), frame_id: "map", id: "roads", lifetime: stamp(0), frame_locked: false, cubes: Vec::new(), lines };
+    // Lifetime 0: the roads stay until replaced.
+    let roads = SceneEntity::new(0, "roads", 0, Vec::new(), lines);
     emit(0, CH_ROADS, 0, &SceneUpdate { deletions: [], entities: [roads] })?;
 
     // The sparse messages, stably by time, merged in after the frames at
@@ -414,15 +569,7 @@ fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
             let d = r.car_length_m / 2.0;
             cubes.push(cube(n.x_m - d * c, n.y_m - d * s, f.heading_rad, [0.9, 0.4, 0.1]));
         }
-        let traffic = SceneEntity {
-            timestamp: stamp(ns),
-            frame_id: "map",
-            id: "traffic",
-            lifetime: stamp(80_000_000),
-            frame_locked: false,
-            cubes,
-            lines: Vec::new(),
-        };
+        let traffic = SceneEntity::new(ns, "traffic", 80_000_000, cubes, Vec::new());
         emit(ns, CH_TRAFFIC, seq, &SceneUpdate { deletions: [], entities: [traffic] })?;
         let next_ns = if i + 1 < r.frames.len() { Some(frame_ns(i + 1)?) } else { None };
         while let Some((t, ch, k, v)) = sparse.next_if(|m| next_ns.is_none_or(|n| m.0 < n)) {
