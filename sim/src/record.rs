@@ -172,7 +172,7 @@ const EGO_STATE_SCHEMA: &str = r##"{
 const INTENTION_SCHEMA: &str = r##"{
   "$schema": "https://json-schema.org/draft/2020-12/schema",
   "title": "b4c.Intention",
-  "description": "A maneuver the driver decided on: kind, time_s, cause, executed_s (when b4c began executing it, null if it never did) and abandoned.",
+  "description": "A maneuver the driver decided on: kind, time_s, cause, executed_s (when b4c began executing it, null if it never did), abandoned, and fate (what became of it).",
   "type": "object",
   "properties": {
     "id": { "type": "integer", "minimum": 0, "maximum": 4294967295 },
@@ -180,15 +180,16 @@ const INTENTION_SCHEMA: &str = r##"{
     "time_s": { "type": "number", "minimum": 0 },
     "cause": { "enum": ["route", "script", "sumo_strategic", "sumo_speed_gain", "sumo_keep_right"] },
     "executed_s": { "type": ["number", "null"] },
-    "abandoned": { "type": "boolean" }
+    "abandoned": { "type": "boolean" },
+    "fate": { "enum": ["pending", "executed", "not_seen", "unfinished", "no_lane", "blocked", "no_junction", "missed"] }
   },
-  "required": ["id", "maneuver", "time_s", "cause", "executed_s", "abandoned"],
+  "required": ["id", "maneuver", "time_s", "cause", "executed_s", "abandoned", "fate"],
   "additionalProperties": false
 }"##;
 const GROUND_TRUTH_SCHEMA: &str = r##"{
   "$schema": "https://json-schema.org/draft/2020-12/schema",
   "title": "b4c.GroundTruth",
-  "description": "A maneuver as the ego's motion shows it (or a sampled straight-driving event, end_action): start_frame and start_s of the drive, end_frame, and the id of the intention it carried out (null if none).",
+  "description": "A maneuver as the detector finds it in the ego's track (or a sampled straight-driving event, end_action): start_frame and start_s of the drive, end_frame, and the id of the intention it carried out (null if none).",
   "type": "object",
   "properties": {
     "maneuver": { "enum": ["end_action", "lchange", "rchange", "lturn", "rturn"] },
