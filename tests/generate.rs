@@ -62,6 +62,11 @@ fn generation_is_deterministic_resumable_and_verified() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(summary["made"], n);
+    // The detector's check over the drives that made them: every maneuver
+    // labelled, no straight episode over one.
+    let gt = &summary["ground_truth"];
+    assert!(gt["physical_maneuvers"].as_u64().is_some_and(|p| p >= 8), "{summary}");
+    assert_eq!((gt["unlabelled_maneuvers"].as_u64(), gt["straight_overlaps"].as_u64()), (Some(0), Some(0)), "{summary}");
     eprintln!("J=1: {n} episodes in {:.1} s", t0.elapsed().as_secs_f64());
     let reference = tree(&a);
     assert_eq!(reference.keys().filter(|k| k.starts_with("episodes/")).count(), n);

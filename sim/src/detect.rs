@@ -9,7 +9,9 @@
 //!   leaves a junction on another lane than the ones its lane leads to
 //!   (a change across an edge boundary, or a lane that ended). It starts
 //!   where the lateral motion toward the new lane starts: back from the
-//!   crossing while the lateral speed toward it stays above 0.03 m/s.
+//!   crossing while the lateral speed toward it stays above a tenth of its
+//!   peak (and 0.03 m/s), so a slow drift before it (the car settling
+//!   after a turn) is not part of it.
 //! - **Turn**: a heading change of 45 degrees or more from the lane the
 //!   car enters a junction on to the lane it leaves it on, whether the
 //!   junction offered a choice or not. A bend of a road, or a curved ramp,
@@ -28,8 +30,10 @@ use crate::record::EgoFrame;
 pub const TURN_MIN_RAD: f64 = std::f64::consts::FRAC_PI_4;
 
 /// Lateral speed toward the new lane (m/s) above which a lane change is
-/// under way.
+/// under way, at least; and the share of the change's peak lateral speed
+/// (a 4 s move of a lane starts it 0.13 s after the motion begins).
 pub const LATERAL_SPEED_THRESHOLD_MS: f64 = 0.03;
+pub const LATERAL_SPEED_SHARE_OF_PEAK: f64 = 0.1;
 /// Yaw rate beyond the approach lane's (rad/s) above which a turn is under
 /// way.
 pub const YAW_RATE_THRESHOLD_RADS: f64 = 0.03;
@@ -187,7 +191,10 @@ pub fn detect(net: &RoadNet, track: &[TrackPoint]) -> Vec<Detected> {
         let Some(pl) = pl.filter(|p| !p.internal) else { continue };
         if let Some((i, a)) = last_normal {
             if a != pl.lane {
-                out.extend(transition(net, track, &places, i, a, k, pl.lane));
+                // A lane change's motion begins after the maneuver before
+                // it: a turn's overshoot on the exit lane is the turn's.
+                let floor = out.last().map_or(0, |d: &Detected| d.key_frame);
+                out.extend(transition(net, track, &places, (i, a), (k, pl.lane), floor));
             }
         }
         last_normal = Some((k, pl.lane));
@@ -198,8 +205,16 @@ pub fn detect(net: &RoadNet, track: &[TrackPoint]) -> Vec<Detected> {
 }
 
 /// What moving from lane `a` (last seen at frame `i`) to lane `b` (at frame
-/// `k`) was: lane changes, a turn, both, or neither.
-fn transition(net: &RoadNet, track: &[TrackPoint], places: &[Option<Place>], i: usize, a: usize, k: usize, b: usize) -> Vec<Detected> {
+/// `k`) was: lane changes, a turn, both, or neither. A lane change's start
+/// is not looked for before frame `floor`.
+fn transition(
+    net: &RoadNet,
+    track: &[TrackPoint],
+    places: &[Option<Place>],
+    (i, a): (usize, usize),
+    (k, b): (usize, usize),
+    floor: usize,
+) -> Vec<Detected> {
     let (la, lb) = (&net.lanes[a], &net.lanes[b]);
     let mut out = Vec::new();
     // Lanes crossed: on one edge the index difference; through a junction,
@@ -240,12 +255,13 @@ fn transition(net: &RoadNet, track: &[TrackPoint], places: &[Option<Place>], i: 
         // Through a junction the car crossed somewhere between `i` and
         // `k`: where it moved over fastest.
         let key = (i..=k).max_by(|&x, &y| toward(x).total_cmp(&toward(y))).filter(|&j| toward(j) > LATERAL_SPEED_THRESHOLD_MS).unwrap_or(k);
+        let threshold = (toward(key) * LATERAL_SPEED_SHARE_OF_PEAK).max(LATERAL_SPEED_THRESHOLD_MS);
         let mut start = key;
-        while start > 0 && toward(start) > LATERAL_SPEED_THRESHOLD_MS {
+        while start > floor && toward(start) > threshold {
             start -= 1;
         }
         let mut end = key;
-        while end + 1 < track.len() && toward(end + 1) > LATERAL_SPEED_THRESHOLD_MS {
+        while end + 1 < track.len() && toward(end + 1) > threshold {
             end += 1;
         }
         // One event per lane crossed: a double change is two maneuvers.

@@ -57,10 +57,13 @@ pub enum Fate {
     NoJunction,
     /// The car was past the junction before the turn began.
     Missed,
+    /// The route changed before the junction (the car's lane did not lead
+    /// where the turn went): another way, another intention.
+    Rerouted,
 }
 
 impl Fate {
-    pub const ALL: [Fate; 8] = [
+    pub const ALL: [Fate; 9] = [
         Fate::Pending,
         Fate::Executed,
         Fate::NotSeen,
@@ -69,6 +72,7 @@ impl Fate {
         Fate::Blocked,
         Fate::NoJunction,
         Fate::Missed,
+        Fate::Rerouted,
     ];
 
     pub fn name(self) -> &'static str {
@@ -81,6 +85,7 @@ impl Fate {
             Fate::Blocked => "blocked",
             Fate::NoJunction => "no_junction",
             Fate::Missed => "missed",
+            Fate::Rerouted => "rerouted",
         }
     }
 }
@@ -103,6 +108,9 @@ pub struct Intention {
 /// Slowest speed (m/s) at which a lane change may start, and SUMO's target
 /// speed too: no driver edges over in a standing or crawling queue.
 pub const MIN_LANE_CHANGE_SPEED_MS: f64 = 2.5;
+
+/// Seconds on a normal lane after a junction before a lane change starts.
+pub const SETTLE_AFTER_JUNCTION_S: f64 = 2.0;
 
 /// A lane change being executed. Its progress runs with the distance
 /// driven, not the clock: a car that slows mid-change moves over more
@@ -189,6 +197,8 @@ pub struct Driver {
     script_done: Vec<bool>,
     wish_since: Option<(i32, f64)>,
     last_change_end: f64,
+    /// When the car last left a junction onto a normal lane.
+    last_junction_exit: f64,
     /// SUMO must be told the route again.
     pub route_dirty: bool,
     pub route_ended: bool,
@@ -219,6 +229,7 @@ impl Driver {
             script_done: vec![false; spec.script.len()],
             wish_since: None,
             last_change_end: f64::NEG_INFINITY,
+            last_junction_exit: f64::NEG_INFINITY,
             route_dirty: false,
             route_ended: false,
             make_room: false,
@@ -371,6 +382,7 @@ impl Driver {
             // Entered the next normal lane.
             self.lane = seg.lane;
             self.cur = seg.route_index;
+            self.last_junction_exit = t;
             self.extend_route(net);
             self.rebuild_path(net);
             // Positions along the new path come with the next frame.
@@ -386,6 +398,15 @@ impl Driver {
         let on_lane = seg.dir.is_none();
         let to_end = if on_lane { lane_len - (s_front - seg.s0) } else { 0.0 };
 
+        // A turn intended for a junction the route now passes another way
+        // is given up; the way it takes now gets its own intention.
+        if let Some((i, ri)) = self.pending_turn {
+            if self.cur < ri && self.turn_onto(net, ri) != Some(self.intentions[i].maneuver) {
+                self.abandon(i, Fate::Rerouted);
+                self.pending_turn = None;
+                self.last_turn_for = None;
+            }
+        }
         // Turn at a junction ahead: intention a lead time before it.
         if self.pending_turn.is_none() {
             let reach_m = (speed * self.spec.lead_time_s).max(12.0);
@@ -434,7 +455,7 @@ impl Driver {
                     if t + 1e-9 >= step.at_s {
                         self.script_done[k] = true;
                         let left = step.action == ScriptAction::TurnLeft;
-                        if self.plan_scripted_turn(net, left) {
+                        if self.plan_scripted_turn(net, left, s_front, speed) {
                             self.script_turn = Some((t, left));
                         } else {
                             let m = if left { Maneuver::LTurn } else { Maneuver::RTurn };
@@ -532,8 +553,11 @@ impl Driver {
                 let room_beside = if dir > 0 { beside.left } else { beside.right };
                 self.make_room = forced && room && target.is_some() && !room_beside;
                 let moving = speed >= MIN_LANE_CHANGE_SPEED_MS && target_speed >= MIN_LANE_CHANGE_SPEED_MS;
+                // Out of a junction the car straightens up first: a change
+                // begun in a turn's overshoot is one motion with it.
+                let settled = t - self.last_junction_exit >= SETTLE_AFTER_JUNCTION_S;
                 match target {
-                    Some(target) if room && room_beside && moving && (!blocked || forced) => {
+                    Some(target) if room && room_beside && moving && settled && (!blocked || forced) => {
                         let proj = net.lanes[target].shape.project(self.path.at(s_front).0);
                         self.lane_change = Some(LaneChange {
                             offset0_m: proj.lateral_m,
@@ -614,12 +638,28 @@ impl Driver {
         None
     }
 
-    /// Re-route so that the next junction where the turn is possible
-    /// turns that way; false when no junction on the route ahead does.
-    fn plan_scripted_turn(&mut self, net: &RoadNet, left: bool) -> bool {
+    /// The turn the path makes onto the edge of route index `ri`, if it
+    /// makes one there (or the path does not reach it yet: `None` too).
+    fn turn_onto(&self, net: &RoadNet, ri: usize) -> Option<Maneuver> {
+        let normal: Vec<&Segment> = self.segments.iter().filter(|g| g.dir.is_none()).collect();
+        normal.windows(2).find(|w| w[1].route_index == ri).and_then(|w| turn_of(heading_change_rad(net, w[0].lane, w[1].lane)))
+    }
+
+    /// Re-route so that the next junction where the turn is possible, and
+    /// which is a lead time's drive ahead or more (the car at `s_front`,
+    /// `speed`), turns that way; false when no junction on the route ahead
+    /// does. A turn thrown at a junction the car is about to enter would
+    /// be taken at full speed, wide across the lanes.
+    fn plan_scripted_turn(&mut self, net: &RoadNet, left: bool, s_front: f64, speed: f64) -> bool {
         let want = if left { Maneuver::LTurn } else { Maneuver::RTurn };
+        let near_m = (speed * self.spec.lead_time_s).max(12.0);
         for k in self.cur..self.route.len().saturating_sub(1) {
             let e = self.route[k];
+            // Where edge k ends along the path; past the path, far enough.
+            let ends_at = self.segments.iter().find(|g| g.dir.is_none() && g.route_index == k).map(|g| g.s0 + net.lanes[g.lane].shape.length());
+            if ends_at.is_some_and(|end| end - s_front < near_m) {
+                continue;
+            }
             let turning = net.edges[e]
                 .lanes
                 .iter()

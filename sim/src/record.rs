@@ -181,7 +181,7 @@ const INTENTION_SCHEMA: &str = r##"{
     "cause": { "enum": ["route", "script", "sumo_strategic", "sumo_speed_gain", "sumo_keep_right"] },
     "executed_s": { "type": ["number", "null"] },
     "abandoned": { "type": "boolean" },
-    "fate": { "enum": ["pending", "executed", "not_seen", "unfinished", "no_lane", "blocked", "no_junction", "missed"] }
+    "fate": { "enum": ["pending", "executed", "not_seen", "unfinished", "no_lane", "blocked", "no_junction", "missed", "rerouted"] }
   },
   "required": ["id", "maneuver", "time_s", "cause", "executed_s", "abandoned", "fate"],
   "additionalProperties": false
@@ -753,6 +753,14 @@ struct EpisodeRef {
 mod tests {
     use super::*;
     use anticipator::{InsideFrame, Maneuver, OutsideFrame};
+
+    #[test]
+    fn the_intention_schema_names_every_fate() {
+        let schema: serde_json::Value = serde_json::from_str(INTENTION_SCHEMA).expect("schema is JSON");
+        let listed: Vec<&str> = schema["properties"]["fate"]["enum"].as_array().expect("fate enum").iter().filter_map(|v| v.as_str()).collect();
+        let fates: Vec<&str> = crate::driver::Fate::ALL.iter().map(|f| f.name()).collect();
+        assert_eq!(listed, fates);
+    }
 
     fn ego(i: usize) -> EgoFrame {
         let x_m = i as f64;
