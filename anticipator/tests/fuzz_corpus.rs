@@ -148,3 +148,42 @@ fn a_card_asking_for_more_weights_than_the_file_holds_is_refused_before_allocati
     let e = tiny_lane_with(|c| c["shape"]["hidden"] = (1u64 << 28).into()).err().expect("refused");
     assert!(e.to_string().contains("expected F32"), "{e}");
 }
+
+#[test]
+fn a_compressed_element_declaring_gigabytes_is_refused_before_matrw_reads_it() {
+    // Fuzz OOM (fuzz/artifacts/mat/oom-*, rebuilt from the synthetic seed):
+    // the array name inside a compressed element claimed 3.3 GB and matrw
+    // reserved it before reading.
+    let (_, bytes) = inputs("mat").into_iter().find(|(p, _)| p.ends_with("oom-name-length-in-compressed-element.mat")).expect("crasher");
+    let file = ParamsFile { path: "oom.mat".into(), maneuver: Maneuver::LChange, event_id: "oom".into() };
+    let e = parse_params(&bytes, &file).expect_err("refused");
+    assert!(e.contains("inside the compressed element at byte 136 (inflated offsets): the element at byte 40 declares 3305111552 bytes"), "{e}");
+}
+
+/// The size guard must never refuse a real file: a tenth of the events and
+/// every feature file still parse (skipped without the data). Kept to a
+/// sample for CI time; tests/real_data_import.rs imports all 594 events.
+#[test]
+fn every_real_mat_file_passes_the_size_guard() {
+    let root = std::env::var_os("B4C_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/brain4cars"));
+    let Ok((files, _)) = anticipator::import::params_mat::list_params_files(&root.join("params")) else {
+        assert!(std::env::var("B4C_REQUIRE_DATA").as_deref() != Ok("1"), "B4C_REQUIRE_DATA=1 but {} is missing", root.display());
+        eprintln!("skipped: no data at {}", root.display());
+        return;
+    };
+    let guard_words = ["declares", "promise more elements", "nested more than", "inflates past", "MAT header", "endian indicator"];
+    for f in files.iter().step_by(10) {
+        let bytes = std::fs::read(&f.path).expect("read");
+        if let Err(e) = parse_params(&bytes, f) {
+            assert!(!guard_words.iter().any(|w| e.contains(w)), "{}: {e}", f.path.display());
+        }
+    }
+    for entry in std::fs::read_dir(root.join("features")).expect("features") {
+        let path = entry.expect("entry").path();
+        let bytes = std::fs::read(&path).expect("read");
+        features_mat::parse_feature_sequences(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+    assert!(files.len() >= 594, "{} events", files.len());
+}

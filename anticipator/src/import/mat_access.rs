@@ -15,6 +15,9 @@ use matrw::{MatFile, MatVariable, MatlabType};
 /// panic is caught here and turned into an error, because bad input must
 /// never take the process down, and its message is kept off stderr.
 pub fn parse(bytes: &[u8]) -> Result<MatFile, String> {
+    // A panic is caught below, but a huge declared size makes matrw
+    // allocate first, which no catch can undo: check the sizes before.
+    super::mat_guard::check(bytes).map_err(|why| format!("not a readable MAT-file: {why}"))?;
     install_quiet_panic_hook();
     QUIET_PANICS.with(|q| q.set(true));
     let result = catch_unwind(AssertUnwindSafe(|| matrw::load_matfile_from_u8(bytes)));

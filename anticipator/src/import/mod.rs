@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 mod mat_access;
+mod mat_guard;
 pub mod features_mat;
 pub mod fold_pickle;
 pub mod params_mat;
