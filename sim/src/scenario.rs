@@ -394,9 +394,12 @@ impl ScenarioError {
 
 /// `key` after the first line starting with `section` (else anywhere).
 fn find_key_after(text: &str, section: &str, key: &str) -> Option<usize> {
-    let start = text.lines().scan(0, |o, l| {
+    // Offsets from the lines as they are, terminators included: `lines()`
+    // drops a `\r\n` as one byte, which drifts the offset into the line
+    // before and, past a multi-byte character, off a char boundary.
+    let start = text.split_inclusive('\n').scan(0, |o, l| {
         let here = *o;
-        *o += l.len() + 1;
+        *o += l.len();
         Some((here, l))
     })
     .find(|(_, l)| l.trim_start().starts_with(section))
@@ -562,6 +565,16 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!((e.line, e.column), (3, 1), "{e}");
+    }
+
+    #[test]
+    fn a_bad_driver_override_after_crlf_lines_is_placed_without_panic() {
+        // Fuzz crasher (fuzz/artifacts/scenario_toml): CRLF lines with
+        // multi-byte text before `[driver]` once sliced `text` mid-character.
+        let text = "#\u{e9}\u{e9}\u{e9}\u{e9}\u{e9}\u{e9}\u{e9}\u{e9}\r\n".repeat(3) + "[driver]\r\ndistraction.no_key = 4\r\n";
+        let e = Scenario::parse(&text, "crlf.toml").unwrap_err();
+        assert_eq!((e.line, e.column), (5, 13), "{e}");
+        assert!(e.message.contains("distraction.no_key"), "{e}");
     }
 
     #[test]
