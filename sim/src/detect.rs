@@ -177,12 +177,14 @@ fn place(net: &RoadNet, boxes: &LaneBoxes, p: &TrackPoint, prev: Option<Place>) 
 /// Every lane change and turn of the track, in time order.
 pub fn detect(net: &RoadNet, track: &[TrackPoint]) -> Vec<Detected> {
     let boxes = LaneBoxes::new(net);
+    // A frame on no lane (on the seam of a lane and its junction, or off
+    // the road for a moment) keeps the place before it: its lateral speed
+    // is then read against that lane, not taken as zero.
     let mut places: Vec<Option<Place>> = Vec::with_capacity(track.len());
     let mut prev = None;
     for p in track {
-        let here = place(net, &boxes, p, prev);
-        prev = here.or(prev);
-        places.push(here);
+        prev = place(net, &boxes, p, prev).or(prev);
+        places.push(prev);
     }
     let mut out = Vec::new();
     // The last frame on a normal lane, and the frames since on none.

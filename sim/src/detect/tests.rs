@@ -95,7 +95,9 @@ fn drive(path: &[[f64; 2]], speed_ms: f64, lateral: impl Fn(f64) -> f64) -> Vec<
 /// The right lane's centre line along E1, E2, the turn and E3.
 fn right_lane_path() -> Vec<[f64; 2]> {
     let mut p: Vec<[f64; 2]> = (0..=290).map(|x| [f64::from(x), -4.8]).collect();
-    p.extend(arc([290.0, 10.0], 14.8, 24).into_iter().skip(1));
+    // Dense: the track's heading is the polyline's, and a coarse arc
+    // would turn in steps.
+    p.extend(arc([290.0, 10.0], 14.8, 240).into_iter().skip(1));
     p.extend((11..=290).map(|y| [304.8, f64::from(y)]));
     p
 }
@@ -178,3 +180,4 @@ fn the_check_counts_unlabelled_maneuvers_and_straight_overlaps() {
     let c = check(&detected, &[(Maneuver::LChange, 12.3), (Maneuver::RTurn, 39.9)], &[700]);
     assert_eq!(c, Check { physical_maneuvers: 2, unlabelled_maneuvers: 1, straight_overlaps: 0 });
 }
+
