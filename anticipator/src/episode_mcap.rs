@@ -40,6 +40,8 @@ use crate::episode::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame,
 
 use schema::{ChannelDef, FORMAT_VERSION};
 
+mod guard;
+
 /// Channel names, schemas and conventions of the episode MCAP layout, for
 /// any writer (the simulator, say) that produces files [`read_episode`] reads.
 pub mod schema {
@@ -901,6 +903,7 @@ fn reader_options() -> LinearReaderOptions {
 /// Feeds `bytes` through the crate's sans-io reader, which unpacks chunks and
 /// checks CRCs, and hands each record's opcode and body to `on_record`.
 fn for_each_record(bytes: &[u8], mut on_record: impl FnMut(u8, &[u8])) -> Result<(), Kind> {
+    guard::chunks(bytes).map_err(Kind::Corrupt)?;
     let mut reader = LinearReader::new_with_options(reader_options());
     let mut unread = bytes;
     while let Some(event) = reader.next_event() {
@@ -993,6 +996,7 @@ impl Assembler {
             // unknown records carry nothing needed, so they are not even parsed.
             _ => return Ok(()),
         }
+        guard::record_fields(opcode, body).map_err(Kind::Corrupt)?;
         match mcap::parse_record(opcode, body).map_err(read_error)? {
             Record::Schema { header, data } => self.schema(header, &data),
             Record::Channel(channel) => self.channel(channel),

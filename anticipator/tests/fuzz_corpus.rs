@@ -187,3 +187,40 @@ fn every_real_mat_file_passes_the_size_guard() {
     }
     assert!(files.len() >= 594, "{} events", files.len());
 }
+
+/// MCAP bytes: magic, a header record, `records` (opcode, body), a data
+/// end and a footer (CRCs 0: unchecked), magic.
+fn mcap_with(records: &[(u8, Vec<u8>)]) -> Vec<u8> {
+    let mut out = b"\x89MCAP0\r\n".to_vec();
+    let header = (0x01, [0u32.to_le_bytes(), 0u32.to_le_bytes()].concat());
+    let end = [(0x0f, vec![0u8; 4]), (0x02, vec![0u8; 20])];
+    for (opcode, body) in std::iter::once(&header).chain(records).chain(&end) {
+        out.push(*opcode);
+        out.extend((body.len() as u64).to_le_bytes());
+        out.extend(body);
+    }
+    out.extend(b"\x89MCAP0\r\n");
+    out
+}
+
+#[test]
+fn a_metadata_string_longer_than_its_record_is_refused_before_it_is_reserved() {
+    // Fuzz OOM (115 of them, fuzz/README.md): mcap's parse_record reserved
+    // a 4 GiB string a metadata record claimed.
+    let body = [0xffff_ff00u32.to_le_bytes().to_vec(), b"name".to_vec()].concat();
+    let e = anticipator::episode_mcap::read_episode_from_bytes(&mcap_with(&[(0x0c, body)])).expect_err("refused");
+    assert!(e.to_string().contains("record 0x0c: a field's length runs past the record's 8 bytes"), "{e}");
+}
+
+#[test]
+fn a_record_longer_than_its_uncompressed_chunk_is_refused_not_an_overflow() {
+    // Fuzz crasher (3 of them): mcap's linear reader subtracted the inner
+    // record's length from the chunk's remaining bytes and overflowed.
+    let mut chunk = vec![0u8; 28]; // times, uncompressed size, CRC 0 (unchecked)
+    chunk.extend(0u32.to_le_bytes()); // compression "": none
+    let inner = [vec![0x0c], 1000u64.to_le_bytes().to_vec()].concat();
+    chunk.extend((inner.len() as u64).to_le_bytes());
+    chunk.extend(&inner);
+    let e = anticipator::episode_mcap::read_episode_from_bytes(&mcap_with(&[(0x06, chunk)])).expect_err("refused");
+    assert!(e.to_string().contains("the chunk at byte 25: the record at byte 0 of its records runs past their 9 bytes"), "{e}");
+}
