@@ -10,8 +10,9 @@
 //!   (a change across an edge boundary, or a lane that ended). It starts
 //!   where the lateral motion toward the new lane starts: back from the
 //!   crossing while the lateral speed toward it stays above a tenth of its
-//!   peak (and 0.03 m/s), so a slow drift before it (the car settling
-//!   after a turn) is not part of it.
+//!   peak, then on back while it keeps falling and stays above 0.03 m/s,
+//!   so the onset counts but a slow drift before it (the car settling
+//!   after a turn) does not.
 //! - **Turn**: a heading change of 45 degrees or more from the lane the
 //!   car enters a junction on to the lane it leaves it on, whether the
 //!   junction offered a choice or not. A bend of a road, or a curved ramp,
@@ -260,6 +261,9 @@ fn transition(
         let threshold = (toward(key) * LATERAL_SPEED_SHARE_OF_PEAK).max(LATERAL_SPEED_THRESHOLD_MS);
         let mut start = key;
         while start > floor && toward(start) > threshold {
+            start -= 1;
+        }
+        while start > floor && toward(start) > LATERAL_SPEED_THRESHOLD_MS && toward(start - 1) < toward(start) {
             start -= 1;
         }
         let mut end = key;

@@ -50,7 +50,7 @@ lead_time_s = 3.0
 script = [
   { at_s = 8.0, action = "change_left" },
   { at_s = 20.0, action = "change_right" },
-  { at_s = 24.0, action = "turn_right" },
+  { at_s = 22.0, action = "turn_right" },
 ]
 "#;
 
