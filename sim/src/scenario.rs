@@ -217,8 +217,9 @@ pub enum Policy {
 }
 
 /// One scripted maneuver. Lane changes start at `at_s` (the intention comes
-/// `lead_time_s` earlier); a turn is decided at `at_s` and taken at the next
-/// junction where it is possible.
+/// `lead_time_s` earlier); a turn is decided at `at_s` and taken at the
+/// first junction on the route, a lead time's drive or more ahead, where it
+/// is possible.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScriptStep {
