@@ -78,7 +78,11 @@ fn main() -> ExitCode {
         Command::Features(c) => cmd::features::run(c),
         Command::Split(a) => cmd::split::run(a),
         Command::Run(a) => cmd::run::run(a),
-        Command::Train(a) => cmd::train::run(a),
+        Command::Train(a) => match a.data.clone() {
+            // A generated data set instead of a published fold.
+            Some(dir) => cmd::train_data::run(&a, &dir),
+            None => cmd::train::run(a),
+        },
         Command::Eval(a) => cmd::eval::run(a),
         Command::Paper(a) => cmd::paper::run(a),
         Command::Bench(c) => cmd::bench::run(c),

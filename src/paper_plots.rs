@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use anticipator::scoring::{ConfusionMatrix, SweepPoint};
-use anticipator::train::paper::PaperRow;
+use anticipator::paper::report::PaperRow;
 use anyhow::{anyhow, Result};
 use plotters::prelude::*;
 use plotters::style::FontStyle;

@@ -10,10 +10,11 @@ mod common;
 
 use std::time::Instant;
 
-use anticipator::baselines::fitter::load_published_folds;
 use anticipator::baselines::{BaselineConfig, BaselineFitter, BaselineKind};
-use anticipator::scoring::Setting;
-use anticipator::train::paper::{evaluate, markdown_table, Protocol};
+use anticipator::setting::Setting;
+use anticipator::paper::folds::published_folds;
+use anticipator::paper::report::markdown_table;
+use anticipator::paper::{evaluate, Protocol};
 
 fn env_list(name: &str, default: &str) -> Vec<String> {
     std::env::var(name).unwrap_or_else(|_| default.to_string()).split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
@@ -32,7 +33,7 @@ fn baseline_rows_on_published_folds() {
     let max_folds: usize = std::env::var("B4C_BASELINE_FOLDS").ok().and_then(|v| v.parse().ok()).unwrap_or(usize::MAX);
     let mut rows = Vec::new();
     for setting in settings {
-        let mut folds = load_published_folds(&root, setting).expect("folds");
+        let mut folds = published_folds(&root, setting, usize::MAX).expect("folds");
         folds.truncate(max_folds);
         for &kind in &models {
             let fitter = BaselineFitter::new(kind, BaselineConfig::default());
@@ -76,7 +77,7 @@ fn baseline_training_times_on_one_fold() {
     let all_names = BaselineKind::ALL.map(|k| k.name()).join(",");
     let models: Vec<BaselineKind> = env_list("B4C_BASELINE_MODELS", &all_names).iter().filter_map(|n| BaselineKind::from_name(n)).collect();
     let setting: Setting = env_list("B4C_BASELINE_SETTINGS", "all")[0].parse().expect("setting");
-    let folds = load_published_folds(&root, setting).expect("folds");
+    let folds = published_folds(&root, setting, usize::MAX).expect("folds");
     let times = anticipator::baselines::bench::training_times(setting, &folds[0].train, &models, &BaselineConfig::default()).expect("train");
     let json = serde_json::to_string_pretty(&times).expect("json");
     println!("{json}");

@@ -1,20 +1,22 @@
 //! The anticipation stack of b4c: episodes, importers, feature extraction,
 //! models, training and scoring. Knows nothing of SUMO or Python.
 
+pub mod baselines;
+pub mod dataset;
 pub mod episode;
 pub mod episode_eval;
 pub mod episode_mcap;
 pub mod features;
 pub mod import;
 pub mod model;
+pub mod paper;
 pub mod realism;
 pub mod reference_check;
 pub mod rng;
 pub mod scoring;
 pub mod sequence_model;
+pub mod setting;
 pub mod splits;
 pub mod train;
 
 pub use episode::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};
-pub mod baselines;
-pub mod dataset;

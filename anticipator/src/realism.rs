@@ -4,7 +4,7 @@
 //!
 //! Values in, values out: the caller reads the episodes and writes the
 //! report; TSTR and TRTS are training and scoring runs the caller makes
-//! with [`crate::train::paper::evaluate`] and
+//! with [`crate::paper::evaluate`] and
 //! [`crate::episode_eval::evaluate_episodes`].
 
 use serde::Serialize;

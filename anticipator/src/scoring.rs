@@ -41,9 +41,6 @@
 //! See [`online_predictions`] (the 5 s hold rule) and [`match_online`] (which
 //! prediction counts for which maneuver, and what a straight-driving event is).
 
-use std::fmt;
-use std::str::FromStr;
-
 use serde::{Deserialize, Serialize};
 
 use crate::episode::Maneuver;
@@ -58,81 +55,6 @@ pub const HOLD_S: f64 = 5.0;
 pub const DEFAULT_HORIZON_S: f64 = 6.0;
 /// Slack for comparing times that were computed by different sums.
 const TIME_EPS_S: f64 = 1e-9;
-
-// ---------------------------------------------------------------------------
-// Settings
-
-/// The class sets of the published folds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Setting {
-    /// end_action, lchange, rchange.
-    Lane,
-    /// end_action, lturn, rturn.
-    Turns,
-    /// All five classes (Table I features).
-    All,
-    /// All five classes, head-pose features (Table III).
-    AllNewFeatures,
-}
-
-const LANE_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LChange, Maneuver::RChange];
-const TURN_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LTurn, Maneuver::RTurn];
-
-impl Setting {
-    pub const ALL: [Setting; 4] = [
-        Setting::Lane,
-        Setting::Turns,
-        Setting::All,
-        Setting::AllNewFeatures,
-    ];
-
-    /// The name of the setting's folder under `folds/`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Setting::Lane => "lane",
-            Setting::Turns => "turns",
-            Setting::All => "all",
-            Setting::AllNewFeatures => "all_new_features",
-        }
-    }
-
-    /// The classes in output order (output `i + 1` is `classes()[i]`).
-    pub fn classes(self) -> &'static [Maneuver] {
-        match self {
-            Setting::Lane => &LANE_CLASSES,
-            Setting::Turns => &TURN_CLASSES,
-            Setting::All | Setting::AllNewFeatures => &Maneuver::ALL,
-        }
-    }
-
-    /// Outputs of a model for this setting: the padding label plus the classes.
-    pub fn output_count(self) -> usize {
-        self.classes().len() + 1
-    }
-}
-
-impl fmt::Display for Setting {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// A setting name that is none of `lane`, `turns`, `all`, `all_new_features`.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown setting {0:?}: expected lane, turns, all or all_new_features")]
-pub struct UnknownSetting(pub String);
-
-impl FromStr for Setting {
-    type Err = UnknownSetting;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Setting::ALL
-            .into_iter()
-            .find(|setting| setting.name() == s)
-            .ok_or_else(|| UnknownSetting(s.to_string()))
-    }
-}
 
 // ---------------------------------------------------------------------------
 // Errors
@@ -1042,7 +964,7 @@ mod tests {
     use super::*;
     use Maneuver::{EndAction, LChange, LTurn, RChange};
 
-    const LANE: &[Maneuver] = &LANE_CLASSES;
+    const LANE: &[Maneuver] = crate::setting::Setting::Lane.classes();
 
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() < 1e-9
@@ -1077,31 +999,6 @@ mod tests {
             v.extend(c.ttm_s);
         }
         v.iter().all(|x| x.is_finite())
-    }
-
-    #[test]
-    fn settings_parse_display_and_classes() {
-        for s in Setting::ALL {
-            assert_eq!(s.name().parse::<Setting>(), Ok(s));
-            assert_eq!(s.to_string(), s.name());
-            assert_eq!(
-                serde_json::to_string(&s).unwrap(),
-                format!("\"{}\"", s.name())
-            );
-            assert_eq!(s.classes()[0], EndAction);
-            assert_eq!(s.output_count(), s.classes().len() + 1);
-        }
-        assert_eq!(Setting::Lane.classes(), &[EndAction, LChange, RChange]);
-        assert_eq!(
-            Setting::Turns.classes(),
-            &[EndAction, LTurn, Maneuver::RTurn]
-        );
-        assert_eq!(Setting::AllNewFeatures.classes(), Setting::All.classes());
-        assert_eq!(Setting::All.classes(), &Maneuver::ALL);
-        assert_eq!(
-            "uturn".parse::<Setting>(),
-            Err(UnknownSetting("uturn".into()))
-        );
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! models and the baselines all implement it, so one scorer and one report
 //! serve them all.
 
-use crate::scoring::Setting;
+use crate::setting::Setting;
 
 /// A trained model for one setting.
 ///

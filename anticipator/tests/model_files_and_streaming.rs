@@ -5,11 +5,12 @@
 use std::path::{Path, PathBuf};
 
 use anticipator::features::FeatureLayout;
-use anticipator::import::fold_pickle::LabelledSequence;
+use anticipator::train::data::LabelledSequence;
 use anticipator::model::net::Trace;
 use anticipator::rng::SplitMix64;
 use anticipator::model::{load, save, Model, ModelError, ModelKind};
-use anticipator::scoring::{score, Setting};
+use anticipator::scoring::score;
+use anticipator::setting::Setting;
 use anticipator::sequence_model::SequenceModel;
 use anticipator::train::{train, TrainConfig};
 

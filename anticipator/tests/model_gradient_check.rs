@@ -2,10 +2,10 @@
 //! for both architectures and both losses, on a small network and batch
 //! with padded sequences (so the masking is checked too).
 
-use anticipator::import::fold_pickle::LabelledSequence;
+use anticipator::train::data::LabelledSequence;
 use anticipator::model::net::{Arch, Net, Shape};
 use anticipator::rng::SplitMix64;
-use anticipator::scoring::Setting;
+use anticipator::setting::Setting;
 use anticipator::train::loss_and_gradient;
 
 fn sequences(d: usize, n: usize, t: usize, seed: u64) -> Vec<LabelledSequence> {

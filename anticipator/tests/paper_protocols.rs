@@ -1,11 +1,12 @@
 //! The selection protocols of `b4c paper`, on synthetic folds with a
 //! stand-in model family.
 
-use anticipator::import::fold_pickle::LabelledSequence;
-use anticipator::scoring::Setting;
+use anticipator::train::data::LabelledSequence;
+use anticipator::setting::Setting;
 use anticipator::sequence_model::SequenceModel;
-use anticipator::train::paper::{evaluate, CandidateSink, Fitter, FoldData, MeanSe, PaperError, Protocol};
-use anticipator::train::{carve_validation, Event};
+use anticipator::paper::report::MeanSe;
+use anticipator::paper::{evaluate, CandidateSink, Fitter, FoldData, PaperError, Protocol};
+use anticipator::train::data::{carve_validation, Event};
 use anticipator::Maneuver;
 
 /// Augmented like the published train folds: each event plus prefixes that

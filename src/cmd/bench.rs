@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anticipator::import::fold_pickle::read_fold;
 use anticipator::model::{default_model_path, load, ModelKind};
-use anticipator::scoring::Setting;
+use anticipator::setting::Setting;
 use anticipator::train::{train, TrainConfig};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};

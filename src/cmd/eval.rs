@@ -8,8 +8,8 @@ use std::process::ExitCode;
 
 use anticipator::import::fold_pickle::read_fold;
 use anticipator::model::{default_model_path, load};
+use anticipator::paper::folds::events_from_split;
 use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold};
-use anticipator::train::events_from_split;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 

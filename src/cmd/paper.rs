@@ -3,20 +3,21 @@
 //! our own features; `paper.json` and `paper.md`.
 //!
 //! Other model families join by implementing
-//! `anticipator::train::paper::Fitter` and adding a line to [`fitters`].
+//! `anticipator::paper::Fitter` and adding a line to [`fitters`].
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anticipator::features::episode_windows;
-use anticipator::import::fold_pickle::{fold_dirs, read_fold};
 use anticipator::import::params_mat::{list_params_files, read_params_file};
 use anticipator::model::ModelKind;
-use anticipator::scoring::Setting;
+use anticipator::paper::folds::{grouped_folds, published_folds};
+use anticipator::paper::report::{markdown_table, PaperRow};
+use anticipator::paper::rnn_fitter::RnnFitter;
+use anticipator::paper::{evaluate, FoldData, Fitter, Protocol};
+use anticipator::setting::Setting;
 use anticipator::splits::{grouped_stratified_split, Split, SplitEvent};
-use anticipator::train::paper::{evaluate, grouped_folds, markdown_table, FoldData, Fitter, PaperRow, Protocol};
-use anticipator::train::{events_from_split, RnnFitter};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -156,22 +157,6 @@ fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Fa
         }
     }
     out
-}
-
-fn published_folds(root: &std::path::Path, setting: Setting, max: usize) -> Result<Vec<FoldData>> {
-    let dirs = fold_dirs(&root.join("folds").join(setting.name()))?;
-    if dirs.is_empty() {
-        bail!("no folds for {setting} under {}", root.display());
-    }
-    dirs.iter()
-        .take(max)
-        .enumerate()
-        .map(|(i, d)| {
-            let f = read_fold(d)?;
-            let test = events_from_split(&f.test, setting).map_err(anyhow::Error::msg)?;
-            Ok(FoldData { fold: i + 1, train: f.train.sequences, test })
-        })
-        .collect()
 }
 
 /// `--from`: the rows of earlier reports, in the order given, as one.

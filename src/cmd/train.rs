@@ -4,12 +4,14 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anticipator::import::fold_pickle::read_fold;
 use anticipator::model::io::sha256_hex;
 use anticipator::model::{save, Model, ModelKind};
-use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold, Report, Setting};
+use anticipator::paper::folds::read_published_fold;
+use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold, Report};
+use anticipator::setting::Setting;
 use anticipator::sequence_model::SequenceModel;
-use anticipator::train::{carve_validation, events_from_split, train, Checkpoint, Event, TrainConfig};
+use anticipator::train::data::{carve_validation, Event, LabelledSequence};
+use anticipator::train::{train, Checkpoint, TrainConfig};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 
@@ -101,7 +103,7 @@ pub(super) fn put(metrics: &mut std::collections::BTreeMap<String, f64>, set: &s
 /// best macro F1 on `validation`. Shared by fold and data-set training.
 pub(super) fn train_selected(
     cfg: &TrainConfig,
-    sequences: &[anticipator::import::fold_pickle::LabelledSequence],
+    sequences: &[LabelledSequence],
     validation: &[Event],
     classes: &[anticipator::Maneuver],
     select: Selection,
@@ -131,23 +133,17 @@ pub(super) fn train_selected(
     Ok((threshold, model))
 }
 
+/// `b4c train` on a published fold (`--data` is [`super::train_data`]'s).
 pub fn run(a: TrainArgs) -> Result<ExitCode> {
-    if let Some(dir) = &a.data {
-        return super::train_data::run(&a, dir);
-    }
     let folds = data_dir::or_default(a.folds.clone(), "folds")?;
     let dir = folds.join(a.setting.name()).join(format!("fold_{}", a.fold));
     data_dir::require_dir(&dir, "fold")?;
     if !(0.0..1.0).contains(&a.validation_fraction) {
         bail!("--validation-fraction must be in [0, 1)");
     }
-    let fold = read_fold(&dir)?;
-    let dims = anticipator::model::layout_of(a.setting).dims();
-    if fold.train.feature_dim() != Some(dims) {
-        bail!("{}: features of {:?} dimensions, the {} setting takes {dims}", dir.display(), fold.train.feature_dim(), a.setting);
-    }
-    let test = events_from_split(&fold.test, a.setting).map_err(anyhow::Error::msg)?;
-    let (train_set, validation) = carve_validation(&fold.train.sequences, a.setting, a.validation_fraction, a.seed);
+    let fold = read_published_fold(&dir, a.setting, a.fold)?;
+    let test = fold.test;
+    let (train_set, validation) = carve_validation(&fold.train, a.setting, a.validation_fraction, a.seed);
     let cfg = config(a.model, a.setting, a.epochs, a.learning_rate, a.seed, a.threads);
     let classes = a.setting.classes();
     let (threshold, mut model) = train_selected(&cfg, &train_set, &validation, classes, a.select)?;

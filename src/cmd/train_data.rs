@@ -8,20 +8,19 @@
 //! road, and would leak across a split by episode). Training sequences are
 //! each event and its prefixes of at least 4 windows, maneuver classes
 //! repeated to about the end_action count: the augmentation of the
-//! drive-grouped folds (`anticipator::train::paper::grouped_folds`).
+//! drive-grouped folds (`anticipator::paper::folds::grouped_folds`).
 
 use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::ExitCode;
 
 use anticipator::dataset::{feature_events, Dataset, FeatureEvent};
-use anticipator::import::fold_pickle::LabelledSequence;
+use anticipator::train::data::LabelledSequence;
 use anticipator::model::io::sha256_hex;
 use anticipator::model::save;
 use anticipator::rng::SplitMix64;
 use anticipator::scoring::score;
-use anticipator::train::paper::augmented_training_set;
-use anticipator::train::Event;
+use anticipator::train::data::{augmented_training_set, Event};
 use anyhow::{bail, Context, Result};
 
 use super::train::{command_line, config, probs, put, train_selected, Selection, TrainArgs};

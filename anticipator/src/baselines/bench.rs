@@ -6,8 +6,8 @@ use serde::Serialize;
 
 use super::fitter::{BaselineConfig, BaselineFitter, BaselineKind};
 use super::BaselineError;
-use crate::import::fold_pickle::LabelledSequence;
-use crate::scoring::Setting;
+use crate::train::data::LabelledSequence;
+use crate::setting::Setting;
 
 /// One baseline's training on one fold.
 #[derive(Debug, Clone, PartialEq, Serialize)]

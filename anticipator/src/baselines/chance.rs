@@ -6,7 +6,7 @@
 
 use super::window_hash::hash_window;
 use crate::rng::SplitMix64;
-use crate::scoring::Setting;
+use crate::setting::Setting;
 use crate::sequence_model::SequenceModel;
 
 #[derive(Debug, Clone, PartialEq)]

@@ -1,5 +1,5 @@
 //! The baselines as [`Fitter`]s of the `b4c paper` harness
-//! ([`crate::train::paper`]): each hands every hyper-parameter setting it
+//! ([`crate::paper`]): each hands every hyper-parameter setting it
 //! cross-validates over as one candidate, so the harness picks it (and the
 //! threshold) under either protocol exactly as it picks the deep models'
 //! checkpoints.
@@ -12,10 +12,10 @@ use super::iohmm::{IoHmm, IoSequence};
 use super::likelihood::{ClassModel, Encoding, LikelihoodClassifier};
 use super::svm::{Svm, SvmConfig, SvmKernel};
 use super::{BaselineError, FeatureView, Scaler};
-use crate::import::fold_pickle::LabelledSequence;
-use crate::scoring::Setting;
+use crate::train::data::LabelledSequence;
+use crate::setting::Setting;
 use crate::sequence_model::SequenceModel;
-use crate::train::paper::{CandidateSink, Fitter, PaperError};
+use crate::paper::{CandidateSink, Fitter, PaperError};
 
 /// The baseline rows of Tables I and II.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -274,56 +274,6 @@ pub fn fit_likelihood(kind: BaselineKind, setting: Setting, examples: &[Example]
     }
     let input_models = kind.input_likelihood().then_some(input_models);
     Ok(LikelihoodClassifier { name: kind.name().to_string(), setting, encoding, models, input_models })
-}
-
-/// The paper's figures for a baseline row: `(Pr, Re, TTM, fpp)` in percent
-/// and seconds (Tables I and II); `None` for other models. Chance has no
-/// TTM or fpp in the paper (reported as 0 / `None`).
-pub fn paper_figures(setting: &str, model: &str) -> Option<(f64, f64, f64, Option<f64>)> {
-    Some(match (setting, model) {
-        ("lane", "chance") => (33.3, 33.3, 0.0, None),
-        ("turns", "chance") => (33.3, 33.3, 0.0, None),
-        ("all", "chance") => (20.0, 20.0, 0.0, None),
-        ("lane", "svm") => (73.7, 57.8, 2.40, Some(15.3)),
-        ("turns", "svm") => (64.7, 47.2, 2.40, Some(13.3)),
-        ("all", "svm") => (43.7, 37.7, 1.20, Some(24.0)),
-        ("lane", "random-forest") => (71.2, 53.4, 3.00, Some(16.2)),
-        ("turns", "random-forest") => (68.6, 44.4, 1.20, Some(12.9)),
-        ("all", "random-forest") => (51.9, 27.7, 1.20, Some(17.5)),
-        ("lane", "hmm-e") => (75.0, 60.4, 3.46, Some(36.2)),
-        ("turns", "hmm-e") => (74.4, 66.6, 4.04, Some(33.3)),
-        ("all", "hmm-e") => (63.9, 60.2, 3.26, Some(63.8)),
-        ("lane", "hmm-f") => (76.4, 75.2, 3.62, Some(23.1)),
-        ("turns", "hmm-f") => (75.6, 60.1, 3.58, Some(23.3)),
-        ("all", "hmm-f") => (64.2, 36.8, 2.61, Some(11.5)),
-        ("lane", "hmm-e+f") => (80.9, 79.6, 3.61, Some(30.0)),
-        ("turns", "hmm-e+f") => (73.5, 75.3, 4.53, Some(21.2)),
-        ("all", "hmm-e+f") => (67.8, 67.7, 3.72, Some(40.7)),
-        ("lane", "iohmm") => (81.6, 79.6, 3.98, Some(28.4)),
-        ("turns", "iohmm") => (77.6, 75.9, 4.42, Some(25.0)),
-        ("all", "iohmm") => (74.2, 71.2, 3.83, Some(40.0)),
-        ("lane", "aio-hmm") => (83.8, 79.2, 3.80, Some(24.6)),
-        ("turns", "aio-hmm") => (80.8, 75.2, 4.16, Some(20.0)),
-        ("all", "aio-hmm") => (77.4, 71.2, 3.53, Some(30.7)),
-        _ => return None,
-    })
-}
-
-/// The published folds of a setting (`<data_root>/folds/<setting>/fold_k`)
-/// as the harness's [`FoldData`](crate::train::paper::FoldData).
-pub fn load_published_folds(data_root: &std::path::Path, setting: Setting) -> Result<Vec<crate::train::paper::FoldData>, BaselineError> {
-    use crate::import::fold_pickle::{fold_dirs, read_fold};
-    let fold_error = |e: &dyn std::fmt::Display| BaselineError::Fold(e.to_string());
-    let dirs = fold_dirs(&data_root.join("folds").join(setting.name())).map_err(|e| fold_error(&e))?;
-    dirs.iter()
-        .enumerate()
-        .map(|(i, dir)| {
-            let fold = read_fold(dir).map_err(|e| fold_error(&e))?;
-            crate::train::data::check_actions(&fold.train, setting).map_err(|e| fold_error(&e))?;
-            let test = crate::train::data::events_from_split(&fold.test, setting).map_err(|e| fold_error(&e))?;
-            Ok(crate::train::paper::FoldData { fold: i + 1, train: fold.train.sequences, test })
-        })
-        .collect()
 }
 
 /// Every baseline of Tables I and II as a fitter, in table order: what the

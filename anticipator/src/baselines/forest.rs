@@ -12,7 +12,7 @@ use smartcore::linalg::basic::matrix::DenseMatrix;
 
 use super::concat::{concat_prefix, prefix_vectors};
 use super::BaselineError;
-use crate::scoring::Setting;
+use crate::setting::Setting;
 use crate::sequence_model::SequenceModel;
 
 type Tree = RandomForestClassifier<f64, i32, DenseMatrix<f64>, Vec<i32>>;

@@ -6,7 +6,7 @@
 use super::hmm::GaussianHmm;
 use super::iohmm::{IoHmm, IoSequence};
 use super::{FeatureView, Scaler};
-use crate::scoring::Setting;
+use crate::setting::Setting;
 use crate::sequence_model::SequenceModel;
 
 /// One class's generative model.

@@ -23,7 +23,7 @@ pub mod svm;
 #[cfg(test)]
 mod tests;
 
-pub use fitter::{all_fitters, load_published_folds, paper_figures, BaselineConfig, BaselineFitter, BaselineKind, Candidate};
+pub use fitter::{all_fitters, BaselineConfig, BaselineFitter, BaselineKind, Candidate};
 
 /// Outside features per window in every published fold.
 pub const OUTSIDE_DIM: usize = 4;
@@ -42,8 +42,6 @@ pub enum BaselineError {
     MissingClass(String),
     #[error("smartcore: {0}")]
     Smartcore(String),
-    #[error("fold: {0}")]
-    Fold(String),
     #[error("scoring: {0}")]
     Score(String),
 }

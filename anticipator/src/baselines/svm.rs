@@ -18,7 +18,7 @@ use smartcore::svm::Kernels;
 
 use super::concat::{concat_prefix, prefix_vectors, Standardizer};
 use super::BaselineError;
-use crate::scoring::Setting;
+use crate::setting::Setting;
 use crate::sequence_model::SequenceModel;
 
 type Params = SVCParameters<f64, i32, DenseMatrix<f64>, Vec<i32>>;

@@ -183,8 +183,8 @@ mod models {
     use super::super::forest::ForestConfig;
     use crate::rng::SplitMix64;
     use super::super::svm::SvmKernel;
-    use crate::import::fold_pickle::LabelledSequence;
-    use crate::scoring::Setting;
+    use crate::train::data::LabelledSequence;
+    use crate::setting::Setting;
 
     /// Lane setting, D = 13: each class shifts a few face dims and sets the
     /// lane flags differently; sequences of 4..=7 windows, left-padded to 7

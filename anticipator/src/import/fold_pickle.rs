@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use super::pickle::{self, PickleError, Value};
+use crate::train::data::LabelledSequence;
 
 /// Element type and values of an array, in C (row-major) order.
 #[derive(Debug, Clone, PartialEq)]
@@ -346,34 +347,6 @@ fn fortran_to_c<T: Copy>(data: &[T], shape: &[usize]) -> Vec<T> {
         }
     }
     out
-}
-
-/// One event: features per time step (T x D, time order) and a label per
-/// step, 0 for padding.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LabelledSequence {
-    pub features: Vec<Vec<f32>>,
-    pub labels: Vec<u8>,
-}
-
-impl LabelledSequence {
-    /// The sequence without its leading padding (label-0) steps. The train
-    /// folds pad short sequences at the front to the common length T.
-    pub fn unpadded(&self) -> LabelledSequence {
-        let start = self.labels.iter().position(|&l| l != 0).unwrap_or(self.labels.len());
-        LabelledSequence {
-            features: self.features.get(start..).unwrap_or_default().to_vec(),
-            labels: self.labels.get(start..).unwrap_or_default().to_vec(),
-        }
-    }
-
-    pub fn len(&self) -> usize {
-        self.labels.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.labels.is_empty()
-    }
 }
 
 /// The train or the test half of a fold.

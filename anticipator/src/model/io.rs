@@ -18,7 +18,7 @@ use sha2::{Digest, Sha256};
 use super::{Model, ModelError, ModelKind, Net, Normalisation, Shape};
 use crate::episode::Maneuver;
 use crate::features::FeatureLayout;
-use crate::scoring::Setting;
+use crate::setting::Setting;
 
 /// The `format` of every card.
 pub const CARD_FORMAT: &str = "b4c-model";

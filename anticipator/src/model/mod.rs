@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::episode::Maneuver;
 use crate::features::{FeatureLayout, OUTSIDE_DIMS};
-use crate::scoring::Setting;
+use crate::setting::Setting;
 use crate::sequence_model::SequenceModel;
 pub use io::{default_model_path, load, load_default, save, ModelCard, Provenance, TrainingRecord, CARD_FORMAT, CARD_FORMAT_VERSION};
 pub use net::{Arch, Net, Shape};

@@ -1,14 +1,42 @@
-//! Training sets and test events from the published folds (or anything
-//! shaped like them).
+//! Training sets and test events: labelled sequences as the published
+//! folds hold them, packed for training, carved for validation, or
+//! augmented from whole events.
 
 use std::collections::BTreeMap;
 
 use super::TrainError;
 use crate::episode::Maneuver;
-use crate::import::fold_pickle::{FoldSplit, LabelledSequence};
 use crate::rng::SplitMix64;
 use crate::model::Normalisation;
-use crate::scoring::Setting;
+use crate::setting::Setting;
+
+/// One event: features per time step (T x D, time order) and a label per
+/// step, 0 for padding.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledSequence {
+    pub features: Vec<Vec<f32>>,
+    pub labels: Vec<u8>,
+}
+
+impl LabelledSequence {
+    /// The sequence without its leading padding (label-0) steps. The train
+    /// folds pad short sequences at the front to the common length T.
+    pub fn unpadded(&self) -> LabelledSequence {
+        let start = self.labels.iter().position(|&l| l != 0).unwrap_or(self.labels.len());
+        LabelledSequence {
+            features: self.features.get(start..).unwrap_or_default().to_vec(),
+            labels: self.labels.get(start..).unwrap_or_default().to_vec(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+}
 
 /// One test event: its windows in time order and what really happened.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,23 +107,10 @@ impl SeqSet {
     }
 }
 
-/// Maps a fold's label numbers to the setting's classes, checking that its
-/// `actions` are the setting's classes in order.
-pub fn check_actions(split: &FoldSplit, setting: Setting) -> Result<(), String> {
-    let want: Vec<&str> = setting.classes().iter().map(|m| m.name()).collect();
-    if split.actions.iter().map(String::as_str).ne(want.iter().copied()) {
-        return Err(format!("fold actions {:?} are not the {setting} classes {want:?}", split.actions));
-    }
-    Ok(())
-}
-
-/// The test events of a fold split: one unpadded sequence each.
-pub fn events_from_split(split: &FoldSplit, setting: Setting) -> Result<Vec<Event>, String> {
-    check_actions(split, setting)?;
-    split.sequences.iter().enumerate().map(|(i, s)| event_of(s, setting).ok_or_else(|| format!("test sequence {i} has no labelled step"))).collect()
-}
-
-fn event_of(s: &LabelledSequence, setting: Setting) -> Option<Event> {
+/// The event a labelled sequence holds: its real steps, and the class of
+/// their label; `None` without a real step or with a label outside the
+/// setting.
+pub(crate) fn event_of(s: &LabelledSequence, setting: Setting) -> Option<Event> {
     let u = s.unpadded();
     let label = *u.labels.last()?;
     let actual = *setting.classes().get(usize::from(label).checked_sub(1)?)?;
@@ -147,3 +162,28 @@ pub fn carve_validation(
     let rest = train.iter().zip(&held).filter(|(_, h)| !**h).map(|(s, _)| s.clone()).collect();
     (rest, validation)
 }
+
+/// Training sequences from whole events `(output index, windows)`: each
+/// event plus its prefixes of at least `MIN_PREFIX_WINDOWS` windows (the
+/// reference's augmentation keeps the first window too), the maneuver
+/// classes repeated to about the end_action count (output 1), as the
+/// reference balances them. Shared by the grouped folds and by training on
+/// synthetic episodes, so both domains are trained alike.
+pub fn augmented_training_set(events: &[(u8, &[Vec<f32>])]) -> Vec<LabelledSequence> {
+    let count = |label: u8| events.iter().filter(|e| e.0 == label).count();
+    let straight = count(1).max(1);
+    let mut train = Vec::new();
+    for &(label, feats) in events {
+        let repeat = ((straight as f64 / count(label).max(1) as f64).round() as usize).max(1);
+        for _ in 0..repeat {
+            let min = MIN_PREFIX_WINDOWS.min(feats.len());
+            for len in (min..=feats.len()).rev() {
+                train.push(LabelledSequence { features: feats[..len].to_vec(), labels: vec![label; len] });
+            }
+        }
+    }
+    train
+}
+
+/// The shortest prefix of an event kept as a training sequence, windows.
+pub const MIN_PREFIX_WINDOWS: usize = 4;

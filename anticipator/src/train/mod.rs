@@ -9,15 +9,13 @@
 //! one machine (sgemm picks its SIMD kernel by CPU).
 
 pub mod data;
-pub mod paper;
 
 use crate::features::FeatureLayout;
-use crate::import::fold_pickle::LabelledSequence;
 use crate::model::io::new_card;
 use crate::model::net::{BackScratch, Net, Targets, Trace};
 use crate::model::{Model, ModelError, ModelKind, Normalisation};
-use crate::scoring::Setting;
-pub use data::{carve_validation, events_from_split, Event, SeqSet};
+use crate::setting::Setting;
+use data::{LabelledSequence, SeqSet};
 
 /// Gradient chunks per batch; fixed so results do not depend on threads.
 pub const CHUNKS: usize = 2;
@@ -297,35 +295,4 @@ pub fn loss_and_gradient(
         }
     }
     Ok((total, grad))
-}
-
-/// The recurrent models as a [`paper::Fitter`]: every checkpoint is a
-/// candidate.
-pub struct RnnFitter<'a> {
-    pub cfg: TrainConfig,
-    /// Called after every epoch with `(fold, epoch, loss)`.
-    pub on_epoch: &'a dyn Fn(usize, usize, f64),
-}
-
-impl paper::Fitter for RnnFitter<'_> {
-    fn name(&self) -> String {
-        self.cfg.kind.name().to_string()
-    }
-
-    fn fit(
-        &self,
-        setting: Setting,
-        train_set: &[LabelledSequence],
-        fold: usize,
-        sink: &mut paper::CandidateSink,
-    ) -> Result<(), paper::PaperError> {
-        let mut cfg = self.cfg.clone();
-        cfg.setting = setting;
-        let mut on_epoch = |epoch: usize, loss: f64| (self.on_epoch)(fold, epoch, loss);
-        let mut on_checkpoint = |c: Checkpoint| {
-            sink(&format!("epoch {}", c.epoch), c.model).map_err(|e| TrainError::Callback(e.to_string()))
-        };
-        train(&cfg, train_set, &mut on_epoch, &mut on_checkpoint).map_err(|e| paper::PaperError::Fit(e.to_string()))?;
-        Ok(())
-    }
 }

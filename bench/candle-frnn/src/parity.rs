@@ -15,9 +15,9 @@
 
 use std::path::PathBuf;
 
-use anticipator::import::fold_pickle::LabelledSequence;
 use anticipator::model::{load, ModelKind, Net};
-use anticipator::scoring::Setting;
+use anticipator::setting::Setting;
+use anticipator::train::data::LabelledSequence;
 use anticipator::train::loss_and_gradient;
 use anyhow::Result;
 use candle_core::{Device, Tensor};

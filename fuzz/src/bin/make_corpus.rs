@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use anticipator::episode::LANDMARK_COUNT;
 use anticipator::model::io::{new_card, sha256_hex, weights_bytes};
 use anticipator::model::{Model, ModelKind, Net, Shape};
-use anticipator::scoring::Setting;
+use anticipator::setting::Setting;
 use anticipator::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};
 use matrw::__private::IndexMap;
 use matrw::{matfile, matvar, CellArray, MatVariable, MatlabType, NumericArray, Structure};

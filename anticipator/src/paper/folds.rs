@@ -1,0 +1,109 @@
+//! The folds a row of the paper is evaluated on: the published folds
+//! (`<data>/folds/<setting>/fold_<k>`), read by one loader that checks them
+//! against their setting, and drive-grouped folds of our own features.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::FoldData;
+use crate::import::fold_pickle::{fold_dirs, read_fold, FoldError, FoldSplit};
+use crate::setting::Setting;
+use crate::train::data::{augmented_training_set, event_of, Event};
+
+#[derive(Debug, thiserror::Error)]
+pub enum FoldsError {
+    #[error(transparent)]
+    Read(#[from] FoldError),
+    /// A fold that is not of the setting it was read for.
+    #[error("{}: {problem}", dir.display())]
+    NotOfSetting { dir: PathBuf, problem: String },
+    #[error("no folds for {setting} under {}", dir.display())]
+    NoFolds { setting: Setting, dir: PathBuf },
+}
+
+/// Checks that a fold split's `actions` are the setting's classes in order,
+/// so its label numbers map to the setting's outputs.
+pub fn check_actions(split: &FoldSplit, setting: Setting) -> Result<(), String> {
+    let want: Vec<&str> = setting.classes().iter().map(|m| m.name()).collect();
+    if split.actions.iter().map(String::as_str).ne(want.iter().copied()) {
+        return Err(format!("fold actions {:?} are not the {setting} classes {want:?}", split.actions));
+    }
+    Ok(())
+}
+
+/// The test events of a fold split: one unpadded sequence each.
+pub fn events_from_split(split: &FoldSplit, setting: Setting) -> Result<Vec<Event>, String> {
+    check_actions(split, setting)?;
+    split.sequences.iter().enumerate().map(|(i, s)| event_of(s, setting).ok_or_else(|| format!("test sequence {i} has no labelled step"))).collect()
+}
+
+/// One published fold directory as fold number `fold` (1-based) of
+/// `setting`: both halves' classes must be the setting's and the training
+/// features of the setting's dimension.
+pub fn read_published_fold(dir: &Path, setting: Setting, fold: usize) -> Result<FoldData, FoldsError> {
+    let read = read_fold(dir)?;
+    let not_of_setting = |problem: String| FoldsError::NotOfSetting { dir: dir.to_path_buf(), problem };
+    let dims = crate::model::layout_of(setting).dims();
+    if read.train.feature_dim() != Some(dims) {
+        return Err(not_of_setting(format!(
+            "features of {:?} dimensions, the {setting} setting takes {dims}",
+            read.train.feature_dim()
+        )));
+    }
+    check_actions(&read.train, setting).map_err(not_of_setting)?;
+    let test = events_from_split(&read.test, setting).map_err(not_of_setting)?;
+    Ok(FoldData { fold, train: read.train.sequences, test })
+}
+
+/// The first `max_folds` published folds of a setting under `data_root`
+/// (the folder holding `folds/`), numbered from 1.
+pub fn published_folds(data_root: &Path, setting: Setting, max_folds: usize) -> Result<Vec<FoldData>, FoldsError> {
+    let setting_dir = data_root.join("folds").join(setting.name());
+    let dirs = fold_dirs(&setting_dir)?;
+    if dirs.is_empty() {
+        return Err(FoldsError::NoFolds { setting, dir: setting_dir });
+    }
+    dirs.iter().take(max_folds).enumerate().map(|(i, dir)| read_published_fold(dir, setting, i + 1)).collect()
+}
+
+/// The drive-grouped folds of [`crate::splits`] for one setting, from our
+/// extractor's features: test events are whole event sequences; training
+/// sequences are each event plus its prefixes of at least
+/// `MIN_PREFIX_WINDOWS` windows (the reference's augmentation keeps the
+/// first window too), with the maneuver classes repeated to about the
+/// end_action count (the reference balances classes the same way).
+/// Events of classes outside the setting are left out.
+pub fn grouped_folds(
+    episodes: &[crate::Episode],
+    setting: Setting,
+    split: &crate::splits::Split,
+) -> Vec<FoldData> {
+    let layout = crate::model::layout_of(setting);
+    let classes = setting.classes();
+    let fold_of: BTreeMap<&str, usize> =
+        split.assignments.iter().map(|a| (a.event.event.as_str(), a.fold)).collect();
+    // (fold, class output index, features) per usable event.
+    let mut events: Vec<(usize, u8, Vec<Vec<f32>>)> = Vec::new();
+    for ep in episodes {
+        let Some(k) = classes.iter().position(|&c| c == ep.maneuver) else { continue };
+        let Some(&fold) = fold_of.get(ep.id.as_str()) else { continue };
+        let feats = crate::features::extract_f32(ep, layout);
+        if !feats.is_empty() {
+            events.push((fold, (k + 1) as u8, feats));
+        }
+    }
+    (0..split.folds)
+        .map(|fold| {
+            let mut train_events: Vec<(u8, &[Vec<f32>])> = Vec::new();
+            let mut test = Vec::new();
+            for (f, label, feats) in &events {
+                if *f == fold {
+                    test.push(Event { features: feats.clone(), actual: classes[usize::from(*label) - 1] });
+                } else {
+                    train_events.push((*label, feats));
+                }
+            }
+            FoldData { fold: fold + 1, train: augmented_training_set(&train_events), test }
+        })
+        .collect()
+}

@@ -1,0 +1,38 @@
+//! The recurrent models of [`crate::train`] as a [`Fitter`] of the
+//! paper's harness.
+
+use super::{CandidateSink, Fitter, PaperError};
+use crate::setting::Setting;
+use crate::train::data::LabelledSequence;
+use crate::train::{train, Checkpoint, TrainConfig, TrainError};
+
+/// The recurrent models as a [`Fitter`]: every checkpoint is a
+/// candidate.
+pub struct RnnFitter<'a> {
+    pub cfg: TrainConfig,
+    /// Called after every epoch with `(fold, epoch, loss)`.
+    pub on_epoch: &'a dyn Fn(usize, usize, f64),
+}
+
+impl Fitter for RnnFitter<'_> {
+    fn name(&self) -> String {
+        self.cfg.kind.name().to_string()
+    }
+
+    fn fit(
+        &self,
+        setting: Setting,
+        train_set: &[LabelledSequence],
+        fold: usize,
+        sink: &mut CandidateSink,
+    ) -> Result<(), PaperError> {
+        let mut cfg = self.cfg.clone();
+        cfg.setting = setting;
+        let mut on_epoch = |epoch: usize, loss: f64| (self.on_epoch)(fold, epoch, loss);
+        let mut on_checkpoint = |c: Checkpoint| {
+            sink(&format!("epoch {}", c.epoch), c.model).map_err(|e| TrainError::Callback(e.to_string()))
+        };
+        train(&cfg, train_set, &mut on_epoch, &mut on_checkpoint).map_err(|e| PaperError::Fit(e.to_string()))?;
+        Ok(())
+    }
+}
