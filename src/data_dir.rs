@@ -1,4 +1,7 @@
-//! Where the real Brain4Cars data lives when no path is given.
+//! Where things live when no path is given: the real Brain4Cars data, the
+//! shipped anticipator, the work dir. The CLI's one reader of the
+//! environment variables that say so (`B4C_DATA`, `B4C_MODEL`,
+//! `B4C_WORK_DIR`); the libraries are handed the paths.
 
 use std::path::{Path, PathBuf};
 
@@ -41,4 +44,25 @@ pub fn require_dir(p: &Path, what: &str) -> Result<()> {
         bail!("{what} {} is not a directory", p.display());
     }
     Ok(())
+}
+
+/// The anticipator to use when no `--model` is given: `$B4C_MODEL`, else
+/// the shipped one.
+pub fn default_model_path() -> PathBuf {
+    match std::env::var_os("B4C_MODEL") {
+        Some(p) => PathBuf::from(p),
+        None => anticipator::model::shipped_model_path(),
+    }
+}
+
+/// The work dir (SUMO networks, caches) of `b4c run` and `b4c generate`:
+/// `arg`, else `$B4C_WORK_DIR`, else `$XDG_CACHE_HOME/b4c`, else
+/// `~/.cache/b4c`, else `b4c` in the temporary directory. Empty variables
+/// count as unset.
+pub fn work_dir(arg: Option<PathBuf>) -> PathBuf {
+    let var = |n: &str| std::env::var_os(n).filter(|v| !v.is_empty()).map(PathBuf::from);
+    arg.or_else(|| var("B4C_WORK_DIR"))
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("b4c")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache").join("b4c")))
+        .unwrap_or_else(|| std::env::temp_dir().join("b4c"))
 }

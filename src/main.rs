@@ -71,7 +71,20 @@ enum Command {
     Dataset(cmd::dataset::DatasetCommand),
 }
 
+/// Keeps the message of a panic the MAT reader catches (`matrw` unwraps on
+/// some malformed files; the importers report those files as errors) off
+/// stderr; every other panic prints as before.
+fn quiet_caught_parser_panics() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !anticipator::import::catching_parser_panic() {
+            previous(info);
+        }
+    }));
+}
+
 fn main() -> ExitCode {
+    quiet_caught_parser_panics();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Import(c) => cmd::import::run(c),

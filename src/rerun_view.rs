@@ -15,6 +15,7 @@
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
+use anticipator::atomic_file::write_atomically_at;
 use anticipator::features::{window_features, Window, WINDOW_FRAMES};
 use anticipator::model::Model;
 use anticipator::{Episode, Maneuver};
@@ -99,24 +100,20 @@ pub fn write_rrd(path: &Path, run: &RunOutput, inputs: &RerunInputs<'_>) -> Resu
     let drive = &run.drive;
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".b4c-rerun.")
-        .suffix(".rrd.tmp")
-        .tempfile_in(dir)
-        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?
-        .into_temp_path();
-    let rec = RecordingStreamBuilder::new("b4c")
-        .recording_name(drive.id.clone())
-        .save(tmp.to_path_buf())
-        .with_context(|| format!("cannot open {} for the Rerun recording", tmp.display()))?;
-    // One timeline only: simulated time.
-    rec.set_log_time_enabled(false);
-    rec.set_log_tick_enabled(false);
-    let summary = log_run(&rec, run, drive, inputs).with_context(|| format!("logging to {}", path.display()))?;
-    rec.flush_blocking().map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-    // Dropping the stream closes the file sink (it writes the footer).
-    drop(rec);
-    tmp.persist(path).map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.error))?;
+    let summary = write_atomically_at(path, |tmp| -> Result<RrdSummary> {
+        let rec = RecordingStreamBuilder::new("b4c")
+            .recording_name(drive.id.clone())
+            .save(tmp.to_path_buf())
+            .with_context(|| format!("cannot open {} for the Rerun recording", tmp.display()))?;
+        // One timeline only: simulated time.
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        let summary = log_run(&rec, run, drive, inputs).with_context(|| format!("logging to {}", path.display()))?;
+        rec.flush_blocking().map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        // Dropping the stream closes the file sink (it writes the footer).
+        drop(rec);
+        Ok(summary)
+    })?;
     Ok(RrdSummary { path: path.display().to_string(), ..summary })
 }
 
@@ -408,7 +405,7 @@ pub fn spawn_viewer(file: &Path) -> String {
 /// camera of the fitted default driver profile (the spec's defaults if it
 /// cannot be read).
 pub fn inputs() -> Result<(Model, CameraSpec)> {
-    let model = anticipator::model::load_default().context("loading the anticipator for the Rerun view")?;
+    let model = anticipator::model::load(&crate::data_dir::default_model_path()).context("loading the anticipator for the Rerun view")?;
     let camera = sim::head::profile::DriverProfile::fitted_default().map(|p| p.camera).unwrap_or_default();
     Ok((model, camera))
 }

@@ -26,6 +26,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::atomic_file::{write_atomically, TEMP_MARK};
 use crate::episode::Episode;
 use crate::episode_mcap::{read_episode_from_bytes, write_episode_to, EpisodeFileError};
 use crate::model::io::sha256_hex;
@@ -41,8 +42,6 @@ pub const COORDINATOR_LOCK: &str = ".coordinator.lock";
 /// Held shared by every process writing episodes, exclusively by a repair:
 /// a repair waits until the writers of a killed run have exited.
 pub const WRITERS_LOCK: &str = ".writers.lock";
-/// Marks temporary files (`.NNNNNN.mcap.tmp-<pid>`).
-const TEMP_MARK: &str = ".tmp-";
 
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
@@ -150,29 +149,14 @@ pub fn entry_for(index: usize, shard: usize, bytes: &[u8], ep: &Episode) -> Mani
     }
 }
 
-fn sync_dir(dir: &Path) -> Result<(), DatasetError> {
-    File::open(dir).and_then(|d| d.sync_all()).map_err(io_at(dir))
-}
-
-/// Writes `bytes` to `dir/rel` durably: temporary file, sync, rename, sync
-/// of the directory. A reader never sees a partial file under `rel`.
+/// Writes `bytes` to `dir/rel` durably ([`crate::atomic_file`]): a
+/// reader never sees a partial file under `rel`, and a killed writer's
+/// temporary file carries [`TEMP_MARK`] for [`repair`] to remove.
 pub fn write_durable(dir: &Path, rel: &str, bytes: &[u8]) -> Result<(), DatasetError> {
     let target = dir.join(rel);
     let parent = target.parent().unwrap_or(dir).to_path_buf();
     fs::create_dir_all(&parent).map_err(io_at(&parent))?;
-    let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let temp = parent.join(format!(".{name}{TEMP_MARK}{}", std::process::id()));
-    let result = (|| {
-        let mut f = OpenOptions::new().write(true).create(true).truncate(true).open(&temp).map_err(io_at(&temp))?;
-        f.write_all(bytes).map_err(io_at(&temp))?;
-        f.sync_all().map_err(io_at(&temp))?;
-        fs::rename(&temp, &target).map_err(io_at(&target))?;
-        sync_dir(&parent)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&temp);
-    }
-    result
+    write_atomically(&target, bytes).map_err(|e| io_at(&e.path)(e.source))
 }
 
 /// Appends one manifest line: under an exclusive lock of the manifest (so

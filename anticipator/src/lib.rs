@@ -1,6 +1,7 @@
 //! The anticipation stack of b4c: episodes, importers, feature extraction,
 //! models, training and scoring. Knows nothing of SUMO or Python.
 
+pub mod atomic_file;
 pub mod baselines;
 pub mod dataset;
 pub mod episode;

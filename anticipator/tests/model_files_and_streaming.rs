@@ -204,7 +204,7 @@ fn a_card_that_does_not_fit_the_tensors_is_an_error() {
 
 #[test]
 fn the_shipped_anticipator_loads_and_fits_the_simulator_features() {
-    let model = anticipator::model::load_default().expect("anticipator/models/f-rnn-el.safetensors and its card");
+    let model = anticipator::model::load(&anticipator::model::shipped_model_path()).expect("anticipator/models/f-rnn-el.safetensors and its card");
     let card = model.card();
     assert_eq!(card.kind, ModelKind::FRnnEl);
     assert_eq!(card.setting, Setting::AllNewFeatures);

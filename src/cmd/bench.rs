@@ -8,13 +8,13 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anticipator::import::fold_pickle::read_fold;
-use anticipator::model::{default_model_path, load, ModelKind};
+use anticipator::model::{load, ModelKind};
 use anticipator::setting::Setting;
 use anticipator::train::{train, TrainConfig};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
-use crate::data_dir;
+use crate::data_dir::{self, default_model_path};
 
 #[derive(Subcommand)]
 pub enum BenchCommand {

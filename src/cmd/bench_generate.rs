@@ -14,7 +14,8 @@ use anyhow::{bail, Result};
 use clap::Args;
 use sim::generate::{Mix, Plan, DEFAULT_SHARD_SIZE};
 
-use super::generate::{generate, work_dir, Request, Summary};
+use super::generate::{generate, Request, Summary};
+use crate::data_dir::work_dir;
 
 #[derive(Args)]
 pub struct GenerateBench {

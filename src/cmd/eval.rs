@@ -7,14 +7,14 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anticipator::import::fold_pickle::read_fold;
-use anticipator::model::{default_model_path, load};
+use anticipator::model::load;
 use anticipator::paper::folds::events_from_split;
 use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
-use crate::data_dir;
+use crate::data_dir::{self, default_model_path};
 use anticipator::episode_eval::evaluate_episodes;
 
 #[derive(Args)]

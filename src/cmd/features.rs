@@ -5,6 +5,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use anticipator::atomic_file::write_atomically;
 use anticipator::episode_mcap::read_episode;
 use anticipator::features::{extract, FeatureLayout};
 use anticipator::import::fold_pickle::{fold_dirs, read_fold};
@@ -137,15 +138,6 @@ fn run_extract(a: ExtractArgs) -> Result<ExitCode> {
         write_atomically(&a.out, lines.as_bytes())?;
     }
     Ok(if failures.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
-}
-
-/// Writes beside the target and renames, so a failure leaves no half file.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("cannot write in {}", dir.display()))?;
-    tmp.write_all(bytes)?;
-    tmp.persist(path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
 }
 
 /// Every published sequence of every fold, train and test, without padding.

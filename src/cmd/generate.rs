@@ -28,6 +28,7 @@ use sim::generate::{Mix, Plan};
 use sim::knobs::KnobSetting;
 use sim::Scenario;
 
+use crate::data_dir::work_dir;
 use crate::progress;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -106,15 +107,6 @@ pub struct WorkerArgs {
     stdin: bool,
     #[arg(long)]
     work_dir: Option<PathBuf>,
-}
-
-/// The default cache directory (the same rule as `b4c run`).
-pub fn work_dir(arg: Option<PathBuf>) -> PathBuf {
-    let var = |n: &str| std::env::var_os(n).filter(|v| !v.is_empty()).map(PathBuf::from);
-    arg.or_else(|| var("B4C_WORK_DIR"))
-        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("b4c")))
-        .or_else(|| var("HOME").map(|d| d.join(".cache").join("b4c")))
-        .unwrap_or_else(|| std::env::temp_dir().join("b4c"))
 }
 
 /// What a generation did (printed as JSON; the benchmark reads it).

@@ -9,6 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
+use anticipator::atomic_file::write_atomically;
 use anticipator::features::episode_windows;
 use anticipator::import::params_mat::{list_params_files, read_params_file};
 use anticipator::model::ModelKind;
@@ -192,12 +193,9 @@ fn write_report(out: &std::path::Path, rows: &[PaperRow], meta: &serde_json::Val
     Ok(ExitCode::SUCCESS)
 }
 
-/// `text` as `dir/name`, through a temporary file renamed over the old one.
+/// `text` as `dir/name`, whole or not at all.
 fn save_text(dir: &std::path::Path, name: &str, text: &str) -> Result<()> {
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("cannot write in {}", dir.display()))?;
-    std::io::Write::write_all(&mut tmp, text.as_bytes())?;
-    tmp.persist(dir.join(name)).with_context(|| format!("cannot write {}", dir.join(name).display()))?;
-    Ok(())
+    Ok(write_atomically(&dir.join(name), text.as_bytes())?)
 }
 
 /// Writes paper.json and paper.md, each through a temporary file renamed

@@ -5,23 +5,25 @@
 //! on synthetic episodes). Writes realism.json and realism.md.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anticipator::atomic_file::write_atomically;
 use anticipator::episode_eval::evaluate_episodes;
 use anticipator::features::{extract_f32, FeatureLayout};
-use anticipator::model::{default_model_path, layout_of, load, ModelKind};
-use anticipator::realism::{domain_auc, feature_distances, DomainAuc, FeatureDistance};
-use anticipator::setting::Setting;
+use anticipator::model::{layout_of, load, ModelKind};
 use anticipator::paper::report::PaperRow;
 use anticipator::paper::rnn_fitter::RnnFitter;
 use anticipator::paper::{evaluate, FoldData, Protocol};
+use anticipator::realism::{domain_auc, feature_distances, DomainAuc, FeatureDistance};
+use anticipator::setting::Setting;
 use anticipator::train::data::{augmented_training_set, Event};
 use anticipator::Episode;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
+use crate::data_dir::default_model_path;
 use crate::progress;
 
 #[derive(Args)]
@@ -142,16 +144,6 @@ fn auc_line(name: &str, a: &DomainAuc) -> String {
     )
 }
 
-/// Writes `text` to `path` through a temporary file in the same folder, so
-/// a failure never leaves a half-written report.
-fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("cannot write in {}", dir.display()))?;
-    std::io::Write::write_all(&mut tmp, text.as_bytes())?;
-    tmp.persist(path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
-}
-
 pub fn run(a: RealismArgs) -> Result<ExitCode> {
     anyhow::ensure!(a.epochs >= 1, "--epochs must be at least 1");
     let synthetic = load_synthetic(&a)?;
@@ -214,8 +206,8 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     md.push_str(&auc_line("head_pose16", &auc_head16));
     distances_md(&mut md, &distances);
 
-    write_atomic(&a.out.join("realism.json"), &(serde_json::to_string_pretty(&json)? + "\n"))?;
-    write_atomic(&a.out.join("realism.md"), &md)?;
+    write_atomically(&a.out.join("realism.json"), (serde_json::to_string_pretty(&json)? + "\n").as_bytes())?;
+    write_atomically(&a.out.join("realism.md"), md.as_bytes())?;
     let summary = serde_json::json!({
         "tstr_f1": tstr_row.as_ref().map(|r| r.f1.mean),
         "trts_f1": trts.report.f1_macro,

@@ -9,6 +9,8 @@ use clap::Args;
 use sim::run::{self, RunOptions};
 use sim::Scenario;
 
+use crate::data_dir::work_dir;
+
 #[derive(Args)]
 pub struct RunArgs {
     /// Scenario file (TOML); the embedded default scenario when omitted
@@ -72,14 +74,6 @@ fn parse_override(s: &str) -> Result<(String, String), String> {
         return Err(format!("`{s}`: expected KEY=VALUE"));
     }
     Ok((k.to_string(), v.to_string()))
-}
-
-fn work_dir(arg: Option<PathBuf>) -> PathBuf {
-    let var = |n: &str| std::env::var_os(n).filter(|v| !v.is_empty()).map(PathBuf::from);
-    arg.or_else(|| var("B4C_WORK_DIR"))
-        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("b4c")))
-        .or_else(|| var("HOME").map(|d| d.join(".cache").join("b4c")))
-        .unwrap_or_else(|| std::env::temp_dir().join("b4c"))
 }
 
 pub fn run(a: RunArgs) -> Result<ExitCode> {

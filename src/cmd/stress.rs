@@ -9,10 +9,11 @@ use std::process::{Command, ExitCode, Stdio};
 
 use anticipator::dataset::Dataset;
 use anticipator::episode_eval::evaluate_episodes;
-use anticipator::model::{default_model_path, load};
+use anticipator::model::load;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
+use crate::data_dir::default_model_path;
 use crate::stress::grid::{points, Point, Sweep};
 use crate::stress::monotone::{assess, expectations};
 use crate::stress::report::{markdown, PointReport, StressReport, SweepReport, FORMAT_VERSION};

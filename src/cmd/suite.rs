@@ -94,7 +94,7 @@ fn out_dir(arg: &Option<PathBuf>) -> Result<(PathBuf, Option<tempfile::TempDir>)
 }
 
 fn load_model(path: &Option<PathBuf>) -> Result<anticipator::model::Model> {
-    let path = path.clone().unwrap_or_else(anticipator::model::default_model_path);
+    let path = path.clone().unwrap_or_else(crate::data_dir::default_model_path);
     anticipator::model::load(&path).with_context(|| format!("cannot load the model {}", path.display()))
 }
 
@@ -168,12 +168,9 @@ fn bless_suite(a: BlessArgs) -> Result<ExitCode> {
     if a.dry_run {
         print!("{new_text}");
     } else {
-        // Written through a temporary file so an interrupted bless leaves
-        // the suite file whole.
-        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
-        std::io::Write::write_all(&mut tmp, new_text.as_bytes())?;
-        tmp.persist(path).map_err(|e| e.error).with_context(|| format!("cannot write {}", path.display()))?;
+        // Whole or not at all, so an interrupted bless leaves the suite
+        // file whole.
+        anticipator::atomic_file::write_atomically(path, new_text.as_bytes())?;
         eprintln!("blessed {} bounds in {}", changes.len(), path.display());
     }
     Ok(ExitCode::SUCCESS)

@@ -4,7 +4,6 @@
 
 use std::cell::Cell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::Once;
 
 use matrw::{MatFile, MatVariable, MatlabType};
 
@@ -13,15 +12,16 @@ use matrw::{MatFile, MatVariable, MatlabType};
 /// `matrw`'s parser unwraps internally on some malformed input (a truncated
 /// deflate stream, for one), so a corrupt file could panic inside it; the
 /// panic is caught here and turned into an error, because bad input must
-/// never take the process down, and its message is kept off stderr.
+/// never take the process down. The library installs no panic hook: a
+/// program that wants the caught panic's message off stderr installs one
+/// that stays silent while [`catching_parser_panic`] is true (the CLI does).
 pub fn parse(bytes: &[u8]) -> Result<MatFile, String> {
     // A panic is caught below, but a huge declared size makes matrw
     // allocate first, which no catch can undo: check the sizes before.
     super::mat_guard::check(bytes).map_err(|why| format!("not a readable MAT-file: {why}"))?;
-    install_quiet_panic_hook();
-    QUIET_PANICS.with(|q| q.set(true));
+    CATCHING.with(|c| c.set(true));
     let result = catch_unwind(AssertUnwindSafe(|| matrw::load_matfile_from_u8(bytes)));
-    QUIET_PANICS.with(|q| q.set(false));
+    CATCHING.with(|c| c.set(false));
     match result {
         Ok(Ok(file)) => Ok(file),
         Ok(Err(e)) => Err(format!("not a readable MAT-file (v5/v7): {}", first_cause(&format!("{e:?}")))),
@@ -37,21 +37,13 @@ pub fn parse(bytes: &[u8]) -> Result<MatFile, String> {
 }
 
 thread_local! {
-    static QUIET_PANICS: Cell<bool> = const { Cell::new(false) };
+    static CATCHING: Cell<bool> = const { Cell::new(false) };
 }
 
-/// Chains a hook that stays silent for panics caught by [`parse`] on this
-/// thread and defers to the previous hook for every other panic.
-fn install_quiet_panic_hook() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if !QUIET_PANICS.with(Cell::get) {
-                previous(info);
-            }
-        }));
-    });
+/// Whether this thread is inside [`parse`]'s catch: a panic now is bad
+/// input that [`parse`] turns into an error, not a bug to report.
+pub fn catching_parser_panic() -> bool {
+    CATCHING.with(Cell::get)
 }
 
 /// binrw's errors print a framed, coloured backtrace; keep the one line

@@ -9,6 +9,8 @@ pub mod fold_pickle;
 pub mod params_mat;
 pub mod pickle;
 
+pub use mat_access::catching_parser_panic;
+
 /// A file that could not be imported, and why. Imports collect these and go
 /// on with the rest.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

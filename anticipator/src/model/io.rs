@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use super::{Model, ModelError, ModelKind, Net, Normalisation, Shape};
+use crate::atomic_file::{write_atomically, AtomicWriteError};
 use crate::episode::Maneuver;
 use crate::features::FeatureLayout;
 use crate::setting::Setting;
@@ -92,18 +93,11 @@ pub fn card_path(weights: &Path) -> PathBuf {
     weights.with_extension("json")
 }
 
-/// The shipped anticipator: `$B4C_MODEL`, else
-/// `anticipator/models/f-rnn-el.safetensors` of this source tree.
-pub fn default_model_path() -> PathBuf {
-    match std::env::var_os("B4C_MODEL") {
-        Some(p) => PathBuf::from(p),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("models/f-rnn-el.safetensors"),
-    }
-}
-
-/// Loads the shipped anticipator (see [`default_model_path`]).
-pub fn load_default() -> Result<Model, ModelError> {
-    load(&default_model_path())
+/// The shipped anticipator: `anticipator/models/f-rnn-el.safetensors` of
+/// this source tree. (The CLI lets `$B4C_MODEL` stand in for it; the
+/// library reads no environment.)
+pub fn shipped_model_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("models/f-rnn-el.safetensors")
 }
 
 fn hex(bytes: &[u8]) -> String {
@@ -142,7 +136,8 @@ pub fn weights_bytes(model: &Model) -> Result<Vec<u8>, ModelError> {
         .map_err(|source| ModelError::Safetensors { path: "<memory>".into(), source })
 }
 
-/// Writes `path` (safetensors) and its card; fills the card's hash.
+/// Writes `path` (safetensors) and its card, each whole or not at all;
+/// fills the card's hash.
 pub fn save(model: &mut Model, path: &Path) -> Result<(), ModelError> {
     let bytes = weights_bytes(model)?;
     model.card.weights_sha256 = sha256_hex(&bytes);
@@ -153,10 +148,9 @@ pub fn save(model: &mut Model, path: &Path) -> Result<(), ModelError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
-    std::fs::write(path, &bytes).map_err(io_err(path))?;
-    let cp = card_path(path);
-    std::fs::write(&cp, card + "\n").map_err(io_err(&cp))?;
-    Ok(())
+    let atomic_err = |e: AtomicWriteError| ModelError::Io { path: e.path.display().to_string(), source: e.source };
+    write_atomically(path, &bytes).map_err(atomic_err)?;
+    write_atomically(&card_path(path), (card + "\n").as_bytes()).map_err(atomic_err)
 }
 
 /// Reads a model and its card, checking that they belong together.

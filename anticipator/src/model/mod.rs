@@ -24,7 +24,7 @@ use crate::episode::Maneuver;
 use crate::features::{FeatureLayout, OUTSIDE_DIMS};
 use crate::setting::Setting;
 use crate::sequence_model::SequenceModel;
-pub use io::{default_model_path, load, load_default, save, ModelCard, Provenance, TrainingRecord, CARD_FORMAT, CARD_FORMAT_VERSION};
+pub use io::{load, save, shipped_model_path, ModelCard, Provenance, TrainingRecord, CARD_FORMAT, CARD_FORMAT_VERSION};
 pub use net::{Arch, Net, Shape};
 
 /// LSTM units, as in the paper.
