@@ -107,3 +107,32 @@ pub fn grouped_folds(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::episode::Maneuver;
+    use crate::train::data::LabelledSequence;
+
+    fn split(actions: &[&str], sequences: Vec<LabelledSequence>) -> FoldSplit {
+        FoldSplit { sequences, actions: actions.iter().map(|a| a.to_string()).collect() }
+    }
+
+    #[test]
+    fn actions_must_be_the_setting_classes_in_order() {
+        assert_eq!(check_actions(&split(&["end_action", "lchange", "rchange"], vec![]), Setting::Lane), Ok(()));
+        let err = check_actions(&split(&["end_action", "rchange", "lchange"], vec![]), Setting::Lane).unwrap_err();
+        assert!(err.contains("are not the lane classes"), "{err}");
+        assert!(check_actions(&split(&["end_action", "lturn", "rturn"], vec![]), Setting::Lane).is_err());
+    }
+
+    #[test]
+    fn test_events_drop_padding_and_name_their_class() {
+        let padded = LabelledSequence { features: vec![vec![0.0], vec![1.0], vec![2.0]], labels: vec![0, 3, 3] };
+        let events = events_from_split(&split(&["end_action", "lturn", "rturn"], vec![padded]), Setting::Turns).unwrap();
+        assert_eq!(events, [Event { features: vec![vec![1.0], vec![2.0]], actual: Maneuver::RTurn }]);
+        let only_padding = LabelledSequence { features: vec![vec![0.0]], labels: vec![0] };
+        let err = events_from_split(&split(&["end_action", "lturn", "rturn"], vec![only_padding]), Setting::Turns).unwrap_err();
+        assert_eq!(err, "test sequence 0 has no labelled step");
+    }
+}
