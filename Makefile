@@ -32,10 +32,11 @@ demo: build
 	@echo "The shipped anticipator online over the simulated drive's episodes:"
 	$(B4C) eval --run $(OUT)/run.mcap
 
-# B4C_REQUIRE_RAY: the Ray generation test fails rather than skips without
-# .venv-ray, which setup-ray has just made.
+# setup and setup-ray have just made .venv and .venv-ray, so the tests that
+# need them must not skip (tests/common/require.rs); the data is required
+# only where the caller says so (.ci/run does).
 test: setup setup-ray
-	B4C_REQUIRE_RAY=1 $(CARGO) test --workspace --locked
+	B4C_REQUIRE_SUMO=1 B4C_REQUIRE_RAY=1 $(CARGO) test --workspace --locked
 
 bench: build
 	$(B4C) run --bench --repeat 5 --out $(OUT)/bench-run.mcap

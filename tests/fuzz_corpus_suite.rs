@@ -30,4 +30,12 @@ fn suite_corpus_never_panics() {
         }
     }
     assert!(seen >= 2, "fuzz/corpus/suite_toml holds {seen} inputs");
+    // The seeds are the shipped suites, and they parse.
+    for e in std::fs::read_dir(fuzz.join("corpus/suite_toml")).expect("the suite corpus") {
+        let path = e.expect("corpus entry").path();
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        if let Err(e) = spec::Suite::parse(&text, &path) {
+            panic!("{}: {e}", path.display());
+        }
+    }
 }

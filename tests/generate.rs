@@ -5,15 +5,17 @@
 //!
 //! One test in phases: each phase is a few worker processes on two cores,
 //! and running phases side by side would only slow each other. Without the
-//! project's `.venv` it prints a note and passes, unless
-//! `B4C_REQUIRE_SUMO=1`.
+//! project's `.venv` it skips, under `tests/common/require.rs`'s rule
+//! (`B4C_REQUIRE_SUMO=1` makes it fail).
 
+mod common;
 mod common_generate;
 
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common_generate::{b4c, generate_cmd, sumo_or_skip, tree};
+use common::require;
+use common_generate::{b4c, generate_cmd, tree};
 
 #[test]
 fn bad_options_fail_cleanly() {
@@ -50,7 +52,7 @@ fn bad_options_fail_cleanly() {
 
 #[test]
 fn generation_is_deterministic_resumable_and_verified() {
-    let Some(()) = sumo_or_skip() else { return };
+    let Some(_) = require::sumo() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let work = tmp.path().join("work");
     let n = 20;

@@ -4,9 +4,10 @@
 //! manifest and episode files byte for byte.
 //!
 //! Needs `.venv-ray` (`make setup-ray`; `make test` makes it) and SUMO's
-//! `.venv`. Without them it prints a note and passes, unless
-//! `B4C_REQUIRE_RAY=1` (which `make test` sets).
+//! `.venv`. Without them it skips, under `tests/common/require.rs`'s rule
+//! (`B4C_REQUIRE_RAY=1` / `B4C_REQUIRE_SUMO=1` make it fail).
 
+mod common;
 mod common_generate;
 
 use std::net::{TcpListener, TcpStream};
@@ -16,23 +17,11 @@ use std::time::{Duration, Instant};
 
 use std::os::unix::process::CommandExt;
 
-use common_generate::{b4c, generate_cmd, sumo_or_skip, tree};
+use common::require;
+use common_generate::{b4c, generate_cmd, tree};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn ray_venv_or_skip() -> Option<PathBuf> {
-    let venv = repo().join(".venv-ray");
-    if venv.join("bin/ray").is_file() {
-        return Some(venv);
-    }
-    let msg = format!("{} has no Ray; run `make setup-ray`", venv.display());
-    if std::env::var("B4C_REQUIRE_RAY").is_ok_and(|v| v == "1") {
-        panic!("{msg}");
-    }
-    eprintln!("note: skipping generate_ray: {msg}");
-    None
 }
 
 /// A Ray head started by this test (`ray start --head --block`, in its own
@@ -101,8 +90,8 @@ fn start_head(venv: &Path) -> (RayHead, String) {
 
 #[test]
 fn ray_generation_matches_the_local_run() {
-    let Some(venv) = ray_venv_or_skip() else { return };
-    let Some(()) = sumo_or_skip() else { return };
+    let Some(venv) = require::ray() else { return };
+    let Some(_) = require::sumo() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let work = tmp.path().join("work");
     let n = 10;

@@ -3,11 +3,11 @@
 
 mod common;
 
-use common::{data_root, json_line, run, stderr};
+use common::{json_line, require, run, stderr};
 
 #[test]
 fn train_then_eval_writes_a_model_that_loads_and_scores() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let folds = data.join("folds");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lane.safetensors");
@@ -36,13 +36,20 @@ fn train_then_eval_writes_a_model_that_loads_and_scores() {
     let o = run(&["eval", "--model", out.to_str().unwrap(), "--fold", "2", "--folds", folds.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json_line(&o);
-    assert_eq!(j["events"], 76);
-    assert!(j["f1"].as_f64().unwrap() >= 0.0);
+    assert_eq!((j["events"].as_u64(), j["fold"].as_u64(), j["setting"].as_str()), (Some(76), Some(2), Some("lane")), "{j}");
+    let num = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
+    let (pr, re) = (num(&j, "pr"), num(&j, "re"));
+    assert!((num(&j, "f1") - 2.0 * pr * re / (pr + re)).abs() < 1e-12, "f1 is the macro figures' harmonic mean: {j}");
+    // Four epochs of seed 1 pick the threshold 0.3 on validation, where it
+    // is also the best of the test fold's grid; the score is the weights'.
+    assert_eq!(num(&j, "threshold"), f64::from(0.3f32), "{j}");
+    assert_eq!(j["best_on_test"]["f1"], j["f1"], "{j}");
+    assert!((num(&j, "f1") - 0.49812617114303565).abs() < 1e-9, "{j}");
 }
 
 #[test]
 fn eval_refuses_a_model_without_its_card() {
-    let Some(_) = data_root() else { return };
+    let Some(_) = require::real_data() else { return };
     let dir = tempfile::tempdir().unwrap();
     let weights = dir.path().join("lonely.safetensors");
     std::fs::copy(
@@ -57,11 +64,12 @@ fn eval_refuses_a_model_without_its_card() {
 
 #[test]
 fn the_shipped_anticipator_meets_the_paper_on_its_test_fold() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let o = run(&["eval", "--folds", data.join("folds").to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json_line(&o);
     assert_eq!(j["setting"], "all_new_features");
+    assert_eq!((j["events"].as_u64(), j["fold"].as_u64()), (Some(94), Some(1)), "{j}");
     // Picked on validation events, scored once on the test fold.
     assert!(j["f1"].as_f64().unwrap() >= 0.80, "{j}");
 }
@@ -71,5 +79,13 @@ fn bench_infer_prints_microseconds_per_update() {
     let o = run(&["bench", "infer", "--updates", "2000"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json_line(&o);
-    assert!(j["update_us_median"].as_f64().unwrap() > 0.0);
+    assert_eq!(j["bench"], "infer");
+    assert_eq!((j["updates"].as_u64(), j["members"].as_u64()), (Some(2000), Some(1)), "{j}");
+    assert!(j["model"].as_str().is_some_and(|m| m.ends_with("anticipator/models/f-rnn-el.safetensors")), "{j}");
+    let num = |k: &str| j[k].as_f64().unwrap_or_else(|| panic!("{k} in {j}"));
+    assert!(num("update_us_median") > 0.0 && num("update_us_median") <= num("update_us_p90"), "{j}");
+    assert!(num("update_us_mean") > 0.0 && j.get("load_average_1m").is_some(), "{j}");
+    // The timed updates are real ones: the sum of their class-1
+    // probabilities over the bench's fixed inputs is the shipped model's.
+    assert!((num("checksum") - 1020.9859008789062).abs() < 1e-3, "{j}");
 }

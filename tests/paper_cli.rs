@@ -3,11 +3,11 @@
 
 mod common;
 
-use common::{data_root, run, stderr};
+use common::{require, run, stderr};
 
 #[test]
 fn paper_writes_rows_under_both_protocols() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let dir = tempfile::tempdir().unwrap();
     let o = run(&[
         "paper", "--data", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(),
@@ -25,7 +25,11 @@ fn paper_writes_rows_under_both_protocols() {
         assert_eq!(row["protocol"], protocol);
         assert_eq!(row["setting"], "turns");
         assert_eq!(row["folds"], 2);
-        assert!(row["f1"]["mean"].as_f64().is_some() && row["f1"]["se"].as_f64().is_some());
+        assert_eq!(row["per_fold"].as_array().map(Vec::len), Some(2), "one entry per fold: {row}");
+        for metric in ["pr", "re", "f1", "fpp"] {
+            let (mean, se) = (row[metric]["mean"].as_f64(), row[metric]["se"].as_f64());
+            assert!(mean.is_some_and(|m| (0.0..=1.0).contains(&m)) && se.is_some_and(|s| s >= 0.0), "{metric}: {row}");
+        }
     }
     let md = std::fs::read_to_string(dir.path().join("paper.md")).unwrap();
     assert!(md.contains("| turns | f-rnn-el |"), "{md}");
@@ -34,7 +38,7 @@ fn paper_writes_rows_under_both_protocols() {
 
 #[test]
 fn paper_merges_earlier_reports_without_training() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let (a, b, merged) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     for (dir, setting) in [(&a, "turns"), (&b, "lane")] {
         let o = run(&[

@@ -9,7 +9,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{data_root, run, stderr};
+use common::{require, run, stderr};
 
 /// Width, height and RGBA pixels of a PNG.
 fn decode(path: &Path) -> (u32, u32, Vec<[u8; 4]>) {
@@ -26,7 +26,7 @@ fn decode(path: &Path) -> (u32, u32, Vec<[u8; 4]>) {
 
 #[test]
 fn paper_draws_f1_threshold_and_confusion_figures() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("paper");
     let o = run(&[

@@ -6,7 +6,7 @@ use common::*;
 
 #[test]
 fn features_check_matches_the_published_folds_from_params_and_from_mcap() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let params = data.join("params");
     let reference = data.join("folds/all_new_features");
     let p = params.to_str().unwrap();
@@ -39,7 +39,7 @@ fn features_check_matches_the_published_folds_from_params_and_from_mcap() {
 
 #[test]
 fn corrupt_files_are_listed_and_the_rest_imported() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let src = data.join("params/lchange/20141019_132535_1229_1379/new_param_20141019_132535_1229_1379.mat");
     let bytes = std::fs::read(&src).unwrap();
     let tmp = tempfile::tempdir().unwrap();
@@ -71,7 +71,7 @@ fn corrupt_files_are_listed_and_the_rest_imported() {
 
 #[test]
 fn split_of_the_real_events_keeps_drives_apart_and_every_class_in_every_fold() {
-    let Some(data) = data_root() else { return };
+    let Some(data) = require::real_data() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("split.json");
     let params = data.join("params");

@@ -16,8 +16,8 @@
 //! message with a required field taken out must be rejected (and a schema
 //! that requires nothing fails the test, since nothing could fail it).
 //!
-//! Without `.venv` (or without jsonschema in it) the test prints a note and
-//! passes, unless `B4C_REQUIRE_DATA=1` or `B4C_REQUIRE_SUMO=1` (CI).
+//! Without `.venv` (or without jsonschema in it) the test skips, under
+//! `tests/common/require.rs`'s rule (`B4C_REQUIRE_SUMO=1` makes it fail).
 
 mod common;
 
@@ -26,7 +26,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{b4c, stderr, stdout, GRID_SCENARIO};
+use common::{b4c, require, stderr, stdout, GRID_SCENARIO};
 
 /// Every channel a run file has; each must be present with messages, so a
 /// channel that stops being written (or one whose messages a short drive
@@ -105,36 +105,6 @@ for ch in manifest:
 print(json.dumps(out))
 "#;
 
-fn required() -> bool {
-    ["B4C_REQUIRE_DATA", "B4C_REQUIRE_SUMO"].iter().any(|v| std::env::var(v).is_ok_and(|x| x == "1"))
-}
-
-fn skip(why: &str) {
-    if required() {
-        panic!("{why}");
-    }
-    eprintln!("note: skipping recording_schemas: {why}");
-}
-
-/// The venv's Python, if it has jsonschema 4.
-fn validator_python() -> Option<PathBuf> {
-    let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    if !py.exists() {
-        skip(&format!("{} is missing (make setup)", py.display()));
-        return None;
-    }
-    let o = Command::new(&py)
-        .args(["-c", "import importlib.metadata as m; print(m.version('jsonschema'))"])
-        .output()
-        .expect("the venv's python runs");
-    let version = String::from_utf8_lossy(&o.stdout).trim().to_string();
-    if !o.status.success() || !version.starts_with("4.") {
-        skip(&format!("jsonschema 4 is not in .venv (found {version:?}; make setup installs requirements.txt)"));
-        return None;
-    }
-    Some(py)
-}
-
 /// One channel of the file: its schema record and its message bodies.
 struct Channel {
     topic: String,
@@ -195,7 +165,7 @@ fn write_manifest(dir: &Path, chans: &BTreeMap<u16, Channel>) -> PathBuf {
 
 #[test]
 fn every_run_file_message_is_valid_for_its_schema() {
-    let Some(py) = validator_python() else { return };
+    let Some(py) = require::sumo_python_with("jsonschema", "4.") else { return };
     let dir = tempfile::tempdir().expect("tempdir");
     let scenario = dir.path().join("grid-test.toml");
     std::fs::write(&scenario, GRID_SCENARIO).expect("write scenario");

@@ -6,16 +6,16 @@
 //! and windows. `--spawn` starts the viewer it finds, and says so plainly
 //! when there is none.
 //!
-//! Without `.venv` (or without rerun in it) the test prints a note and
-//! passes, unless `B4C_REQUIRE_DATA=1` or `B4C_REQUIRE_SUMO=1` (CI).
+//! Without `.venv` (or without rerun-sdk 0.36 in it) the test skips, under
+//! `tests/common/require.rs`'s rule (`B4C_REQUIRE_SUMO=1` makes it fail).
 
 mod common;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-use common::{b4c, stderr, stdout, GRID_SCENARIO as SCENARIO};
+use common::{b4c, require, stderr, stdout, GRID_SCENARIO as SCENARIO};
 
 
 /// Reads an .rrd with rerun-sdk and prints, per entity: archetypes, rows,
@@ -39,34 +39,6 @@ for c in RrdReader(sys.argv[1]).stream().to_chunks():
             e["scalars"] += [v[0] if v else None for v in rb.column(name).to_pylist()]
 print(json.dumps(out))
 "#;
-
-fn required() -> bool {
-    ["B4C_REQUIRE_DATA", "B4C_REQUIRE_SUMO"].iter().any(|v| std::env::var(v).is_ok_and(|x| x == "1"))
-}
-
-fn skip(why: &str) {
-    if required() {
-        panic!("{why}");
-    }
-    eprintln!("note: skipping rerun_rrd: {why}");
-}
-
-/// The venv's Python, if it has rerun-sdk 0.36 (the reader must match
-/// the writer's format version).
-fn rerun_python() -> Option<PathBuf> {
-    let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    if !py.exists() {
-        skip(&format!("{} is missing (make setup)", py.display()));
-        return None;
-    }
-    let o = Command::new(&py).args(["-c", "import rerun; print(rerun.__version__)"]).output().ok()?;
-    let version = String::from_utf8_lossy(&o.stdout).trim().to_string();
-    if !o.status.success() || !version.starts_with("0.36.") {
-        skip(&format!("rerun-sdk 0.36 is not in .venv (found {version:?}; make setup installs requirements.txt)"));
-        return None;
-    }
-    Some(py)
-}
 
 /// The README's entity-path table: `path -> archetype`.
 fn readme_entities() -> BTreeMap<String, String> {
@@ -101,7 +73,7 @@ fn summary_json(o: &std::process::Output) -> serde_json::Value {
 
 #[test]
 fn run_writes_a_rerun_recording_the_sdk_reads() {
-    let Some(py) = rerun_python() else { return };
+    let Some(py) = require::sumo_python_with("rerun-sdk", "0.36.") else { return };
     let dir = tempfile::tempdir().expect("tempdir");
     let scenario = dir.path().join("rerun-test.toml");
     std::fs::write(&scenario, SCENARIO).expect("write scenario");
@@ -200,7 +172,7 @@ fn run_writes_a_rerun_recording_the_sdk_reads() {
 
 #[test]
 fn spawn_without_a_viewer_and_bad_paths_fail_cleanly() {
-    if rerun_python().is_none() {
+    if require::sumo_python_with("rerun-sdk", "0.36.").is_none() {
         return;
     }
     let dir = tempfile::tempdir().expect("tempdir");

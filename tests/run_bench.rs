@@ -3,25 +3,12 @@
 //! that its figures are the ones its rounds make (medians, ratios), not how
 //! fast anything is: the speed targets are `make bench`'s to check.
 //!
-//! Without `.venv` the test prints a note and passes, unless
-//! `B4C_REQUIRE_DATA=1` or `B4C_REQUIRE_SUMO=1` (CI).
+//! Without `.venv` it skips, under `tests/common/require.rs`'s rule
+//! (`B4C_REQUIRE_SUMO=1` makes it fail).
 
 mod common;
 
-use std::path::Path;
-
-use common::{b4c, stderr, stdout, GRID_SCENARIO};
-
-
-fn venv_ready() -> bool {
-    if Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python").exists() {
-        return true;
-    }
-    let required = ["B4C_REQUIRE_DATA", "B4C_REQUIRE_SUMO"].iter().any(|v| std::env::var(v).is_ok_and(|x| x == "1"));
-    assert!(!required, ".venv is missing (make setup)");
-    eprintln!("note: skipping run_bench: .venv is missing (make setup)");
-    false
-}
+use common::{b4c, require, stderr, stdout, GRID_SCENARIO};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -30,9 +17,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 #[test]
 fn bench_reports_each_round_and_their_medians() {
-    if !venv_ready() {
-        return;
-    }
+    let Some(_) = require::sumo() else { return };
     let dir = tempfile::tempdir().expect("tempdir");
     let scenario = dir.path().join("bench-test.toml");
     std::fs::write(&scenario, GRID_SCENARIO).expect("write scenario");

@@ -33,6 +33,7 @@ fn sweep(out: &Path) -> std::process::Output {
 
 #[test]
 fn tiny_sweep_end_to_end_and_deterministic() {
+    let Some(_) = require::sumo() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let a = tmp.path().join("a");
     let o = sweep(&a);
@@ -63,11 +64,24 @@ fn tiny_sweep_end_to_end_and_deterministic() {
     }
     let expected: Vec<&str> = s["expectations"].as_array().unwrap().iter().map(|e| e["metric"].as_str().unwrap()).collect();
     assert_eq!(expected, vec!["fpp"]);
-    for e in s["expectations"].as_array().unwrap() {
-        assert!(["monotone", "monotone_within_ci", "not_monotone"].contains(&e["verdict"].as_str().unwrap()), "{e}");
-        assert_eq!(e["direction"], "increasing");
-        assert!(e["clear_trend"].is_boolean());
-    }
+    // The verdict, worked out here from the two points' fpp and intervals
+    // (an increasing expectation): a rise is monotone, a fall inside the
+    // intervals monotone within them, a fall beyond them not monotone.
+    let fpp: Vec<(f64, f64, f64)> =
+        points.iter().map(|p| (p["fpp"]["value"].as_f64().unwrap(), p["fpp"]["lo"].as_f64().unwrap(), p["fpp"]["hi"].as_f64().unwrap())).collect();
+    let ((v0, lo0, hi0), (v1, lo1, hi1)) = (fpp[0], fpp[1]);
+    let (verdict, reversals) = if v1 >= v0 {
+        ("monotone", 0)
+    } else if hi1 < lo0 {
+        ("not_monotone", 1)
+    } else {
+        ("monotone_within_ci", 1)
+    };
+    let e = &s["expectations"][0];
+    assert_eq!(e["direction"], "increasing");
+    assert_eq!(e["verdict"], verdict, "fpp {fpp:?}: {e}");
+    assert_eq!(e["reversals"].as_array().map(Vec::len), Some(reversals), "{e}");
+    assert_eq!(e["clear_trend"], lo1 > hi0, "fpp {fpp:?}: {e}");
 
     let md = std::fs::read_to_string(a.join("stress.md")).unwrap();
     assert!(md.contains("## Expected monotone curves") && md.contains("## distraction-rate-per-min (per min)") && md.contains("![distraction-rate-per-min](distraction-rate-per-min.png)"), "{md}");

@@ -14,6 +14,7 @@ fn root() -> &'static Path {
 
 #[test]
 fn smoke_passes_tight_bound_fails_and_bless_fixes_it() {
+    let Some(_) = require::sumo() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let out_s = out.to_str().unwrap();
@@ -76,6 +77,7 @@ fn malformed_suites_are_located_errors() {
 
 #[test]
 fn drives_that_once_collided_stay_clear() {
+    let Some(_) = require::sumo() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let suite = root().join("scenarios/suites/traffic.toml");
     let junit = tmp.path().join("traffic.xml");
@@ -90,6 +92,7 @@ fn drives_that_once_collided_stay_clear() {
 
 #[test]
 fn ground_truth_holds_on_every_network_kind() {
+    let Some(_) = require::sumo() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let suite = root().join("scenarios/suites/ground_truth.toml");
     let junit = tmp.path().join("gt.xml");

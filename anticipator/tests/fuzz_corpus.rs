@@ -13,6 +13,9 @@ use anticipator::import::{features_mat, pickle};
 use anticipator::model::io::{from_parts, sha256_hex};
 use anticipator::Maneuver;
 
+#[path = "../../tests/common/require.rs"]
+mod require;
+
 /// Every committed input of `target`: its seeds and its crashers.
 fn inputs(target: &str) -> Vec<(PathBuf, Vec<u8>)> {
     let fuzz = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz");
@@ -42,12 +45,17 @@ fn replay(target: &str, min_seeds: usize, f: impl Fn(&[u8])) {
 }
 
 #[test]
-fn pickle_corpus_never_panics() {
+fn pickle_corpus_never_panics_and_the_seeds_read() {
     replay("pickle", 5, |data| {
         if let Ok(v) = pickle::parse(data) {
             let _ = NdArray::from_value(&v);
         }
     });
+    // The seeds are valid pickles: a corpus that no longer parses would
+    // fuzz only the error paths.
+    for (path, bytes) in inputs("pickle").iter().filter(|(p, _)| p.to_string_lossy().contains("/corpus/")) {
+        pickle::parse(bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
 }
 
 #[test]
@@ -83,10 +91,13 @@ fn mat_corpus_never_panics() {
 }
 
 #[test]
-fn episode_mcap_corpus_never_panics() {
+fn episode_mcap_corpus_never_panics_and_the_seed_reads() {
     replay("episode_mcap", 1, |data| {
         let _ = anticipator::episode_mcap::read_episode_from_bytes(data);
     });
+    let (path, bytes) = inputs("episode_mcap").into_iter().find(|(p, _)| p.ends_with("synthetic-40-frames.mcap")).expect("the seed");
+    let episode = anticipator::episode_mcap::read_episode_from_bytes(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(episode.frame_count(), 40, "{}", path.display());
 }
 
 /// As fuzz/src/harness.rs: card JSON, a NUL, the safetensors bytes; loaded
@@ -165,14 +176,8 @@ fn a_compressed_element_declaring_gigabytes_is_refused_before_matrw_reads_it() {
 /// sample for CI time; tests/real_data_import.rs imports all 594 events.
 #[test]
 fn every_real_mat_file_passes_the_size_guard() {
-    let root = std::env::var_os("B4C_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/brain4cars"));
-    let Ok((files, _)) = anticipator::import::params_mat::list_params_files(&root.join("params")) else {
-        assert!(std::env::var("B4C_REQUIRE_DATA").as_deref() != Ok("1"), "B4C_REQUIRE_DATA=1 but {} is missing", root.display());
-        eprintln!("skipped: no data at {}", root.display());
-        return;
-    };
+    let Some(root) = require::real_data() else { return };
+    let (files, _) = anticipator::import::params_mat::list_params_files(&root.join("params")).expect("the params folder lists");
     let guard_words = ["declares", "promise more elements", "nested more than", "inflates past", "MAT header", "endian indicator"];
     for f in files.iter().step_by(10) {
         let bytes = std::fs::read(&f.path).expect("read");

@@ -48,8 +48,20 @@ fn run_file_corpus_never_panics_and_the_seed_reads() {
     assert_eq!(run.episodes.len(), 1);
 }
 
+/// The committed seeds of `target` (not its crashers), as text.
+fn seeds(target: &str) -> Vec<(PathBuf, String)> {
+    inputs(target)
+        .into_iter()
+        .filter(|(p, _)| p.to_string_lossy().contains("/corpus/"))
+        .map(|(p, b)| {
+            let text = String::from_utf8(b).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            (p, text)
+        })
+        .collect()
+}
+
 #[test]
-fn scenario_corpus_never_panics() {
+fn scenario_corpus_never_panics_and_the_seeds_parse() {
     replay("scenario_toml", 2, |data| {
         if let Ok(text) = std::str::from_utf8(data) {
             if let Ok(sc) = Scenario::parse(text, "fuzz.toml") {
@@ -58,10 +70,14 @@ fn scenario_corpus_never_panics() {
             }
         }
     });
+    // Valid seeds, so the fuzzer starts from inputs that reach past parsing.
+    for (path, text) in seeds("scenario_toml") {
+        Scenario::parse(&text, "seed.toml").unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
 }
 
 #[test]
-fn profile_corpus_never_panics() {
+fn profile_corpus_never_panics_and_the_seed_parses() {
     replay("profile_toml", 1, |data| {
         if let Ok(text) = std::str::from_utf8(data) {
             if let Ok(p) = DriverProfile::from_toml_str(text, "fuzz.toml") {
@@ -69,4 +85,7 @@ fn profile_corpus_never_panics() {
             }
         }
     });
+    for (path, text) in seeds("profile_toml") {
+        DriverProfile::from_toml_str(&text, "seed.toml").unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
 }

@@ -1,28 +1,17 @@
-//! Calibration on the real `params` events (skipped with a note when the
-//! data is absent, unless B4C_REQUIRE_DATA=1).
-
-use std::path::PathBuf;
+//! Calibration on the real `params` events (skipped without the data,
+//! under `tests/common/require.rs`'s rule).
 
 use anticipator::import::params_mat::{list_params_files, read_params_file};
 use sim::calibrate::fit_profile;
 use sim::head::DriverProfile;
 
-fn params_dir() -> Option<PathBuf> {
-    let root = std::env::var_os("B4C_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/brain4cars"));
-    let dir = root.join("params");
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    assert!(std::env::var("B4C_REQUIRE_DATA").as_deref() != Ok("1"), "B4C_REQUIRE_DATA=1 but {} is missing", dir.display());
-    eprintln!("skipped: {} is missing", dir.display());
-    None
-}
+#[path = "../../tests/common/require.rs"]
+mod require;
 
 #[test]
 fn the_committed_default_is_the_fit_of_the_real_data() {
-    let Some(dir) = params_dir() else { return };
+    let Some(data) = require::real_data() else { return };
+    let dir = data.join("params");
     let (files, _) = list_params_files(&dir).unwrap();
     let episodes: Vec<_> = files.iter().filter_map(|f| read_params_file(f).ok()).collect();
     assert_eq!(episodes.len(), 594);

@@ -4,26 +4,20 @@
 //! runs give the same bytes, and bad inputs fail cleanly without output.
 //!
 //! libsumo is one simulation per process: everything is one test in
-//! phases. Without `.venv` it prints a note and passes, unless
-//! `B4C_REQUIRE_SUMO=1`.
+//! phases. Without `.venv` it skips, under `tests/common/require.rs`'s rule
+//! (`B4C_REQUIRE_SUMO=1` makes it fail).
 
-use std::io::Write;
 
 use anticipator::Maneuver;
 use sim::run::{self, RunOptions};
 use sim::Scenario;
 
-fn env_or_skip() -> Option<sim::python_env::PythonEnv> {
-    match sim::python_env::find() {
-        Ok(env) => Some(env),
-        Err(err) => {
-            if std::env::var("B4C_REQUIRE_SUMO").is_ok_and(|v| v == "1") {
-                panic!("{err}");
-            }
-            let _ = writeln!(std::io::stderr(), "note: skipping sim_run: {err}");
-            None
-        }
-    }
+#[path = "../../tests/common/require.rs"]
+mod require;
+
+/// The environment sim finds itself, under the one skip-or-require rule.
+fn sumo_env() -> Option<sim::python_env::PythonEnv> {
+    require::or_skip(require::Need::Sumo, sim::python_env::find().map_err(|e| e.to_string()))
 }
 
 /// A single-lane-per-direction grid at 50 km/h: a scripted lane change is
@@ -60,7 +54,7 @@ static SUMO_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// 0.2 s of when b4c began executing it, with nothing labelled besides.
 #[test]
 fn scripted_maneuvers_are_labelled_within_0_2_s() {
-    let Some(env) = env_or_skip() else { return };
+    let Some(env) = sumo_env() else { return };
     let _lock = SUMO_LOCK.lock().unwrap_or_else(|p| p.into_inner());
     let work = tempfile::tempdir().expect("tempdir");
     let sc = Scenario::parse(SCRIPTED, "scripted.toml").expect("scenario");
@@ -86,7 +80,7 @@ fn scripted_maneuvers_are_labelled_within_0_2_s() {
 
 #[test]
 fn simulated_runs() {
-    let Some(env) = env_or_skip() else { return };
+    let Some(env) = sumo_env() else { return };
     let _lock = SUMO_LOCK.lock().unwrap_or_else(|p| p.into_inner());
     let work = tempfile::tempdir().expect("tempdir");
     let opts = |out: Option<std::path::PathBuf>| RunOptions { out, ..RunOptions::new(work.path()) };

@@ -6,11 +6,10 @@
 //! a test added later cannot overlap it. (This file is its own test binary,
 //! hence its own process; the crate's unit tests never start SUMO.)
 //!
-//! Without `.venv` the SUMO tests print a note and pass, unless
-//! `B4C_REQUIRE_SUMO=1` or `B4C_REQUIRE_DATA=1` makes that a failure.
+//! Without `.venv` the SUMO tests skip, under `tests/common/require.rs`'s
+//! rule (`B4C_REQUIRE_SUMO=1` makes them fail).
 
 use std::fs;
-use std::io::Write;
 use std::path::Path;
 use std::sync::Mutex;
 
@@ -19,22 +18,12 @@ use sim::sumo::{LonLat, Preflight, Sumo, SumoError, SumoTools, VehicleSpec, LIBS
 
 static SUMO_LOCK: Mutex<()> = Mutex::new(());
 
-fn env_or_skip(test: &str) -> Option<PythonEnv> {
-    match python_env::find() {
-        Ok(env) => Some(env),
-        Err(err) => {
-            let required = ["B4C_REQUIRE_SUMO", "B4C_REQUIRE_DATA"]
-                .iter()
-                .any(|v| std::env::var(v).is_ok_and(|x| x == "1"));
-            if required {
-                panic!("{test}: {err}");
-            }
-            // Straight to stderr: eprintln! is captured by the test
-            // harness and only shown for failures.
-            let _ = writeln!(std::io::stderr(), "note: skipping {test}: {err}");
-            None
-        }
-    }
+#[path = "../../tests/common/require.rs"]
+mod require;
+
+/// The environment sim finds itself, under the one skip-or-require rule.
+fn sumo_env() -> Option<PythonEnv> {
+    require::or_skip(require::Need::Sumo, python_env::find().map_err(|e| e.to_string()))
 }
 
 fn strings(args: &[&str]) -> Vec<String> {
@@ -106,9 +95,7 @@ fn start_without_tools_is_an_error_not_a_panic() {
 
 #[test]
 fn sumo_runs_in_process() {
-    let Some(env) = env_or_skip("sumo_runs_in_process") else {
-        return;
-    };
+    let Some(env) = sumo_env() else { return };
     let _lock = SUMO_LOCK.lock().unwrap_or_else(|p| p.into_inner());
     let tools = SumoTools::locate(&env).expect("eclipse-sumo in the venv");
     for tool in [tools.netconvert(), tools.duarouter(), tools.random_trips()] {

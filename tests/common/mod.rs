@@ -1,8 +1,10 @@
-//! Shared by the end-to-end tests: the binary, the real data, and the rule
-//! that missing data skips a test unless B4C_REQUIRE_DATA=1 makes it fail.
+//! Shared by the end-to-end tests: the binary, its output, a short
+//! scenario, and (in `require`) the one skip-or-require rule for the data,
+//! SUMO and Ray.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+pub mod require;
+
 use std::process::{Command, Output};
 
 pub fn b4c() -> Command {
@@ -19,22 +21,6 @@ pub fn stdout(o: &Output) -> String {
 
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// The Brain4Cars data, or `None` (with a note) when it is absent and not
-/// required.
-pub fn data_root() -> Option<PathBuf> {
-    let dir = std::env::var_os("B4C_DATA").map(PathBuf::from).unwrap_or_else(|| {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/brain4cars")
-    });
-    if dir.join("params").is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("B4C_REQUIRE_DATA").is_ok_and(|v| v == "1") {
-        panic!("B4C_REQUIRE_DATA=1 but the Brain4Cars data is not at {}", dir.display());
-    }
-    eprintln!("skipped: the Brain4Cars data is not at {} (set B4C_DATA)", dir.display());
-    None
 }
 
 /// The one JSON line a command printed.

@@ -1,4 +1,5 @@
-//! Helpers of the generation tests (tests/generate.rs, tests/generate_ray.rs).
+//! Helpers of the generation tests (tests/generate.rs, tests/generate_ray.rs);
+//! whether SUMO and Ray are there is `tests/common/require.rs`'s to say.
 
 #![allow(dead_code)]
 
@@ -8,21 +9,6 @@ use std::process::{Command, Stdio};
 
 pub fn b4c() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_b4c"))
-}
-
-/// `Some` when the project's SUMO environment is there; else a note (or a
-/// failure under `B4C_REQUIRE_SUMO=1`).
-pub fn sumo_or_skip() -> Option<()> {
-    match sim::python_env::find() {
-        Ok(_) => Some(()),
-        Err(err) => {
-            if std::env::var("B4C_REQUIRE_SUMO").is_ok_and(|v| v == "1") {
-                panic!("{err}");
-            }
-            eprintln!("note: skipping: {err}");
-            None
-        }
-    }
 }
 
 /// The small data set every generation test makes: 5-episode shards (so a
