@@ -51,10 +51,21 @@ fn pickle_corpus_never_panics_and_the_seeds_read() {
             let _ = NdArray::from_value(&v);
         }
     });
-    // The seeds are valid pickles: a corpus that no longer parses would
-    // fuzz only the error paths.
-    for (path, bytes) in inputs("pickle").iter().filter(|(p, _)| p.to_string_lossy().contains("/corpus/")) {
-        pickle::parse(bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    // The seeds reach where they were made to (fuzz/make_pickle_seeds.py):
+    // the arrays read as numpy arrays; the mixed values hold 2**63 and
+    // -(2**70), which every protocol's encoding must refuse as too wide.
+    let seeds: Vec<(PathBuf, Vec<u8>)> = inputs("pickle").into_iter().filter(|(p, _)| p.to_string_lossy().contains("/corpus/")).collect();
+    let named = |prefix: &'static str| seeds.iter().filter(move |(p, _)| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with(prefix)));
+    assert_eq!((named("arrays-").count(), named("values-").count()), (2, 5), "{seeds:?}");
+    for (path, bytes) in named("arrays-") {
+        let v = pickle::parse(bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let pickle::Value::List(items) = v else { panic!("{}: not a list", path.display()) };
+        let shapes: Vec<Vec<usize>> = items.iter().map(|a| NdArray::from_value(a).expect("an array").shape().to_vec()).collect();
+        assert_eq!(shapes, [vec![2, 3], vec![2], vec![2]], "{}", path.display());
+    }
+    for (path, bytes) in named("values-") {
+        let e = pickle::parse(bytes).expect_err("2**63 does not fit");
+        assert!(e.to_string().contains("does not fit in 64 bits"), "{}: {e}", path.display());
     }
 }
 
