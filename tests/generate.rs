@@ -150,7 +150,11 @@ fn generation_is_deterministic_resumable_and_verified() {
     // data set has windows to train on.
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(s["events"].as_u64().unwrap() > 0 && s["validation_events"].as_u64().unwrap() > 0, "{s}");
+    // Every episode is an event; the default validation share of the
+    // drives is held out; each training event comes with its prefixes,
+    // classes balanced by repetition.
+    assert_eq!((s["events"].as_u64(), s["train_events"].as_u64(), s["validation_events"].as_u64()), (Some(20), Some(16), Some(4)), "{s}");
+    assert_eq!((s["episodes_without_windows"].as_u64(), s["train_sequences"].as_u64()), (Some(0), Some(104)), "{s}");
     assert!(s["validation"]["f1"].as_f64().is_some_and(|f| (0.0..=1.0).contains(&f)), "{s}");
     assert!(model.is_file());
 }

@@ -16,7 +16,9 @@ fn features_check_matches_the_published_folds_from_params_and_from_mcap() {
     assert!(o.status.success(), "{}", stderr(&o));
     let from_params = json_line(&o);
     assert_eq!(from_params["events"], 561, "{from_params}");
-    assert!(from_params["matched"].as_u64().unwrap() >= 350, "{from_params}");
+    // 350 of the 561 events are found among the published sequences, each
+    // equal to six digits.
+    assert_eq!(from_params["matched"], 350, "{from_params}");
     assert!(from_params["max_abs_diff"].as_f64().unwrap() <= 1e-4, "{from_params}");
     assert_eq!(from_params["exact_at_6_digits"], 350, "{from_params}");
 
