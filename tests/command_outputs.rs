@@ -95,32 +95,37 @@ fn features_extract_writes_one_line_per_event_in_each_layout() {
     let Some(data) = require::real_data() else { return };
     let params = data.join("params");
     let tmp = tempfile::tempdir().unwrap();
-    for (layout, name, dims) in [("head-pose16", "head_pose16", 16), ("face13", "face13", 13)] {
-        let out = tmp.path().join(format!("{layout}.jsonl"));
-        let o = run(&["features", "extract", "--params", params.to_str().unwrap(), "--layout", layout, "--out", out.to_str().unwrap()]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let text = std::fs::read_to_string(&out).unwrap();
+    // One layout to a file, the other to standard output (`--out -`, the
+    // default): both ways of writing, for two extractions' cost.
+    let file = tmp.path().join("head-pose16.jsonl");
+    let o = run(&["features", "extract", "--params", params.to_str().unwrap(), "--out", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.stdout.is_empty(), "with --out FILE nothing goes to stdout");
+    let head_pose16 = std::fs::read_to_string(&file).unwrap();
+    let o = run(&["features", "extract", "--params", params.to_str().unwrap(), "--layout", "face13"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let face13 = stdout(&o);
+    let mut events = Vec::new();
+    for (text, name, dims) in [(&head_pose16, "head_pose16", 16), (&face13, "face13", 13)] {
         let lines: Vec<Value> = text.lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}"))).collect();
-        assert_eq!(lines.len(), 594, "{layout}: one line per event");
+        assert_eq!(lines.len(), 594, "{name}: one line per event");
         let mut empty = 0;
         for l in &lines {
             for key in ["event", "maneuver", "layout", "features"] {
-                assert!(l.get(key).is_some(), "{layout}: no {key} in {l}");
+                assert!(l.get(key).is_some(), "{name}: no {key} in {l}");
             }
             assert_eq!(l["layout"], name);
             let windows = l["features"].as_array().unwrap();
             empty += usize::from(windows.is_empty());
-            assert!(windows.iter().all(|w| w.as_array().is_some_and(|w| w.len() == dims)), "{layout}: {}", l["event"]);
+            assert!(windows.iter().all(|w| w.as_array().is_some_and(|w| w.len() == dims)), "{name}: {}", l["event"]);
         }
         // The same 33 events as eval's too_short have no full window.
-        assert_eq!(empty, 33, "{layout}");
-        let lchange = lines.iter().filter(|l| l["maneuver"] == "lchange").count();
-        assert_eq!(lchange, 124, "{layout}");
+        assert_eq!(empty, 33, "{name}");
+        assert_eq!(lines.iter().filter(|l| l["maneuver"] == "lchange").count(), 124, "{name}");
+        events.push(lines.iter().map(|l| (l["event"].clone(), l["features"].as_array().unwrap().len())).collect::<Vec<_>>());
     }
-    // `-` (the default) is standard output, the same lines.
-    let o = run(&["features", "extract", "--params", params.to_str().unwrap(), "--layout", "face13"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(stdout(&o), std::fs::read_to_string(tmp.path().join("face13.jsonl")).unwrap());
+    // The layouts differ in dimensions, not in events or windows.
+    assert_eq!(events[0], events[1]);
 }
 
 #[test]

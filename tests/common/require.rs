@@ -91,10 +91,11 @@ pub fn real_data() -> Option<PathBuf> {
     or_skip(Need::Data, found)
 }
 
-/// The project's `.venv` with libsumo in it (what `b4c run` and the SUMO
-/// bridge find from the workspace), as its root.
+/// The project's `.venv` with libsumo in it, as its root: what `b4c run`
+/// and the SUMO bridge find from the workspace, or `B4C_PYTHON_ENV`, which
+/// they take first.
 pub fn sumo() -> Option<PathBuf> {
-    let venv = workspace_root().join(".venv");
+    let venv = std::env::var_os("B4C_PYTHON_ENV").filter(|v| !v.is_empty()).map(PathBuf::from).unwrap_or_else(|| workspace_root().join(".venv"));
     let found = if site_packages(&venv).is_some_and(|s| s.join("libsumo").is_dir()) {
         Ok(venv)
     } else {
