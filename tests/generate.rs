@@ -5,15 +5,17 @@
 //!
 //! One test in phases: each phase is a few worker processes on two cores,
 //! and running phases side by side would only slow each other. Without the
-//! project's `.venv` it prints a note and passes, unless
-//! `B4C_REQUIRE_SUMO=1`.
+//! project's `.venv` it skips, under `tests/common/require.rs`'s rule
+//! (`B4C_REQUIRE_SUMO=1` makes it fail).
 
+mod common;
 mod common_generate;
 
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common_generate::{b4c, generate_cmd, sumo_or_skip, tree};
+use common::require;
+use common_generate::{b4c, generate_cmd, tree};
 
 #[test]
 fn bad_options_fail_cleanly() {
@@ -50,7 +52,7 @@ fn bad_options_fail_cleanly() {
 
 #[test]
 fn generation_is_deterministic_resumable_and_verified() {
-    let Some(()) = sumo_or_skip() else { return };
+    let Some(_) = require::sumo() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let work = tmp.path().join("work");
     let n = 20;
@@ -148,7 +150,11 @@ fn generation_is_deterministic_resumable_and_verified() {
     // data set has windows to train on.
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(s["events"].as_u64().unwrap() > 0 && s["validation_events"].as_u64().unwrap() > 0, "{s}");
+    // Every episode is an event; the default validation share of the
+    // drives is held out; each training event comes with its prefixes,
+    // classes balanced by repetition.
+    assert_eq!((s["events"].as_u64(), s["train_events"].as_u64(), s["validation_events"].as_u64()), (Some(20), Some(16), Some(4)), "{s}");
+    assert_eq!((s["episodes_without_windows"].as_u64(), s["train_sequences"].as_u64()), (Some(0), Some(104)), "{s}");
     assert!(s["validation"]["f1"].as_f64().is_some_and(|f| (0.0..=1.0).contains(&f)), "{s}");
     assert!(model.is_file());
 }
