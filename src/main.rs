@@ -5,6 +5,7 @@ mod data_dir;
 mod paper_plots;
 mod parallel;
 mod progress;
+mod python_env;
 mod rerun_view;
 mod stress;
 mod stress_plots;

@@ -25,7 +25,7 @@ use re_sdk_types::archetypes::{
 };
 use re_sdk_types::components::{Color, RotationQuat, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
-use sim::head::profile::CameraSpec;
+use sim::cabin::spec::CameraSpec;
 use sim::run::RunOutput;
 
 /// The timeline every entity is logged on.
@@ -377,7 +377,7 @@ pub fn find_viewer() -> Option<PathBuf> {
         .map(|d| d.join("rerun"))
         .find(|p| p.is_file());
     on_path.or_else(|| {
-        sim::python_env::find().ok().map(|env| env.root.join("bin").join("rerun")).filter(|p| p.is_file())
+        crate::python_env::find().ok().map(|env| env.root.join("bin").join("rerun")).filter(|p| p.is_file())
     })
 }
 

@@ -1,5 +1,6 @@
 //! Errors of a simulated run; each displays as one line.
 
+use crate::road::error::RoadError;
 use crate::scenario::ScenarioError;
 use crate::sumo::SumoError;
 
@@ -9,12 +10,8 @@ pub enum SimError {
     Scenario(#[from] ScenarioError),
     #[error(transparent)]
     Sumo(#[from] SumoError),
-    /// The network could not be made or read.
-    #[error("network: {0}")]
-    Network(String),
-    /// The ego's route is not drivable on the network.
-    #[error("ego route: {0}")]
-    Route(String),
+    #[error(transparent)]
+    Road(#[from] RoadError),
     /// SUMO removed the ego (or never let it in).
     #[error("SUMO removed the ego at {time_s:.2} s: {reason}")]
     EgoRemoved { time_s: f64, reason: String },
@@ -23,12 +20,12 @@ pub enum SimError {
     Profile(String),
     /// A stress knob could not be applied.
     #[error("knob: {0}")]
-    Knob(#[from] crate::knobs::KnobError),
+    Knob(#[from] crate::scenario::knobs::KnobError),
     #[error("recording: {0}")]
     Record(String),
     /// The body's physics thread died (a bug: it panicked).
     #[error(transparent)]
-    Physics(#[from] crate::stepper::StepperStopped),
+    Physics(#[from] crate::ego::stepper::StepperStopped),
     #[error("{what}: {message}")]
     Io { what: String, message: String },
 }
@@ -37,8 +34,4 @@ impl SimError {
     pub(crate) fn io(what: impl Into<String>, e: std::io::Error) -> SimError {
         SimError::Io { what: what.into(), message: e.to_string() }
     }
-}
-
-pub(crate) fn one_line(text: &str) -> String {
-    text.split_whitespace().collect::<Vec<_>>().join(" ")
 }

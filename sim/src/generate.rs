@@ -26,10 +26,10 @@ use anticipator::rng::SplitMix64;
 use anticipator::{Episode, Maneuver};
 use serde::{Deserialize, Serialize};
 
-use crate::detect::Check;
+use crate::truth::detect::Check;
 use crate::head::DriverProfile;
-use crate::knobs::{self, KnobSetting};
-use crate::python_env::PythonEnv;
+use crate::scenario::knobs::{self, KnobSetting};
+use crate::sumo::python_env::PythonEnv;
 use crate::run::{self, RunOptions};
 use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
@@ -341,7 +341,7 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
     let lead = sc.ego.lead_time_s;
     let change = sc.ego.lane_change_s;
     // An episode is the 6 s before its maneuver: nothing starts earlier.
-    let mut t = crate::labels::EPISODE_FRAMES_BEFORE as f64 * crate::scenario::STEP_S;
+    let mut t = crate::truth::labels::EPISODE_FRAMES_BEFORE as f64 * crate::scenario::STEP_S;
     let mut script = Vec::new();
     let fits = |m: Maneuver, lane: u32| match m {
         Maneuver::LChange => lane + 1 < lanes,

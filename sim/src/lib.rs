@@ -2,32 +2,32 @@
 //! and the cabin camera, producing episodes in the `anticipator` form.
 //!
 //! One run ([`run::run`]) is a loop of named stages per 0.04 s frame (SUMO,
-//! driver, ego physics, coupling, observe, record), each timed; see
-//! `run.rs`.
+//! driver, ego physics, coupling, observe), then the drive's labels, inside
+//! stream and recording; see [`run`]. The rooms, by concern:
+//!
+//! - [`scenario`]: what to drive (the scenario file) and the stress knobs.
+//! - [`road`]: the network (read or generated), its turns, the demand.
+//! - [`sumo`]: SUMO in-process and the Python environment that holds it.
+//! - [`ego`]: the car's body, controller, stepper, safe following, driver.
+//! - [`head`]: the driver's head model, its profile and its calibration.
+//! - [`cabin`]: the cabin camera, the face it sees and the face tracker.
+//! - [`truth`]: the maneuvers detected in a run, its labels and episodes.
+//! - [`record`]: the recording file a run writes and reads back.
+//! - [`run`]: one run as its stages; [`generate`]: datasets of many.
 
 pub use anticipator;
 
-pub mod demand;
-pub mod driver;
+pub mod cabin;
 pub mod ego;
 pub mod error;
-pub mod following;
-pub mod labels;
-pub mod netgen;
-pub mod network;
-pub mod python_env;
+pub mod generate;
+pub mod head;
 pub mod record;
-pub mod rng;
+pub mod road;
 pub mod run;
 pub mod scenario;
-pub mod stepper;
 pub mod sumo;
+pub mod truth;
 
 pub use error::SimError;
 pub use scenario::Scenario;
-pub mod head;
-pub mod knobs;
-pub mod cabin;
-pub mod detect;
-pub mod calibrate;
-pub mod generate;

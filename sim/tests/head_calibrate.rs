@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anticipator::import::params_mat::{list_params_files, read_params_file};
-use sim::calibrate::fit_profile;
+use sim::head::calibrate::fit_profile;
 use sim::head::DriverProfile;
 
 fn params_dir() -> Option<PathBuf> {

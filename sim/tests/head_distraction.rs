@@ -1,7 +1,7 @@
 //! Distraction glances occur at the configured rate.
 
 use sim::head::{plan_drive, DriverProfile, FixationCause};
-use sim::rng::Rng;
+use anticipator::rng::SplitMix64 as Rng;
 
 /// 99% two-sided interval of a Poisson count with mean `mu` (normal
 /// approximation; mu is in the hundreds here).

@@ -13,8 +13,8 @@ use anticipator::Maneuver;
 use sim::run::{self, RunOptions};
 use sim::Scenario;
 
-fn env_or_skip() -> Option<sim::python_env::PythonEnv> {
-    match sim::python_env::find() {
+fn env_or_skip() -> Option<sim::sumo::python_env::PythonEnv> {
+    match sim::sumo::python_env::find(&sim::sumo::python_env::Lookup::new(std::env::var_os("B4C_PYTHON_ENV"), std::env::var_os("VIRTUAL_ENV"), sim::sumo::python_env::Lookup::process_dirs())) {
         Ok(env) => Some(env),
         Err(err) => {
             if std::env::var("B4C_REQUIRE_SUMO").is_ok_and(|v| v == "1") {
@@ -153,17 +153,17 @@ fn simulated_runs() {
     // file's own track (`/ego/state`): every detected maneuver labelled
     // within 0.2 s, every label a detected maneuver.
     let num = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
-    let track: Vec<sim::detect::TrackPoint> = read
+    let track: Vec<sim::truth::detect::TrackPoint> = read
         .ego
         .iter()
-        .map(|v| sim::detect::TrackPoint {
+        .map(|v| sim::truth::detect::TrackPoint {
             time_s: num(v, "time_s"),
             xy_m: [num(v, "x_m"), num(v, "y_m")],
             heading_rad: num(v, "heading_rad"),
             speed_ms: num(v, "speed_ms"),
         })
         .collect();
-    let detected = sim::detect::detect(&r.net, &track);
+    let detected = sim::truth::detect::detect(&r.net, &track);
     let labels: Vec<(String, f64)> = read
         .ground_truth
         .iter()

@@ -14,13 +14,13 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::Mutex;
 
-use sim::python_env::{self, PythonEnv};
+use sim::sumo::python_env::{self, Lookup, PythonEnv};
 use sim::sumo::{LonLat, Preflight, Sumo, SumoError, SumoTools, VehicleSpec, LIBSUMO_VERSION, XY};
 
 static SUMO_LOCK: Mutex<()> = Mutex::new(());
 
 fn env_or_skip(test: &str) -> Option<PythonEnv> {
-    match python_env::find() {
+    match python_env::find(&Lookup::new(std::env::var_os("B4C_PYTHON_ENV"), std::env::var_os("VIRTUAL_ENV"), Lookup::process_dirs())) {
         Ok(env) => Some(env),
         Err(err) => {
             let required = ["B4C_REQUIRE_SUMO", "B4C_REQUIRE_DATA"]

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use sim::calibrate::fit_profile;
+use sim::head::calibrate::fit_profile;
 use sim::head::DriverProfile;
 
 use super::features::SourceArgs;

@@ -25,7 +25,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 use sim::generate::{Mix, Plan};
-use sim::knobs::KnobSetting;
+use sim::scenario::knobs::KnobSetting;
 use sim::Scenario;
 
 use crate::progress;
@@ -131,9 +131,9 @@ pub struct Summary {
     pub wall_s: f64,
     pub episodes_per_s: f64,
     pub labels: std::collections::BTreeMap<String, usize>,
-    /// The ground-truth check (`sim::detect`) summed over the drives this
+    /// The ground-truth check (`sim::truth::detect`) summed over the drives this
     /// run made (resumed shards' drives are not run again).
-    pub ground_truth: sim::detect::Check,
+    pub ground_truth: sim::truth::detect::Check,
     pub repair: dataset::RepairReport,
 }
 
@@ -264,7 +264,7 @@ enum WorkerEvent {
     ShardDone {
         shard: usize,
         #[serde(default)]
-        check: sim::detect::Check,
+        check: sim::truth::detect::Check,
     },
     Failed { shard: usize, error: String },
 }
@@ -288,8 +288,8 @@ pub fn worker(a: WorkerArgs) -> Result<ExitCode> {
     // Shared: a repair (exclusive) waits until this process has exited.
     let writers = dataset::lock_file(dir, dataset::WRITERS_LOCK)?;
     writers.lock_shared()?;
-    let env = sim::python_env::find()?;
-    let run_one = |shard: usize| -> Result<sim::detect::Check, String> {
+    let env = crate::python_env::find()?;
+    let run_one = |shard: usize| -> Result<sim::truth::detect::Check, String> {
         if shard >= info.shard_count() {
             return Err(format!("shard {shard} does not exist (the data set has {})", info.shard_count()));
         }
@@ -378,7 +378,7 @@ pub fn generate(req: &Request) -> Result<Summary> {
     let jobs = req.jobs.min(todo.len()).max(1);
     let pb = if req.show_progress { progress::bar(missing as u64, "episodes") } else { indicatif::ProgressBar::hidden() };
     let mut made = 0usize;
-    let mut ground_truth = sim::detect::Check::default();
+    let mut ground_truth = sim::truth::detect::Check::default();
     if !todo.is_empty() {
         (made, ground_truth) = run_workers(req, &todo, jobs, &pb)?;
     }
@@ -432,7 +432,7 @@ fn spawn_worker(req: &Request) -> Result<Worker> {
 
 /// Hands out `todo` one shard at a time to `jobs` workers; returns the
 /// episodes they wrote and their drives' ground-truth check.
-fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::ProgressBar) -> Result<(usize, sim::detect::Check)> {
+fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::ProgressBar) -> Result<(usize, sim::truth::detect::Check)> {
     let (tx, rx) = mpsc::channel::<FromWorker>();
     let mut workers = Vec::with_capacity(jobs);
     for w in 0..jobs {
@@ -464,7 +464,7 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
         }
     }
     let mut made = 0;
-    let mut check = sim::detect::Check::default();
+    let mut check = sim::truth::detect::Check::default();
     let mut failure: Option<String> = None;
     let quit = |worker: &mut Worker| {
         let _ = worker.send("quit");

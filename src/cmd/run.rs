@@ -44,7 +44,7 @@ pub struct RunArgs {
     /// distraction-duration-s, tracker-noise, traffic-density); repeatable,
     /// applied after --driver
     #[arg(long = "set", value_name = "KNOB=VALUE")]
-    set: Vec<sim::knobs::KnobSetting>,
+    set: Vec<sim::scenario::knobs::KnobSetting>,
     /// Keep the per-run SUMO inputs (route file, SUMO log) under
     /// WORK_DIR/runs for inspection instead of deleting them
     #[arg(long)]
@@ -103,7 +103,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         None => None,
     };
-    let env = sim::python_env::find()?;
+    let env = crate::python_env::find()?;
     let mut opts = RunOptions::new(work_dir(a.work_dir));
     opts.out = a.out;
     opts.driver_overrides = a.driver;
@@ -127,7 +127,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // the command rather than leaving a summary that names a missing file.
     let rrd = match (&a.rerun, &rerun_inputs) {
         (Some(path), Some((model, camera))) => {
-            let params = sim::ego::CarParams::default();
+            let params = sim::ego::body::CarParams::default();
             let inputs = crate::rerun_view::RerunInputs { model, camera, car_length_m: params.length_m, car_width_m: params.width_m };
             Some(crate::rerun_view::write_rrd(path, &output, &inputs)?)
         }

@@ -5,7 +5,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-use sim::knobs::{Knob, KnobSetting};
+use sim::scenario::knobs::{Knob, KnobSetting};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sweep {
@@ -21,7 +21,7 @@ impl FromStr for Sweep {
     type Err = String;
     fn from_str(s: &str) -> Result<Sweep, String> {
         let (k, spec) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected KNOB=LO:HI:STEP or KNOB=V1,V2,..."))?;
-        let knob: Knob = k.parse().map_err(|e: sim::knobs::KnobError| e.to_string())?;
+        let knob: Knob = k.parse().map_err(|e: sim::scenario::knobs::KnobError| e.to_string())?;
         let num = |t: &str| -> Result<f64, String> {
             let v: f64 = t.trim().parse().map_err(|_| format!("{knob}: `{}` is not a number", t.trim()))?;
             if v.is_finite() { Ok(v) } else { Err(format!("{knob}: `{}` is not finite", t.trim())) }

@@ -7,7 +7,7 @@
 //! a conservative test: overlapping 95 % intervals can still differ.
 
 use serde::Serialize;
-use sim::knobs::Knob;
+use sim::scenario::knobs::Knob;
 
 use super::stats::{Estimate, Metric};
 

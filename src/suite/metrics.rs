@@ -64,14 +64,14 @@ pub fn lookup(name: &str) -> Option<MetricInfo> {
         return ok.then_some(WALL);
     }
     if let Some(fate) = name.strip_prefix(FATE_PREFIX) {
-        return sim::driver::Fate::ALL.iter().any(|f| f.name() == fate).then_some(COUNT);
+        return sim::ego::driver::Fate::ALL.iter().any(|f| f.name() == fate).then_some(COUNT);
     }
     CATALOGUE.iter().find(|(n, _)| *n == name).map(|(_, i)| *i)
 }
 
 pub fn known_names() -> String {
     let mut names: Vec<String> = CATALOGUE.iter().map(|(n, _)| n.to_string()).collect();
-    names.extend(sim::driver::Fate::ALL.iter().map(|f| format!("{FATE_PREFIX}{}", f.name())));
+    names.extend(sim::ego::driver::Fate::ALL.iter().map(|f| format!("{FATE_PREFIX}{}", f.name())));
     names.push("stages_s.<stage>".into());
     names.join(", ")
 }

@@ -25,7 +25,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use sim::knobs::{Knob, KnobSetting};
+use sim::scenario::knobs::{Knob, KnobSetting};
 use toml::Spanned;
 
 use super::metrics;
@@ -239,7 +239,7 @@ impl Ctx<'_> {
     fn knobs(&self, raw: &RawKnobs) -> Result<Vec<KnobSetting>, SpecError> {
         raw.iter()
             .map(|(k, v)| {
-                let knob: Knob = k.get_ref().parse().or_else(|e: sim::knobs::KnobError| self.err(k.span(), e.to_string()))?;
+                let knob: Knob = k.get_ref().parse().or_else(|e: sim::scenario::knobs::KnobError| self.err(k.span(), e.to_string()))?;
                 KnobSetting::new(knob, *v.get_ref()).or_else(|e| self.err(v.span(), e.to_string()))
             })
             .collect()

@@ -13,7 +13,7 @@ pub fn b4c() -> PathBuf {
 /// `Some` when the project's SUMO environment is there; else a note (or a
 /// failure under `B4C_REQUIRE_SUMO=1`).
 pub fn sumo_or_skip() -> Option<()> {
-    match sim::python_env::find() {
+    match sim::sumo::python_env::find(&sim::sumo::python_env::Lookup::new(std::env::var_os("B4C_PYTHON_ENV"), std::env::var_os("VIRTUAL_ENV"), sim::sumo::python_env::Lookup::process_dirs())) {
         Ok(_) => Some(()),
         Err(err) => {
             if std::env::var("B4C_REQUIRE_SUMO").is_ok_and(|v| v == "1") {

@@ -119,7 +119,7 @@ fn run_file(n: usize) -> Vec<u8> {
         inside: inside.clone(),
         outside: outside.clone(),
     };
-    let cut = sim::labels::cut_episode("fuzz", 1, &inside, &outside, n - 2, Maneuver::RChange).expect("cut");
+    let cut = sim::truth::labels::cut_episode("fuzz", 1, &inside, &outside, n - 2, Maneuver::RChange).expect("cut");
     let frames: Vec<EgoFrame> = (0..n).map(ego).collect();
     let path = std::env::temp_dir().join(format!("b4c-make-corpus-run-{}.mcap", std::process::id()));
     write_run(&path, &RunRecord {

@@ -3,7 +3,7 @@
 //! axis (toward the driver).
 
 use super::face::Face3d;
-use crate::head::profile::CameraSpec;
+use super::spec::CameraSpec;
 use crate::head::HeadPose;
 
 type Mat3 = [[f64; 3]; 3];

@@ -90,7 +90,7 @@ pub struct Face3d {
 }
 
 impl Face3d {
-    pub fn from_spec(spec: &crate::head::profile::FaceSpec) -> Face3d {
+    pub fn from_spec(spec: &super::spec::FaceSpec) -> Face3d {
         let origin = [spec.pivot_behind_m, 0.0, spec.pivot_below_m];
         let k = spec.scale / 1000.0;
         let head_from_landmark_m = MEAN_FACE_68_MM

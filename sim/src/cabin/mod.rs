@@ -1,10 +1,12 @@
 //! The cabin: a dashboard camera seeing the driver's 3D face, a face
-//! tracker model, and [`inside_stream`], the whole inside stream of a drive
+//! tracker model, their specs ([`spec`], sections of the driver profile),
+//! and [`inside_stream`], the whole inside stream of a drive
 //! in the form of the real `params` frames, so the one feature extractor
 //! (`anticipator::features::extract`) runs on both.
 
 pub mod camera;
 pub mod face;
+pub mod spec;
 pub mod tracker;
 
 use anticipator::{Episode, InsideFrame, Maneuver, OutsideFrame, Source};
@@ -14,7 +16,7 @@ pub use face::Face3d;
 pub use tracker::{Tracker, TrackerState};
 
 use crate::head::{plan_drive, CueIntention, CueOnset, DriverProfile, GazePlan, HeadModel, HeadPose, HeadState};
-use crate::rng::Rng;
+use anticipator::rng::SplitMix64 as Rng;
 
 /// Everything one simulated inside stream is made of: the plan, the true
 /// head poses (one per frame) and the tracker's frames.

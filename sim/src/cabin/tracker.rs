@@ -7,9 +7,9 @@
 
 use anticipator::InsideFrame;
 
-use crate::head::profile::TrackerSpec;
+use super::spec::TrackerSpec;
 use crate::head::sample::normal;
-use crate::rng::Rng;
+use anticipator::rng::SplitMix64 as Rng;
 
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TrackerState {

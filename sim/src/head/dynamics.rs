@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::plan::GazePlan;
 use super::profile::HeadDynamics;
 use super::sample::normal;
-use crate::rng::Rng;
+use anticipator::rng::SplitMix64 as Rng;
 
 /// Head orientation in the driver frame (x forward, y left, z up): yaw
 /// positive to the left, pitch positive up, roll positive right ear down.

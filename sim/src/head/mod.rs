@@ -1,7 +1,9 @@
 //! The driver's head: gaze targets, the cue and distraction processes that
 //! plan where the driver looks, and the head dynamics that follow the plan.
-//! Every parameter lives in a [`DriverProfile`].
+//! Every parameter lives in a [`DriverProfile`], which [`calibrate`] fits
+//! to the real data.
 
+pub mod calibrate;
 pub mod dynamics;
 pub mod plan;
 pub mod profile;

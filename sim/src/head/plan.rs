@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::profile::{Direction, DriverProfile};
 use super::sample::{self, exponential};
 use super::target::GazeTarget;
-use crate::rng::Rng;
+use anticipator::rng::SplitMix64 as Rng;
 
 /// What the head-model input needs of an intention of the ego; an adapter
 /// from the simulator's own intention type fills it.

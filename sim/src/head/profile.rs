@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::sample::DurationDist;
 use super::target::GazeTarget;
+use crate::cabin::spec::{CameraSpec, FaceSpec, TrackerSpec};
 
 /// A profile could not be used. Displays as `file:line:column: message`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -307,122 +308,6 @@ impl Default for Distraction {
             duration: DurationDist { mean_s: 0.9, sd_s: 0.4, min_s: 0.3, max_s: 2.5 },
             mix: DistractionMix::default(),
             yaw_scale: 1.0,
-        }
-    }
-}
-
-/// The cabin camera: a pinhole on the dashboard, looking at the driver's
-/// face at rest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CameraSpec {
-    pub image_width_px: f64,
-    pub image_height_px: f64,
-    pub focal_px: f64,
-    /// Distance from the face at rest to the camera.
-    pub distance_m: f64,
-    /// Direction of the camera seen from the face at rest (driver frame:
-    /// azimuth positive to the left, elevation positive up).
-    pub azimuth_rad: f64,
-    pub elevation_rad: f64,
-    /// Where the face at rest appears in the image (the camera is aimed so).
-    pub face_centre_px: [f64; 2],
-    pub frame_rate_hz: f64,
-}
-
-impl Default for CameraSpec {
-    fn default() -> Self {
-        CameraSpec {
-            image_width_px: 1920.0,
-            image_height_px: 1080.0,
-            focal_px: 1100.0,
-            distance_m: 0.7,
-            azimuth_rad: -0.35,
-            elevation_rad: -0.1,
-            face_centre_px: [900.0, 450.0],
-            frame_rate_hz: 25.0,
-        }
-    }
-}
-
-/// The 3D face and the neck it turns about.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FaceSpec {
-    /// Scale of the mean shape (1 = the mean adult face).
-    pub scale: f64,
-    /// How far the yaw axis lies behind the mean shape's origin (between
-    /// the eyes): it sets how far the landmarks sweep per radian of yaw.
-    pub pivot_behind_m: f64,
-    pub pivot_below_m: f64,
-}
-
-impl Default for FaceSpec {
-    fn default() -> Self {
-        FaceSpec { scale: 1.0, pivot_behind_m: 0.10, pivot_below_m: 0.08 }
-    }
-}
-
-/// The face tracker's errors.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrackerSpec {
-    /// Independent per-point noise each frame.
-    pub landmark_jitter_px: f64,
-    /// Common shift of all points each frame (fit wobble), facing as at rest.
-    pub shape_jitter_px: f64,
-    /// Extra common shift per radian of yaw away from the rest pose: fits
-    /// of a turned face, half of it hidden, wobble more.
-    pub shape_jitter_per_rad_px: f64,
-    /// Track losses per minute with the face frontal.
-    pub loss_rate_per_min: f64,
-    /// Beyond this yaw away from the camera the tracker loses the face
-    /// much more often (the far side of the face is hidden).
-    pub loss_yaw_rad: f64,
-    pub loss_rate_turned_per_min: f64,
-    pub loss_duration: DurationDist,
-    /// Noise of the tracker's head-pose estimate, per angle (pitch, yaw, roll).
-    pub euler_sd_rad: [f64; 3],
-    /// The estimate's scale against the true rotation (fits of a generic
-    /// mesh under-report large angles).
-    pub euler_gain: [f64; 3],
-    pub euler_offset_rad: [f64; 3],
-    /// Spread of a bias of the pose estimate that holds for a whole drive
-    /// (a generic mesh fitted to one driver's face, seated their way):
-    /// drawn once per inside stream, per angle (pitch, yaw, roll).
-    pub euler_bias_sd_rad: [f64; 3],
-    /// Slow drift of the estimate's error (expression, lighting), an
-    /// Ornstein-Uhlenbeck process per angle with this stationary spread.
-    pub euler_drift_sd_rad: [f64; 3],
-    pub euler_drift_time_constant_s: f64,
-    pub likelihood_mean: f64,
-    pub likelihood_sd: f64,
-    /// Likelihood lost per radian of yaw away from the camera.
-    pub likelihood_per_yaw: f64,
-    /// Likelihood the tracker writes on frames where it lost the face.
-    pub lost_likelihood_mean: f64,
-}
-
-impl Default for TrackerSpec {
-    fn default() -> Self {
-        TrackerSpec {
-            landmark_jitter_px: 0.4,
-            shape_jitter_px: 0.2,
-            shape_jitter_per_rad_px: 0.0,
-            loss_rate_per_min: 0.5,
-            loss_yaw_rad: 0.9,
-            loss_rate_turned_per_min: 30.0,
-            loss_duration: DurationDist { mean_s: 0.3, sd_s: 0.2, min_s: 0.04, max_s: 2.0 },
-            euler_sd_rad: [0.02, 0.02, 0.01],
-            euler_gain: [1.0, 1.0, 1.0],
-            euler_offset_rad: [0.0, 0.0, 0.0],
-            euler_bias_sd_rad: [0.0, 0.0, 0.0],
-            euler_drift_sd_rad: [0.0, 0.0, 0.0],
-            euler_drift_time_constant_s: 1.5,
-            likelihood_mean: 0.8,
-            likelihood_sd: 0.05,
-            likelihood_per_yaw: 0.2,
-            lost_likelihood_mean: -1.0,
         }
     }
 }

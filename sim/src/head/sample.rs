@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::rng::Rng;
+use anticipator::rng::SplitMix64 as Rng;
 
 /// Standard normal by Box-Muller (one of the pair; simplicity over speed).
 pub fn normal(rng: &mut Rng) -> f64 {

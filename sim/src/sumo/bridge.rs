@@ -14,7 +14,7 @@ use super::error::SumoError;
 use super::interpreter::{self, Libsumo};
 use super::preflight;
 use super::tools::SumoTools;
-use crate::python_env::PythonEnv;
+use crate::sumo::python_env::PythonEnv;
 
 /// A point in SUMO's network coordinates (metres).
 #[derive(Debug, Clone, Copy, PartialEq)]

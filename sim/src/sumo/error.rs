@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use pyo3::prelude::*;
 
-use crate::python_env::EnvError;
+use crate::sumo::python_env::EnvError;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SumoError {

@@ -20,7 +20,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyModule;
 
 use super::error::{one_line, SumoError};
-use crate::python_env::PythonEnv;
+use crate::sumo::python_env::PythonEnv;
 
 /// The libsumo release b4c is written against; `requirements.txt` pins the
 /// same (a test checks).

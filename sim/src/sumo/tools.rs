@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use super::error::SumoError;
-use crate::python_env::PythonEnv;
+use crate::sumo::python_env::PythonEnv;
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SumoTools {

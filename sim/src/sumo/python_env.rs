@@ -8,9 +8,11 @@
 //! first directory holding a `.venv` next to a `Cargo.toml` or
 //! `requirements.txt`.
 //!
-//! Discovery is a pure function of [`Lookup`] so it can be tested without
-//! touching the process environment or the embedded interpreter.
+//! Discovery is a pure function of [`Lookup`], which the caller (the CLI)
+//! fills from its process, so it can be tested without touching the
+//! process environment or the embedded interpreter.
 
+use std::ffi::OsString;
 use std::fmt;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -55,8 +57,8 @@ impl PythonEnv {
     }
 }
 
-/// What discovery looks at; [`Lookup::from_process`] reads it from the
-/// running process.
+/// What discovery looks at, as the caller read it from its process (the
+/// library reads no environment variables): see [`Lookup::new`].
 #[derive(Debug, Clone, Default)]
 pub struct Lookup {
     /// Value of `B4C_PYTHON_ENV` (empty counts as unset).
@@ -69,18 +71,22 @@ pub struct Lookup {
 }
 
 impl Lookup {
-    pub fn from_process() -> Self {
-        let var = |name: &str| {
-            std::env::var_os(name)
-                .filter(|v| !v.is_empty())
-                .map(PathBuf::from)
-        };
+    /// The lookup from the values of `B4C_PYTHON_ENV` and `VIRTUAL_ENV` (an
+    /// empty value counts as unset) and the directories to walk up from
+    /// (see [`Lookup::process_dirs`]).
+    pub fn new(b4c_python_env: Option<OsString>, virtual_env: Option<OsString>, start_dirs: Vec<PathBuf>) -> Lookup {
+        let path = |v: Option<OsString>| v.filter(|v| !v.is_empty()).map(PathBuf::from);
+        Lookup { b4c_python_env: path(b4c_python_env), virtual_env: path(virtual_env), start_dirs }
+    }
+
+    /// The process's current directory, then its executable's directory:
+    /// the latter covers running target/debug/b4c from anywhere, as it
+    /// sits inside the project.
+    pub fn process_dirs() -> Vec<PathBuf> {
         let mut start_dirs = Vec::new();
         if let Ok(cwd) = std::env::current_dir() {
             start_dirs.push(cwd);
         }
-        // The executable's directory covers running target/debug/b4c from
-        // anywhere: it sits inside the project.
         if let Some(dir) = std::env::current_exe()
             .ok()
             .and_then(|exe| exe.canonicalize().ok())
@@ -88,11 +94,7 @@ impl Lookup {
         {
             start_dirs.push(dir);
         }
-        Lookup {
-            b4c_python_env: var("B4C_PYTHON_ENV"),
-            virtual_env: var("VIRTUAL_ENV"),
-            start_dirs,
-        }
+        start_dirs
     }
 }
 
@@ -117,14 +119,9 @@ impl fmt::Display for EnvError {
     }
 }
 
-/// Find the environment using the process's variables and directories.
-pub fn find() -> Result<PythonEnv, EnvError> {
-    find_with(&Lookup::from_process())
-}
-
-/// Find the environment from explicit inputs (pure apart from reading the
-/// file system).
-pub fn find_with(lookup: &Lookup) -> Result<PythonEnv, EnvError> {
+/// Find the environment from what the caller looked up (pure apart from
+/// reading the file system).
+pub fn find(lookup: &Lookup) -> Result<PythonEnv, EnvError> {
     let mut looked = Vec::new();
 
     // An explicit B4C_PYTHON_ENV is an instruction: falling back to another
@@ -302,7 +299,7 @@ mod tests {
             virtual_env: None,
             start_dirs: vec![std::env::current_dir().unwrap()],
         };
-        let err = find_with(&lookup).unwrap_err();
+        let err = find(&lookup).unwrap_err();
         let msg = err.to_string();
         assert!(!msg.contains('\n'), "{msg}");
         assert!(msg.contains("/nonexistent/b4c-env"), "{msg}");
@@ -325,7 +322,7 @@ mod tests {
         let other = tmp.path().join("other-venv");
         fake_venv(&other, false);
 
-        let env = find_with(&Lookup {
+        let env = find(&Lookup {
             b4c_python_env: None,
             virtual_env: Some(other.clone()),
             start_dirs: vec![deep],
@@ -340,7 +337,7 @@ mod tests {
         // An explicit B4C_PYTHON_ENV wins over both.
         let chosen = tmp.path().join("chosen");
         fake_venv(&chosen, true);
-        let env = find_with(&Lookup {
+        let env = find(&Lookup {
             b4c_python_env: Some(chosen.clone()),
             virtual_env: Some(project.join(".venv")),
             start_dirs: vec![],
@@ -355,7 +352,7 @@ mod tests {
         let project = tmp.path().join("proj");
         fs::create_dir_all(&project).unwrap();
         fs::write(project.join("requirements.txt"), "").unwrap();
-        let err = find_with(&Lookup {
+        let err = find(&Lookup {
             b4c_python_env: None,
             virtual_env: Some(tmp.path().join("gone")),
             start_dirs: vec![project.clone()],

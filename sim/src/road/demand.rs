@@ -4,9 +4,9 @@
 use std::collections::VecDeque;
 use std::fmt::Write as _;
 
-use crate::error::SimError;
-use crate::network::RoadNet;
-use crate::rng::Rng;
+use super::error::RoadError;
+use crate::road::network::RoadNet;
+use anticipator::rng::SplitMix64 as Rng;
 use crate::scenario::Scenario;
 
 /// The ego's SUMO type: the body's size, no dawdling.
@@ -32,7 +32,7 @@ pub fn connected(net: &RoadNet, from: usize, to: usize) -> bool {
     reachable(net, from)[to]
 }
 
-pub fn routes_xml(sc: &Scenario, net: &RoadNet, car_length_m: f64, car_width_m: f64) -> Result<String, SimError> {
+pub fn routes_xml(sc: &Scenario, net: &RoadNet, car_length_m: f64, car_width_m: f64) -> Result<String, RoadError> {
     let mut s = String::from("<routes>\n");
     let _ = writeln!(
         s,
@@ -42,13 +42,13 @@ pub fn routes_xml(sc: &Scenario, net: &RoadNet, car_length_m: f64, car_width_m: 
     let edge = |id: &str| {
         net.edge_id(id)
             .filter(|&e| !net.edges[e].internal)
-            .ok_or_else(|| SimError::Route(format!("flow edge {id:?} is not in the network")))
+            .ok_or_else(|| RoadError::Route(format!("flow edge {id:?} is not in the network")))
     };
     let end = sc.duration_s + 1.0;
     for (i, f) in sc.traffic.flows.iter().enumerate() {
         let (a, b) = (edge(&f.from)?, edge(&f.to)?);
         if !connected(net, a, b) {
-            return Err(SimError::Route(format!("flow {} : no route from {} to {}", i + 1, f.from, f.to)));
+            return Err(RoadError::Route(format!("flow {} : no route from {} to {}", i + 1, f.from, f.to)));
         }
         if f.per_hour > 0.0 {
             let _ = writeln!(

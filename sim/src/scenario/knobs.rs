@@ -12,7 +12,7 @@ use std::str::FromStr;
 
 use crate::head::sample::DurationDist;
 use crate::head::DriverProfile;
-use crate::scenario::Scenario;
+use super::Scenario;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Knob {

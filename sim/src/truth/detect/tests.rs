@@ -1,7 +1,7 @@
 //! The detector on hand-made roads and trajectories.
 
 use super::*;
-use crate::network::Polyline;
+use crate::road::network::Polyline;
 
 const DT_S: f64 = 0.04;
 

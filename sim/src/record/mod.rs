@@ -20,7 +20,7 @@
 //!
 //! A cut episode is 6 s of the drive, so the file keeps only its reference
 //! (`/episodes`): [`read_run`] cuts it again from the drive with the same
-//! function the run used ([`crate::labels::cut_episode`]), frame for
+//! function the run used ([`crate::truth::labels::cut_episode`]), frame for
 //! frame the episode the run made. (Earlier files also held each episode
 //! as an attachment, a second copy of 63 % of the drive's inside stream
 //! that took 40 % of the time spent writing the file.) The file as a whole
@@ -39,10 +39,11 @@ use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 use serde_json::{json, Value};
 
-use crate::driver::Intention;
+use crate::ego::driver::Intention;
 use crate::error::SimError;
 use crate::head::HeadPose;
-use crate::labels::GroundTruth;
+use crate::truth::detect::TrackPoint;
+use crate::truth::labels::GroundTruth;
 
 /// What one frame of the drive recorded, beyond the outside stream.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -81,6 +82,13 @@ pub struct EgoFrame {
     pub left_follower: Option<Neighbour>,
     pub right_leader: Option<Neighbour>,
     pub right_follower: Option<Neighbour>,
+}
+
+/// The detector reads a recorded frame as a point of the ego's track.
+impl From<&EgoFrame> for TrackPoint {
+    fn from(f: &EgoFrame) -> TrackPoint {
+        TrackPoint { time_s: f.time_s, xy_m: [f.x_m, f.y_m], heading_rad: f.heading_rad, speed_ms: f.speed_ms }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -516,7 +524,7 @@ fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
     for (k, g) in r.ground_truth.iter().enumerate() {
         sparse.push((ns_of(g.start_s), CH_GT, k as u32, Box::new(g)));
     }
-    let drive_prefix = format!("{}_", crate::labels::drive_id(r.scenario_name, r.seed));
+    let drive_prefix = format!("{}_", crate::truth::labels::drive_id(r.scenario_name, r.seed));
     for (k, ep) in r.episodes.iter().enumerate() {
         let range = ep.id.strip_prefix(&drive_prefix).unwrap_or("");
         let mut it = range.split('_').map(|v| v.parse::<usize>().unwrap_or(0));
@@ -730,7 +738,7 @@ pub fn read_run(path: &Path) -> Result<RunFile, SimError> {
     let episodes = refs
         .iter()
         .map(|r| {
-            let ep = crate::labels::cut_episode(scenario, *seed, &drive.inside, &drive.outside, r.last_frame, r.maneuver)
+            let ep = crate::truth::labels::cut_episode(scenario, *seed, &drive.inside, &drive.outside, r.last_frame, r.maneuver)
                 .ok_or_else(|| bad(format!("episode {} ends at frame {}, outside the drive's {} frames or under 6 s into it", r.id, r.last_frame, drive.frame_count())))?;
             if ep.id != r.id {
                 return Err(bad(format!("episode {} does not match its frames (they make {})", r.id, ep.id)));
@@ -758,7 +766,7 @@ mod tests {
     fn the_intention_schema_names_every_fate() {
         let schema: serde_json::Value = serde_json::from_str(INTENTION_SCHEMA).expect("schema is JSON");
         let listed: Vec<&str> = schema["properties"]["fate"]["enum"].as_array().expect("fate enum").iter().filter_map(|v| v.as_str()).collect();
-        let fates: Vec<&str> = crate::driver::Fate::ALL.iter().map(|f| f.name()).collect();
+        let fates: Vec<&str> = crate::ego::driver::Fate::ALL.iter().map(|f| f.name()).collect();
         assert_eq!(listed, fates);
     }
 
@@ -837,7 +845,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("run.mcap");
         let (inside, outside) = streams(400);
-        let cut = |f, m| crate::labels::cut_episode("t", 7, &inside, &outside, f, m).expect("cut");
+        let cut = |f, m| crate::truth::labels::cut_episode("t", 7, &inside, &outside, f, m).expect("cut");
         let episodes = vec![cut(150, Maneuver::LTurn), cut(399, Maneuver::RChange)];
         write(&path, 400, &episodes).expect("write");
         let read = read_run(&path).expect("read");
@@ -850,7 +858,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("run.mcap");
         let (inside, outside) = streams(400);
-        let ep = crate::labels::cut_episode("t", 7, &inside, &outside, 300, Maneuver::LChange).expect("cut");
+        let ep = crate::truth::labels::cut_episode("t", 7, &inside, &outside, 300, Maneuver::LChange).expect("cut");
         write(&path, 200, std::slice::from_ref(&ep)).expect("write");
         let e = read_run(&path).err().expect("a reference past the drive");
         let msg = e.to_string();

@@ -24,11 +24,8 @@
 use anticipator::Maneuver;
 use serde::Serialize;
 
-use crate::network::{wrap_angle, RoadNet};
-use crate::record::EgoFrame;
-
-/// Smallest heading change through a junction that is a turn.
-pub const TURN_MIN_RAD: f64 = std::f64::consts::FRAC_PI_4;
+use crate::road::network::{wrap_angle, RoadNet};
+use crate::road::turn::{heading_change_rad, turn_of};
 
 /// Lateral speed toward the new lane (m/s) above which a lane change is
 /// under way, at least; and the share of the change's peak lateral speed
@@ -51,25 +48,6 @@ const MAX_HEADING_OFF_RAD: f64 = 1.0;
 /// lane change.
 const FLICKER_S: f64 = 1.0;
 
-/// The turn a heading change through a junction makes, if it is one.
-pub fn turn_of(heading_change_rad: f64) -> Option<Maneuver> {
-    if heading_change_rad >= TURN_MIN_RAD {
-        Some(Maneuver::LTurn)
-    } else if heading_change_rad <= -TURN_MIN_RAD {
-        Some(Maneuver::RTurn)
-    } else {
-        None
-    }
-}
-
-/// Heading change (rad, left positive) from the end of lane `from` to the
-/// start of lane `to`: what a car taking that connection turns through.
-pub fn heading_change_rad(net: &RoadNet, from: usize, to: usize) -> f64 {
-    let a = &net.lanes[from].shape;
-    let b = &net.lanes[to].shape;
-    wrap_angle(b.heading_at(0.0) - a.heading_at(a.length()))
-}
-
 /// One frame of the ego's motion, as `/ego/state` records it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackPoint {
@@ -78,12 +56,6 @@ pub struct TrackPoint {
     pub xy_m: [f64; 2],
     pub heading_rad: f64,
     pub speed_ms: f64,
-}
-
-impl From<&EgoFrame> for TrackPoint {
-    fn from(f: &EgoFrame) -> TrackPoint {
-        TrackPoint { time_s: f.time_s, xy_m: [f.x_m, f.y_m], heading_rad: f.heading_rad, speed_ms: f.speed_ms }
-    }
 }
 
 /// A maneuver the car made, in frames of its track.

@@ -382,7 +382,7 @@ fn population_sd(xs: &[f64]) -> f64 {
 /// a fixed seed: the factor from the statistic to the drift's sd (an event
 /// of a few seconds sees less than the stationary spread).
 fn ou_window_sd_per_unit(tau_s: f64, frames: usize) -> f64 {
-    let mut rng = crate::rng::Rng::new(0x0CA1_1B8A);
+    let mut rng = anticipator::rng::SplitMix64::new(0x0CA1_1B8A);
     let a = (-1.0 / FPS / tau_s).exp();
     let k = (1.0 - a * a).sqrt();
     let runs = 400;
@@ -443,7 +443,26 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
         return Err(CalibrateError::NoEpisodes("end_action"));
     }
 
-    // Face size, place, pose at rest, jitter, motion per yaw, likelihood.
+    fit_face(episodes, &straight, &mut r)?;
+    fit_glance_rise(episodes, &mut r);
+    // Glances before each maneuver class.
+    r.lchange = fit_class(&of(Maneuver::LChange), Some(true));
+    r.rchange = fit_class(&of(Maneuver::RChange), Some(false));
+    r.lturn = fit_class(&of(Maneuver::LTurn), None);
+    r.rturn = fit_class(&of(Maneuver::RTurn), None);
+
+    fit_distraction_and_losses(episodes, base, &mut r);
+
+    let profile = apply(base, &r);
+    let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
+    let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
+    r.pivot_behind_m = profile.face.pivot_behind_m;
+    Ok((profile, r))
+}
+
+/// The face's size and place in the image, its pose at rest, the
+/// tracker's jitter and motion per yaw, and the likelihood it reports.
+fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationReport) -> Result<(), CalibrateError> {
     let (mut w, mut h, mut cx, mut cy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut euler: [Vec<f64>; 3] = Default::default();
     let mut euler_step: [Vec<f64>; 3] = Default::default();
@@ -541,8 +560,11 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
         let var: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
         r.likelihood_per_yaw = if var > 0.0 { (-cov / var).max(0.0) } else { 0.0 };
     }
+    Ok(())
+}
 
-    // How fast heads turn: the rise of every glance.
+/// How fast heads turn: the rise of every glance.
+fn fit_glance_rise(episodes: &[Episode], r: &mut CalibrationReport) {
     let (mut rises, mut peaks) = (Vec::new(), Vec::new());
     for ep in episodes {
         let dev = yaw_deviation(ep);
@@ -556,14 +578,11 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     }
     r.glance_rise_s = Summary::of(&rises);
     r.glance_peak_abs_rad = Summary::of(&peaks);
+}
 
-    // Glances before each maneuver class.
-    r.lchange = fit_class(&of(Maneuver::LChange), Some(true));
-    r.rchange = fit_class(&of(Maneuver::RChange), Some(false));
-    r.lturn = fit_class(&of(Maneuver::LTurn), None);
-    r.rturn = fit_class(&of(Maneuver::RTurn), None);
-
-    // Distraction: glances while driving straight; track losses.
+/// Distraction (glances while driving straight) and track losses, frontal
+/// and turned away.
+fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mut CalibrationReport) {
     let mut n_glances = 0usize;
     let mut straight_peaks = Vec::new();
     let mut left = 0usize;
@@ -616,12 +635,6 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     r.loss_per_min = (losses - losses_turned) as f64 / frontal_s * 60.0;
     r.loss_turned_per_min = if turned_s > 1.0 { losses_turned as f64 / turned_s * 60.0 } else { base.tracker.loss_rate_turned_per_min };
     r.loss_duration_s = Summary::of(&loss_len);
-
-    let profile = apply(base, &r);
-    let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
-    let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
-    r.pivot_behind_m = profile.face.pivot_behind_m;
-    Ok((profile, r))
 }
 
 /// Simulated frames the fits by simulation ([`fit_distraction`],
@@ -736,7 +749,7 @@ fn step_rise_s(head: &crate::head::profile::HeadDynamics, w: f64, size_rad: f64)
         }],
     };
     let mut state = crate::head::HeadState::default();
-    let mut rng = crate::rng::Rng::new(1);
+    let mut rng = anticipator::rng::SplitMix64::new(1);
     let mut yaws = Vec::new();
     for _ in 0..250 {
         yaws.push(model.step(&mut state, &plan, 1.0 / FPS, &mut rng).yaw_rad);
@@ -901,7 +914,7 @@ mod tests {
     #[test]
     fn jitter_by_yaw_recovers_a_normal_spread_and_its_growth() {
         // dx ~ N(0, (1 + 2 d)^2) at |yaw - rest| = d.
-        let mut rng = crate::rng::Rng::new(5);
+        let mut rng = anticipator::rng::SplitMix64::new(5);
         let frames: Vec<(f64, f64)> = (0..40_000)
             .map(|i| {
                 let d = 0.7 * (i % 100) as f64 / 100.0;
@@ -915,7 +928,7 @@ mod tests {
     #[test]
     fn motion_per_yaw_is_the_slope_despite_motion_noise() {
         // Windows turning by up to 0.4 rad, moving -15 px/rad plus 3 px noise.
-        let mut rng = crate::rng::Rng::new(9);
+        let mut rng = anticipator::rng::SplitMix64::new(9);
         let turns: Vec<(f64, f64)> = (0..5_000)
             .map(|i| {
                 let change = 0.4 * ((i % 81) as f64 - 40.0) / 40.0;

@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::{Scope, ScopedJoinHandle};
 
-use crate::ego::{Command, EgoBody, EgoState};
+use super::body::{Command, EgoBody, EgoState};
 
 pub enum Stepper<'scope> {
     /// On the caller's thread (one core, or many runs in parallel).
@@ -186,7 +186,7 @@ impl std::error::Error for StepperStopped {}
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ego::CarParams;
+    use crate::ego::body::CarParams;
 
     fn drive(mut s: Stepper<'_>) -> Vec<EgoState> {
         let mut out = Vec::new();

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
-use crate::error::SimError;
+use super::error::RoadError;
 use crate::scenario::{NetworkKind, NetworkSpec};
 use crate::sumo::{SumoTools, LIBSUMO_VERSION};
 
@@ -252,11 +252,11 @@ fn cache_key(spec: &NetworkSpec, plain: &Plain) -> String {
 
 /// The network file for `spec`: the user's, or a cached generated one
 /// under `work_dir`.
-pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> Result<PathBuf, SimError> {
+pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> Result<PathBuf, RoadError> {
     if spec.kind == NetworkKind::File {
-        let file = spec.file.clone().ok_or_else(|| SimError::Network("no network file given".into()))?;
+        let file = spec.file.clone().ok_or_else(|| RoadError::Network("no network file given".into()))?;
         if !file.is_file() {
-            return Err(SimError::Network(format!("network file {} does not exist", file.display())));
+            return Err(RoadError::Network(format!("network file {} does not exist", file.display())));
         }
         return Ok(file);
     }
@@ -267,15 +267,15 @@ pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> R
     if net.is_file() {
         return Ok(net);
     }
-    fs::create_dir_all(&dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
+    fs::create_dir_all(&dir).map_err(|e| RoadError::io(format!("cannot create {}", dir.display()), e))?;
     // The pid is part of the stem, not an extension: `with_extension` below
     // would replace it, and concurrent processes would share a temp file.
     let stem = dir.join(format!(".{}-{key}-{}", spec.kind, std::process::id()));
     let nod = stem.with_extension("nod.xml");
     let edg = stem.with_extension("edg.xml");
     let tmp = stem.with_extension("net.xml");
-    fs::write(&nod, plain.nodes_xml()).map_err(|e| SimError::io(format!("cannot write {}", nod.display()), e))?;
-    fs::write(&edg, plain.edges_xml()).map_err(|e| SimError::io(format!("cannot write {}", edg.display()), e))?;
+    fs::write(&nod, plain.nodes_xml()).map_err(|e| RoadError::io(format!("cannot write {}", nod.display()), e))?;
+    fs::write(&edg, plain.edges_xml()).map_err(|e| RoadError::io(format!("cannot write {}", edg.display()), e))?;
     let out = tools
         .command(tools.netconvert())
         .arg("--node-files")
@@ -297,17 +297,17 @@ pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> R
         ])
         .arg(&tmp)
         .output()
-        .map_err(|e| SimError::io(format!("cannot run {}", tools.netconvert().display()), e))?;
+        .map_err(|e| RoadError::io(format!("cannot run {}", tools.netconvert().display()), e))?;
     let _ = fs::remove_file(&nod);
     let _ = fs::remove_file(&edg);
     if !out.status.success() {
         let _ = fs::remove_file(&tmp);
-        return Err(SimError::Network(format!(
+        return Err(RoadError::Network(format!(
             "netconvert failed: {}",
-            crate::error::one_line(&String::from_utf8_lossy(&out.stderr))
+            crate::sumo::one_line(&String::from_utf8_lossy(&out.stderr))
         )));
     }
-    fs::rename(&tmp, &net).map_err(|e| SimError::io(format!("cannot rename into {}", net.display()), e))?;
+    fs::rename(&tmp, &net).map_err(|e| RoadError::io(format!("cannot rename into {}", net.display()), e))?;
     Ok(net)
 }
 

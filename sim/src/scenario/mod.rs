@@ -3,7 +3,10 @@
 //! the file, line and column.
 //!
 //! The schema is documented in the README (section "Scenarios"); the
-//! embedded [`DEFAULT_SCENARIO`] is `scenarios/default.toml`.
+//! embedded [`DEFAULT_SCENARIO`] is `scenarios/default.toml`. The stress
+//! knobs ([`knobs`]) are named dials over a scenario and its driver.
+
+pub mod knobs;
 
 use std::fmt;
 use std::ops::Range;
@@ -12,7 +15,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Deserializer, Serialize};
 
 /// `scenarios/default.toml`, run when no scenario is given.
-pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/default.toml");
+pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/default.toml");
 
 /// The simulation clock: SUMO steps and outside frames at 25 Hz.
 pub const STEP_S: f64 = 0.04;

@@ -21,8 +21,8 @@
 use anticipator::{Episode, InsideFrame, Maneuver, OutsideFrame, Source};
 use serde::Serialize;
 
-use crate::detect::{Detected, STRAIGHT_CLEARANCE_FRAMES, STRAIGHT_WINDOW_FRAMES};
-use crate::driver::Intention;
+use crate::truth::detect::{Detected, STRAIGHT_CLEARANCE_FRAMES, STRAIGHT_WINDOW_FRAMES};
+use crate::ego::driver::Intention;
 use crate::scenario::STEP_S;
 
 /// Frames before the maneuver start in a cut episode (6 s at 25 fps).
@@ -181,10 +181,10 @@ pub fn drive_id(scenario: &str, seed: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::driver::Cause;
+    use crate::ego::driver::Cause;
 
     fn intention(id: u32, maneuver: Maneuver, executed_s: Option<f64>, abandoned: bool) -> Intention {
-        Intention { id, maneuver, time_s: 1.0, cause: Cause::Script, executed_s, abandoned, fate: crate::driver::Fate::Executed }
+        Intention { id, maneuver, time_s: 1.0, cause: Cause::Script, executed_s, abandoned, fate: crate::ego::driver::Fate::Executed }
     }
 
     #[test]

@@ -8,12 +8,12 @@
 //! the wish, records the intention and starts the change after the lead
 //! time) or from the script.
 
+use anticipator::rng::SplitMix64 as Rng;
 use anticipator::Maneuver;
 use serde::Serialize;
 
-use crate::detect::{heading_change_rad, turn_of};
-use crate::network::{Polyline, RoadNet};
-use crate::rng::Rng;
+use crate::road::network::{Polyline, RoadNet};
+use crate::road::turn::{heading_change_rad, turn_of};
 use crate::scenario::{EgoSpec, Policy, ScriptAction};
 
 /// Bits of SUMO's lane-change state.
@@ -209,6 +209,23 @@ pub struct Driver {
 
 const PATH_AHEAD_M: f64 = 400.0;
 
+/// What the driver sees at one decision step (see [`Driver::step`]).
+struct Now {
+    t: f64,
+    s_front: f64,
+    s_steer: f64,
+    speed: f64,
+    target_speed: f64,
+    /// Distance (m) from the front axle to the current lane's end (0 in a
+    /// junction).
+    to_end: f64,
+    on_lane: bool,
+    wish: Option<(i32, i32)>,
+    beside: Beside,
+    /// The path's segment under the front axle.
+    seg: Segment,
+}
+
 impl Driver {
     pub fn new(spec: &EgoSpec, net: &RoadNet, route: Vec<usize>, start_lane: usize, seed: u64) -> Driver {
         let mut d = Driver {
@@ -397,9 +414,20 @@ impl Driver {
         let lane_len = net.lanes[self.lane].shape.length();
         let on_lane = seg.dir.is_none();
         let to_end = if on_lane { lane_len - (s_front - seg.s0) } else { 0.0 };
+        let now = Now { t, s_front, s_steer, speed, target_speed, to_end, on_lane, wish, beside, seg };
+        self.drop_rerouted_turn(net);
+        self.intend_turn_ahead(net, &now);
+        self.execute_turn(&now);
+        self.run_script(net, &now);
+        self.change_for_route(net, &now);
+        self.take_sumo_wish(&now);
+        self.start_lane_change(net, &now);
+        self.keep_on_route(net, &now);
+    }
 
-        // A turn intended for a junction the route now passes another way
-        // is given up; the way it takes now gets its own intention.
+    /// A turn intended for a junction the route now passes another way
+    /// is given up; the way it takes now gets its own intention.
+    fn drop_rerouted_turn(&mut self, net: &RoadNet) {
         if let Some((i, ri)) = self.pending_turn {
             if self.cur < ri && self.turn_onto(net, ri) != Some(self.intentions[i].maneuver) {
                 self.abandon(i, Fate::Rerouted);
@@ -407,35 +435,43 @@ impl Driver {
                 self.last_turn_for = None;
             }
         }
-        // Turn at a junction ahead: intention a lead time before it.
+    }
+
+    /// Turn at a junction ahead: intention a lead time before it.
+    fn intend_turn_ahead(&mut self, net: &RoadNet, now: &Now) {
         if self.pending_turn.is_none() {
-            let reach_m = (speed * self.spec.lead_time_s).max(12.0);
-            if let Some((m, ri)) = self.turn_ahead(net, s_front, reach_m) {
+            let reach_m = (now.speed * self.spec.lead_time_s).max(12.0);
+            if let Some((m, ri)) = self.turn_ahead(net, now.s_front, reach_m) {
                 if self.last_turn_for.is_none_or(|r| r < ri) {
                     let cause = if self.script_turn.is_some() { Cause::Script } else { Cause::Route };
                     self.script_turn = None;
-                    let i = self.intend(m, t, cause);
+                    let i = self.intend(m, now.t, cause);
                     self.pending_turn = Some((i, ri));
                     self.last_turn_for = Some(ri);
                 }
             }
         }
-        // b4c starts executing the turn when the controller's steering
-        // begins to look into the junction's lane (the body yaws from then
-        // on, a little before its front axle gets there).
+    }
+
+    /// b4c starts executing the turn when the controller's steering
+    /// begins to look into the junction's lane (the body yaws from then
+    /// on, a little before its front axle gets there).
+    fn execute_turn(&mut self, now: &Now) {
         if let Some((i, ri)) = self.pending_turn {
-            let steer_seg = self.segment_at(s_steer);
+            let steer_seg = self.segment_at(now.s_steer);
             let reached = |g: Segment| g.dir.is_some() && g.route_index == ri;
-            if (reached(seg) || reached(steer_seg)) && t > self.intentions[i].time_s {
-                self.execute(i, t);
+            if (reached(now.seg) || reached(steer_seg)) && now.t > self.intentions[i].time_s {
+                self.execute(i, now.t);
                 self.pending_turn = None;
             } else if self.cur >= ri {
                 self.abandon(i, Fate::Missed);
                 self.pending_turn = None;
             }
         }
+    }
 
-        // Scripted steps that fall due.
+    /// Scripted steps that fall due.
+    fn run_script(&mut self, net: &RoadNet, now: &Now) {
         for k in 0..self.spec.script.len() {
             if self.script_done[k] {
                 continue;
@@ -443,33 +479,35 @@ impl Driver {
             let step = self.spec.script[k].clone();
             match step.action {
                 ScriptAction::ChangeLeft | ScriptAction::ChangeRight => {
-                    if t + 1e-9 >= step.at_s - self.spec.lead_time_s && self.pending_change.is_none() {
+                    if now.t + 1e-9 >= step.at_s - self.spec.lead_time_s && self.pending_change.is_none() {
                         let dir = if step.action == ScriptAction::ChangeLeft { 1 } else { -1 };
                         let m = if dir > 0 { Maneuver::LChange } else { Maneuver::RChange };
-                        let i = self.intend(m, t, Cause::Script);
+                        let i = self.intend(m, now.t, Cause::Script);
                         self.pending_change = Some((i, dir, step.at_s));
                         self.script_done[k] = true;
                     }
                 }
                 ScriptAction::TurnLeft | ScriptAction::TurnRight => {
-                    if t + 1e-9 >= step.at_s {
+                    if now.t + 1e-9 >= step.at_s {
                         self.script_done[k] = true;
                         let left = step.action == ScriptAction::TurnLeft;
-                        if self.plan_scripted_turn(net, left, s_front, speed) {
-                            self.script_turn = Some((t, left));
+                        if self.plan_scripted_turn(net, left, now.s_front, now.speed) {
+                            self.script_turn = Some((now.t, left));
                         } else {
                             let m = if left { Maneuver::LTurn } else { Maneuver::RTurn };
-                            let i = self.intend(m, t, Cause::Script);
+                            let i = self.intend(m, now.t, Cause::Script);
                             self.abandon(i, Fate::NoJunction);
                         }
                     }
                 }
             }
         }
+    }
 
-        // The route needs another lane for the next junction: the driver
-        // moves over (SUMO does not always wish it in time).
-        if on_lane && self.pending_change.is_none() && self.lane_change.is_none() && t - self.last_change_end >= 1.0 {
+    /// The route needs another lane for the next junction: the driver
+    /// moves over (SUMO does not always wish it in time).
+    fn change_for_route(&mut self, net: &RoadNet, now: &Now) {
+        if now.on_lane && self.pending_change.is_none() && self.lane_change.is_none() && now.t - self.last_change_end >= 1.0 {
             if let Some(&next) = self.route.get(self.cur + 1) {
                 if net.connection_to_edge(self.lane, next).is_none() {
                     let edge = &net.edges[net.lanes[self.lane].edge];
@@ -484,16 +522,18 @@ impl Driver {
                     };
                     if let Some(dir) = dir {
                         let m = if dir > 0 { Maneuver::LChange } else { Maneuver::RChange };
-                        let i = self.intend(m, t, Cause::Route);
-                        self.pending_change = Some((i, dir, t + self.spec.lead_time_s));
+                        let i = self.intend(m, now.t, Cause::Route);
+                        self.pending_change = Some((i, dir, now.t + self.spec.lead_time_s));
                     }
                 }
             }
         }
+    }
 
-        // SUMO's wishes become intentions (sumo policy).
-        if self.spec.policy == Policy::Sumo && on_lane && self.pending_change.is_none() && self.lane_change.is_none() {
-            if let Some((left, right)) = wish {
+    /// SUMO's wishes become intentions (sumo policy).
+    fn take_sumo_wish(&mut self, now: &Now) {
+        if self.spec.policy == Policy::Sumo && now.on_lane && self.pending_change.is_none() && self.lane_change.is_none() {
+            if let Some((left, right)) = now.wish {
                 let want = if left & lca::LEFT != 0 && left & (lca::STRATEGIC | lca::SPEEDGAIN | lca::KEEPRIGHT) != 0 {
                     Some((1, left))
                 } else if right & lca::RIGHT != 0 && right & (lca::STRATEGIC | lca::SPEEDGAIN | lca::KEEPRIGHT) != 0 {
@@ -505,8 +545,8 @@ impl Driver {
                     (Some((dir, _)), Some((d, since))) if d == dir => {
                         let (_, state) = want.unwrap_or((0, 0));
                         let strategic = state & lca::STRATEGIC != 0;
-                        let settled = t - since >= if strategic { 0.2 } else { 1.0 };
-                        let rested = t - self.last_change_end >= if strategic { 1.0 } else { 6.0 };
+                        let settled = now.t - since >= if strategic { 0.2 } else { 1.0 };
+                        let rested = now.t - self.last_change_end >= if strategic { 1.0 } else { 6.0 };
                         if settled && rested {
                             let cause = if strategic {
                                 Cause::SumoStrategic
@@ -516,26 +556,28 @@ impl Driver {
                                 Cause::SumoKeepRight
                             };
                             let m = if dir > 0 { Maneuver::LChange } else { Maneuver::RChange };
-                            let i = self.intend(m, t, cause);
-                            self.pending_change = Some((i, dir, t + self.spec.lead_time_s));
+                            let i = self.intend(m, now.t, cause);
+                            self.pending_change = Some((i, dir, now.t + self.spec.lead_time_s));
                             self.wish_since = None;
                         }
                     }
-                    (Some((dir, _)), _) => self.wish_since = Some((dir, t)),
+                    (Some((dir, _)), _) => self.wish_since = Some((dir, now.t)),
                     (None, _) => self.wish_since = None,
                 }
             }
         }
+    }
 
-        // A due lane change starts, if the lane is there, free and long enough.
+    /// A due lane change starts, if the lane is there, free and long enough.
+    fn start_lane_change(&mut self, net: &RoadNet, now: &Now) {
         if let Some((i, dir, due)) = self.pending_change {
-            if t + 1e-9 >= due && self.lane_change.is_none() && on_lane {
+            if now.t + 1e-9 >= due && self.lane_change.is_none() && now.on_lane {
                 let edge = &net.edges[net.lanes[self.lane].edge];
                 let idx = net.lanes[self.lane].index as i64 + i64::from(dir);
                 let target = (idx >= 0).then(|| edge.lanes.get(idx as usize).copied()).flatten();
                 // Without SUMO's view this frame (just off a junction), as
                 // blocked: a frame's wait.
-                let blocked = match wish {
+                let blocked = match now.wish {
                     Some((l, r)) => (if dir > 0 { l } else { r }) & lca::BLOCKED != 0,
                     None => true,
                 };
@@ -544,31 +586,31 @@ impl Driver {
                 let leads_on = |target: usize| {
                     self.route.get(self.cur + 1).is_some_and(|&n| net.connection_to_edge(target, n).is_some_and(|c| c.dir == 's'))
                 };
-                let room = to_end > speed * self.spec.lane_change_s + 5.0 || target.is_some_and(leads_on);
+                let room = now.to_end > now.speed * self.spec.lane_change_s + 5.0 || target.is_some_and(leads_on);
                 let cause = self.intentions[i].cause;
                 // A driver who must leave pushes in after waiting a while.
-                let forced = cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && t - due > 3.0);
+                let forced = cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && now.t - due > 3.0);
                 // Never into a car alongside, pushing in or not: SUMO moves
                 // its ego over the marking onto whoever is there.
-                let room_beside = if dir > 0 { beside.left } else { beside.right };
+                let room_beside = if dir > 0 { now.beside.left } else { now.beside.right };
                 self.make_room = forced && room && target.is_some() && !room_beside;
-                let moving = speed >= MIN_LANE_CHANGE_SPEED_MS && target_speed >= MIN_LANE_CHANGE_SPEED_MS;
+                let moving = now.speed >= MIN_LANE_CHANGE_SPEED_MS && now.target_speed >= MIN_LANE_CHANGE_SPEED_MS;
                 // Out of a junction the car straightens up first: a change
                 // begun in a turn's overshoot is one motion with it.
-                let settled = t - self.last_junction_exit >= SETTLE_AFTER_JUNCTION_S;
+                let settled = now.t - self.last_junction_exit >= SETTLE_AFTER_JUNCTION_S;
                 match target {
                     Some(target) if room && room_beside && moving && settled && (!blocked || forced) => {
-                        let proj = net.lanes[target].shape.project(self.path.at(s_front).0);
+                        let proj = net.lanes[target].shape.project(self.path.at(now.s_front).0);
                         self.lane_change = Some(LaneChange {
                             offset0_m: proj.lateral_m,
                             progress: 0.0,
-                            at_s: t,
+                            at_s: now.t,
                             rate_per_s: 1.0 / self.spec.lane_change_s,
-                            ref_speed_ms: speed.max(MIN_LANE_CHANGE_SPEED_MS),
+                            ref_speed_ms: now.speed.max(MIN_LANE_CHANGE_SPEED_MS),
                             duration_s: self.spec.lane_change_s,
                         });
                         self.lane = target;
-                        self.execute(i, t);
+                        self.execute(i, now.t);
                         self.pending_change = None;
                         self.rebuild_path(net);
                     }
@@ -576,7 +618,7 @@ impl Driver {
                         self.abandon(i, Fate::NoLane);
                         self.pending_change = None;
                     }
-                    _ if t - due > 10.0 => {
+                    _ if now.t - due > 10.0 => {
                         self.abandon(i, Fate::Blocked);
                         self.pending_change = None;
                     }
@@ -584,13 +626,15 @@ impl Driver {
                 }
             }
         }
+    }
 
-        // The current lane must lead on along the route; near its end,
-        // re-plan to where it does lead.
-        if on_lane {
+    /// The current lane must lead on along the route; near its end,
+    /// re-plan to where it does lead.
+    fn keep_on_route(&mut self, net: &RoadNet, now: &Now) {
+        if now.on_lane {
             let next = self.route.get(self.cur + 1).copied();
             let connected = next.is_some_and(|n| net.connection_to_edge(self.lane, n).is_some());
-            if next.is_some() && !connected && to_end < 25.0 && self.lane_change.is_none() {
+            if next.is_some() && !connected && now.to_end < 25.0 && self.lane_change.is_none() {
                 let options: Vec<usize> = net
                     .connections_from(self.lane)
                     .filter(|c| c.dir != 't')
@@ -607,7 +651,7 @@ impl Driver {
                     self.rebuild_path(net);
                 }
             }
-            if next.is_none() && to_end < 5.0 {
+            if next.is_none() && now.to_end < 5.0 {
                 self.route_ended = true;
             }
         }

@@ -6,7 +6,7 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 
-use crate::error::SimError;
+use super::error::RoadError;
 
 /// A centre line: points and cumulative arc length.
 #[derive(Debug, Clone, PartialEq)]
@@ -211,11 +211,15 @@ fn parse_shape(text: &str) -> Option<Vec<[f64; 2]>> {
         .collect()
 }
 
+/// A `<connection>` as written: from edge, from lane index, to edge, to
+/// lane index, the internal lane it goes via, and its direction.
+type RawConnection = (String, usize, String, usize, Option<String>, char);
+
 impl RoadNet {
-    pub fn load(path: &Path) -> Result<RoadNet, SimError> {
+    pub fn load(path: &Path) -> Result<RoadNet, RoadError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| SimError::Network(format!("cannot read {}: {e}", path.display())))?;
-        RoadNet::parse(&text).map_err(|e| SimError::Network(format!("{}: {e}", path.display())))
+            .map_err(|e| RoadError::Network(format!("cannot read {}: {e}", path.display())))?;
+        RoadNet::parse(&text).map_err(|e| RoadError::Network(format!("{}: {e}", path.display())))
     }
 
     pub fn parse(text: &str) -> Result<RoadNet, String> {
@@ -236,6 +240,21 @@ impl RoadNet {
             projection: "!".into(),
             net_offset: [0.0, 0.0],
         };
+        let raw = net.read_elements(&doc)?;
+        if net.edges.iter().all(|e| e.internal) {
+            return Err("the network has no roads".into());
+        }
+        net.link_connections(&raw);
+        net.index_connections();
+        Ok(net)
+    }
+
+    /// Reads the location, edges (with their lanes) and junctions into the
+    /// network; returns the connections as written, linked once every lane
+    /// is known.
+    fn read_elements(&mut self, doc: &roxmltree::Document<'_>) -> Result<Vec<RawConnection>, String> {
+        let net = self;
+        let root = doc.root_element();
         let attr = |n: roxmltree::Node, a: &str| -> Result<String, String> {
             n.attribute(a)
                 .map(str::to_string)
@@ -247,7 +266,6 @@ impl RoadNet {
                 None => default.ok_or_else(|| format!("<{}> without {a}", n.tag_name().name())),
             }
         };
-        // Raw connections: (from edge, from lane, to edge, to lane, via, dir).
         let mut raw = Vec::new();
         for n in root.children().filter(|n| n.is_element()) {
             match n.tag_name().name() {
@@ -313,17 +331,21 @@ impl RoadNet {
                 _ => {}
             }
         }
-        if net.edges.iter().all(|e| e.internal) {
-            return Err("the network has no roads".into());
-        }
+        Ok(raw)
+    }
+
+    /// Each connection from a normal lane to a normal lane, with the chain of
+    /// internal lanes it runs through.
+    fn link_connections(&mut self, raw: &[RawConnection]) {
+        let net = self;
         let lane_of = |net: &RoadNet, edge: &str, idx: usize| -> Option<usize> {
             net.edge_by_id.get(edge).and_then(|&e| net.edges[e].lanes.get(idx).copied())
         };
         // Internal lane -> the next lane after it (internal or normal).
         let mut internal_next: HashMap<usize, usize> = HashMap::new();
         let mut normal = Vec::new();
-        for (fe, fl, te, tl, via, dir) in &raw {
-            let (Some(from), Some(to)) = (lane_of(&net, fe, *fl), lane_of(&net, te, *tl)) else {
+        for (fe, fl, te, tl, via, dir) in raw {
+            let (Some(from), Some(to)) = (lane_of(net, fe, *fl), lane_of(net, te, *tl)) else {
                 continue;
             };
             let via = via.as_deref().and_then(|v| net.lane_by_id.get(v).copied());
@@ -348,6 +370,12 @@ impl RoadNet {
             }
             net.connections.push(Connection { from, to, via: chain, dir });
         }
+    }
+
+    /// The connections by the lane they leave, and each junction's degree
+    /// (how many junctions roads join it to).
+    fn index_connections(&mut self) {
+        let net = self;
         net.from_lane = vec![Vec::new(); net.lanes.len()];
         for (i, c) in net.connections.iter().enumerate() {
             net.from_lane[c.from].push(i);
@@ -362,7 +390,6 @@ impl RoadNet {
         for (j, d) in net.junctions.iter_mut().zip(degrees) {
             j.degree = d;
         }
-        Ok(net)
     }
 
     pub fn lane_id(&self, id: &str) -> Option<usize> {

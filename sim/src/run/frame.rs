@@ -1,0 +1,221 @@
+//! The frame loop: per 0.04 s frame, the stages `observe`, `sumo_read`,
+//! `driver`, `physics`, `couple` and `sumo_step`, each a function taking
+//! the state it needs and returning what it makes.
+//!
+//! The body runs one frame ahead of SUMO: `physics` hands the body's step
+//! on to t + 2 dt to its thread ([`crate::ego::stepper`]), which runs while
+//! SUMO steps, and the next frame collects it.
+
+use anticipator::OutsideFrame;
+
+use super::observer::{Observer, Sighting};
+use super::stage::{Stage, Timers};
+use super::{removed, EGO_ID, EGO_MATCH_THRESHOLD_M, MAKE_ROOM_MS};
+use crate::ego::body::{CarParams, EgoBody, EgoState};
+use crate::ego::controller::{Controller, Reference};
+use crate::ego::driver::{Beside, Driver};
+use crate::ego::following::{LeaderSighting, LeaderWatch, SafeFollowing};
+use crate::ego::stepper::{Stepper, StepperStopped};
+use crate::error::SimError;
+use crate::record::{EgoFrame, Neighbour};
+use crate::road::network::RoadNet;
+use crate::scenario::STEP_S;
+use crate::sumo::{Advice, Sumo, SumoError, XY};
+
+/// What stays fixed through a drive, read by the frame stages.
+pub(super) struct Fixed<'a> {
+    pub net: &'a RoadNet,
+    pub params: CarParams,
+    pub controller: Controller,
+    pub following: SafeFollowing,
+    /// The network has a geo projection of its own.
+    pub geo: bool,
+}
+
+/// What the frame loop made: one recorded frame and one outside frame per
+/// frame, and its tallies.
+pub(super) struct Drove {
+    pub frames: Vec<EgoFrame>,
+    pub outside: Vec<OutsideFrame>,
+    pub tally: Tally,
+}
+
+/// What a drive counts as it goes.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Tally {
+    /// Vehicles that departed.
+    pub departed: i64,
+    /// Steps in which SUMO saw the ego collide.
+    pub collisions: usize,
+    pub max_coupling_error_m: f64,
+}
+
+impl Drove {
+    fn with_capacity(n: usize) -> Drove {
+        Drove { frames: Vec::with_capacity(n), outside: Vec::with_capacity(n), tally: Tally::default() }
+    }
+
+    fn push(&mut self, frame: EgoFrame, out: OutsideFrame) {
+        self.tally.max_coupling_error_m = self.tally.max_coupling_error_m.max(frame.coupling_error_m);
+        self.frames.push(frame);
+        self.outside.push(out);
+    }
+}
+
+/// Drives `n_frames` frames (fewer if the driver's route ends), starting
+/// from `body` with SUMO's ego at `front`. `threaded`: the body steps on a
+/// thread of its own.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn drive_frames(
+    fixed: &Fixed<'_>,
+    sumo: &mut Sumo,
+    driver: &mut Driver,
+    body: EgoBody,
+    front: XY,
+    n_frames: usize,
+    threaded: bool,
+    timers: &mut Timers,
+) -> Result<Drove, SimError> {
+    let mut drove = Drove::with_capacity(n_frames + 1);
+    let mut observer = Observer::default();
+    let mut leader_watch = LeaderWatch::default();
+    let mut st = body.state();
+    let mut target_speed = sumo.vehicle_speed(EGO_ID)?;
+    let mut commanded_front = front;
+    std::thread::scope(|scope| -> Result<(), SimError> {
+        let mut stepper = if threaded { Stepper::spawn(scope, body) } else { Stepper::inline(body) };
+        // The body's state at t + dt once known (stepped while SUMO stepped).
+        let mut ahead: Option<EgoState> = None;
+        for k in 0..=n_frames {
+            let t = k as f64 * STEP_S;
+            // Observe the state at t (after the previous frame's SUMO step).
+            let seen = Sighting { driver, state: &st, t_s: t, target_speed_ms: target_speed, commanded_front, geo: fixed.geo };
+            let (frame, out) = timers.time(Stage::Observe, || observer.observe(fixed.net, sumo, &seen));
+            drove.push(frame.map_err(|e| removed(t, e))?, out);
+            if k == n_frames || driver.route_ended {
+                break;
+            }
+            let advice = timers.time(Stage::SumoRead, || sumo_read(sumo, driver, &st, &fixed.params)).map_err(|e| removed(t, e))?;
+            target_speed = timers.time(Stage::Driver, || decide(fixed, driver, &mut leader_watch, drove.frames.last(), &st, t, advice));
+            send_route(sumo, driver, fixed.net).map_err(|e| removed(t, e))?;
+            let next = timers.time(Stage::Physics, || physics(fixed, &mut stepper, ahead.take(), driver, &st, t, target_speed))?;
+            commanded_front = timers.time(Stage::Couple, || couple(sumo, fixed, driver, &next)).map_err(|e| removed(t, e))?;
+            timers.time(Stage::SumoStep, || sumo_step(sumo, &mut drove))?;
+            ahead = Some(timers.time(Stage::Physics, || stepper.collect())?);
+            st = next;
+        }
+        stepper.finish().map_err(SimError::from)
+    })?;
+    Ok(drove)
+}
+
+/// `sumo_read`: SUMO's target speed for its ego and, on a lane (not in a
+/// junction), its lane-change wishes.
+fn sumo_read(sumo: &mut Sumo, driver: &Driver, st: &EgoState, params: &CarParams) -> Result<Advice, SumoError> {
+    let on_lane = driver.segment_at(driver.path.project(st.front_xy(params)).s).dir.is_none();
+    sumo.advice(EGO_ID, on_lane)
+}
+
+/// `driver`: SUMO's target speed capped by the safe speed for the leader
+/// the last frame saw, then the driver's decisions; returns the target
+/// speed the body follows (lowered while the driver makes room).
+fn decide(
+    fixed: &Fixed<'_>,
+    driver: &mut Driver,
+    leader_watch: &mut LeaderWatch,
+    last: Option<&EgoFrame>,
+    st: &EgoState,
+    t: f64,
+    advice: Advice,
+) -> f64 {
+    let gap = |n: &Option<Neighbour>| n.as_ref().map(|n| n.gap_m);
+    let beside = last.map_or(Beside::CLEAR, |f| {
+        Beside::from_gaps([gap(&f.left_leader), gap(&f.left_follower)], [gap(&f.right_leader), gap(&f.right_follower)])
+    });
+    let seen = last.and_then(|f| f.leader.as_ref());
+    let sighting = seen.map(|n| LeaderSighting { id: &n.id, gap_m: n.gap_m, xy_m: [n.x_m, n.y_m] });
+    let cap = leader_watch.cap_ms(&fixed.following, sighting, STEP_S);
+    let mut target_speed = cap.map_or(advice.speed_ms, |c| advice.speed_ms.min(c));
+    let p = &fixed.params;
+    let front_axle = [st.xy[0] + p.lf_m * st.heading_rad.cos(), st.xy[1] + p.lf_m * st.heading_rad.sin()];
+    let s_front = driver.path.project(front_axle).s;
+    let s_steer = driver.path.project(st.xy).s + fixed.controller.steering_reach_m(st.speed_ms);
+    driver.step(fixed.net, t, s_front, s_steer, st.speed_ms, target_speed, advice.lane_change, beside);
+    if driver.make_room {
+        target_speed = target_speed.min((st.speed_ms - MAKE_ROOM_MS).max(0.0));
+    }
+    target_speed
+}
+
+/// Sends the driver's changed route to SUMO once SUMO's ego is on the
+/// driver's current edge. SUMO refuses a route it cannot take from where
+/// its ego is (mid-junction); the route stays dirty and is sent again on
+/// the next frame.
+fn send_route(sumo: &mut Sumo, driver: &mut Driver, net: &RoadNet) -> Result<(), SumoError> {
+    if driver.route_dirty {
+        let road = sumo.vehicle_road_id(EGO_ID)?;
+        if net.edge_id(&road) == Some(driver.route[driver.cur]) {
+            let ids = driver.sumo_route(net);
+            if sumo.set_route(EGO_ID, &ids).is_ok() {
+                driver.route_dirty = false;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `physics`: the body's state at t + dt (stepped now on the first frame,
+/// else `ahead`), and the command for its step on to t + 2 dt handed to
+/// the stepper, which runs it while SUMO steps.
+fn physics(
+    fixed: &Fixed<'_>,
+    stepper: &mut Stepper<'_>,
+    ahead: Option<EgoState>,
+    driver: &Driver,
+    st: &EgoState,
+    t: f64,
+    target_speed_ms: f64,
+) -> Result<EgoState, StepperStopped> {
+    let command_at = |from: &EgoState, t_s: f64| {
+        let plan = |dt_s: f64| driver.offset(t_s + dt_s);
+        let reference = Reference { path: &driver.path, offset: &plan, target_speed_ms };
+        fixed.controller.command(from, &fixed.params, &reference)
+    };
+    let next = match ahead {
+        Some(next) => next,
+        None => {
+            stepper.submit(command_at(st, t))?;
+            stepper.collect()?
+        }
+    };
+    stepper.submit(command_at(&next, t + STEP_S))?;
+    Ok(next)
+}
+
+/// `couple`: SUMO's ego goes where the body's front bumper is, on the
+/// driver's lane; returns where it was put.
+fn couple(sumo: &mut Sumo, fixed: &Fixed<'_>, driver: &Driver, next: &EgoState) -> Result<XY, SumoError> {
+    let f = next.front_xy(&fixed.params);
+    let lane = &fixed.net.lanes[driver.lane];
+    let edge = &fixed.net.edges[lane.edge].id;
+    let front = XY { x: f[0], y: f[1] };
+    sumo.move_to_xy(EGO_ID, edge, lane.index as i32, front, Some(sumo_angle(next.heading_rad)), 2, EGO_MATCH_THRESHOLD_M)?;
+    Ok(front)
+}
+
+/// `sumo_step`: one SUMO step, its departures and any collision of the ego
+/// counted.
+fn sumo_step(sumo: &mut Sumo, drove: &mut Drove) -> Result<(), SumoError> {
+    let counts = sumo.step_counted()?;
+    drove.tally.departed += counts.departed;
+    // The list only in the rare step with a collision.
+    if counts.colliding > 0 && sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
+        drove.tally.collisions += 1;
+    }
+    Ok(())
+}
+
+/// SUMO's angle: degrees clockwise from north.
+fn sumo_angle(heading_rad: f64) -> f64 {
+    (90.0 - heading_rad.to_degrees()).rem_euclid(360.0)
+}

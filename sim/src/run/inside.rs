@@ -1,0 +1,55 @@
+//! The `inside` stage: the driver's head over the whole drive, its cues
+//! hung on the intentions the drive carried out, seen by the cabin camera
+//! and the face tracker.
+
+use anticipator::{Episode, Maneuver, OutsideFrame, Source};
+
+use crate::cabin::{simulate_inside, InsideTrace};
+use crate::ego::driver::Intention;
+use crate::head::{CueIntention, DriverProfile};
+use crate::scenario::{Scenario, STEP_S};
+use crate::truth::labels::{self, GroundTruth};
+
+/// The inside stream of `frame_count` frames: cues end at each carried-out
+/// intention's labelled maneuver start (its executed time if no label
+/// matched); abandoned intentions give no cues.
+pub(super) fn simulate_driver(
+    intentions: &[Intention],
+    maneuvers: &[GroundTruth],
+    frame_count: usize,
+    profile: &DriverProfile,
+    seed: u64,
+) -> InsideTrace {
+    let cues = cue_intentions(intentions, maneuvers);
+    simulate_inside(frame_count, &cues, profile, seed)
+}
+
+/// The head model's view of the driver's intentions: each one carried out
+/// (not abandoned, executed), with the start of the maneuver that carried
+/// it out.
+fn cue_intentions(intentions: &[Intention], maneuvers: &[GroundTruth]) -> Vec<CueIntention> {
+    intentions
+        .iter()
+        .filter(|i| !i.abandoned)
+        .filter_map(|i| {
+            let labelled = maneuvers.iter().find(|g| g.intention == Some(i.id)).map(|g| g.start_s);
+            let start = labelled.or(i.executed_s)?;
+            Some(CueIntention { maneuver: i.maneuver, intention_time_s: i.time_s, maneuver_start_s: start.max(i.time_s) })
+        })
+        .collect()
+}
+
+/// The continuous drive as one episode: the inside stream (taken out of
+/// `inside`, a copy cost 0.06 s of the run) and the outside stream.
+pub(super) fn drive_episode(sc: &Scenario, inside: &mut InsideTrace, outside: Vec<OutsideFrame>) -> Episode {
+    Episode {
+        id: format!("{}_drive", labels::drive_id(&sc.name, sc.seed)),
+        source: Source::Synthetic { scenario: sc.name.clone(), seed: sc.seed },
+        maneuver: Maneuver::EndAction,
+        frame_rate_hz: 1.0 / STEP_S,
+        first_tracked_frame: outside.len() - 1,
+        maneuver_start_frame: outside.len() - 1,
+        inside: std::mem::take(&mut inside.frames),
+        outside,
+    }
+}

@@ -1,0 +1,131 @@
+//! What a run is asked for beyond its scenario ([`RunOptions`]), and the
+//! scenario and driver profile those options make ([`as_run`]).
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use crate::error::SimError;
+use crate::head::DriverProfile;
+use crate::scenario::knobs::{self, KnobSetting};
+use crate::scenario::Scenario;
+use crate::sumo::Preflight;
+
+/// Options of a run beyond the scenario. Build with [`RunOptions::new`]
+/// (then `..RunOptions::new(dir)`) so fields added later keep callers
+/// compiling.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Generated networks and per-run SUMO inputs go here.
+    pub work_dir: PathBuf,
+    /// Where the recording goes (written only on success).
+    pub out: Option<PathBuf>,
+    /// The driver profile of the head model; `None`: the scenario's
+    /// `driver_profile` (see [`resolve_profile`]) with its `[driver]`
+    /// overrides.
+    pub profile: Option<DriverProfile>,
+    /// Dotted-key profile overrides applied after the scenario's
+    /// (`b4c run --driver KEY=VALUE`).
+    pub driver_overrides: Vec<(String, String)>,
+    /// Stress knobs (`b4c run --set KNOB=VALUE`), applied last to the
+    /// scenario and the profile.
+    pub knobs: Vec<KnobSetting>,
+    /// Leave the per-run SUMO inputs (route file, SUMO log) in
+    /// `work_dir/runs` instead of deleting them (`b4c run --keep-inputs`).
+    pub keep_inputs: bool,
+    /// When SUMO's arguments are dry-run in a child `sumo` first (see
+    /// `sumo::preflight`).
+    pub preflight: PreflightPolicy,
+    /// Step the body on a thread of its own while SUMO steps (see
+    /// [`crate::ego::stepper`]); the same bytes either way. Off for runs that
+    /// fill every core already (`b4c generate`'s workers).
+    pub body_thread: bool,
+}
+
+impl RunOptions {
+    pub fn new(work_dir: impl Into<PathBuf>) -> RunOptions {
+        RunOptions {
+            work_dir: work_dir.into(),
+            out: None,
+            profile: None,
+            driver_overrides: Vec::new(),
+            knobs: Vec::new(),
+            keep_inputs: false,
+            preflight: PreflightPolicy::Always,
+            body_thread: true,
+        }
+    }
+}
+
+/// When a run dry-runs SUMO's arguments in a child process before starting
+/// it in-process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PreflightPolicy {
+    /// Every run: a network or input that crashes SUMO is an error, not the
+    /// end of the process.
+    #[default]
+    Always,
+    /// Once per network file per process: for many drives of one plan on
+    /// inputs b4c wrote itself (`b4c generate`'s workers), where the dry run
+    /// was a fifth of the CPU. Later runs on a network that passed skip it.
+    OncePerNetwork,
+}
+
+/// Network files that passed a preflight in this process.
+static VETTED_NETWORKS: Mutex<BTreeSet<PathBuf>> = Mutex::new(BTreeSet::new());
+
+/// The dry run this start of SUMO on `net_file` needs under `policy`.
+pub(super) fn preflight_for(policy: PreflightPolicy, net_file: &Path) -> Preflight {
+    let vetted = || VETTED_NETWORKS.lock().map(|set| set.contains(net_file)).unwrap_or(false);
+    match policy {
+        PreflightPolicy::OncePerNetwork if vetted() => Preflight::Skip,
+        _ => Preflight::Subprocess,
+    }
+}
+
+/// Notes that SUMO started on `net_file`, so later runs under
+/// [`PreflightPolicy::OncePerNetwork`] skip its dry run.
+pub(super) fn vetted(policy: PreflightPolicy, net_file: &Path) {
+    if policy == PreflightPolicy::OncePerNetwork {
+        if let Ok(mut set) = VETTED_NETWORKS.lock() {
+            set.insert(net_file.to_path_buf());
+        }
+    }
+}
+
+/// The scenario's driver profile: `drivers/<name>.toml` beside the scenario
+/// file, else `scenarios/drivers/<name>.toml` under the working directory;
+/// `default` falls back to the committed fitted profile (the embedded
+/// scenario has no file). Then the scenario's `[driver]` overrides.
+pub fn resolve_profile(sc: &Scenario) -> Result<DriverProfile, SimError> {
+    let name = &sc.driver_profile;
+    let file = format!("{name}.toml");
+    let candidates: Vec<PathBuf> = sc
+        .dir
+        .iter()
+        .map(|d| d.join("drivers").join(&file))
+        .chain(std::iter::once(Path::new("scenarios").join("drivers").join(&file)))
+        .collect();
+    let base = match candidates.iter().find(|p| p.is_file()) {
+        Some(path) => DriverProfile::load(path).map_err(|e| SimError::Profile(e.to_string()))?,
+        None if name == "default" => DriverProfile::fitted_default().map_err(|e| SimError::Profile(e.to_string()))?,
+        None => {
+            let tried: Vec<String> = candidates.iter().map(|p| p.display().to_string()).collect();
+            return Err(SimError::Profile(format!("no profile {name:?} (looked for {})", tried.join(", "))));
+        }
+    };
+    base.with_overrides(&sc.driver_overrides()).map_err(|e| SimError::Profile(e.to_string()))
+}
+
+/// The scenario and driver profile as `opts` make them: the profile
+/// overrides, then the stress knobs.
+pub fn as_run(sc: &Scenario, opts: &RunOptions) -> Result<(Scenario, DriverProfile), SimError> {
+    let mut sc = sc.clone();
+    let base = match &opts.profile {
+        Some(p) => p.clone(),
+        None => resolve_profile(&sc)?,
+    };
+    let profile = base.with_overrides(&opts.driver_overrides).map_err(|e| SimError::Profile(e.to_string()))?;
+    let profile = knobs::apply(&opts.knobs, &mut sc, &profile)?;
+    Ok((sc, profile))
+}
