@@ -13,14 +13,14 @@
 //! - [`cabin`]: the cabin camera, the face it sees and the face tracker.
 //! - [`truth`]: the maneuvers detected in a run, its labels and episodes.
 //! - [`record`]: the recording file a run writes and reads back.
-//! - [`run`]: one run as its stages; [`generate`]: datasets of many.
+//! - [`run`]: one run as its stages, and datasets of many
+//!   ([`run::generate`]).
 
 pub use anticipator;
 
 pub mod cabin;
 pub mod ego;
 pub mod error;
-pub mod generate;
 pub mod head;
 pub mod record;
 pub mod road;

@@ -12,7 +12,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Result};
 use clap::Args;
-use sim::generate::{Mix, Plan, DEFAULT_SHARD_SIZE};
+use sim::run::generate::{Mix, Plan, DEFAULT_SHARD_SIZE};
 
 use super::generate::{generate, work_dir, Request, Summary};
 

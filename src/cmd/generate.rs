@@ -24,7 +24,7 @@ use anticipator::dataset::{self, DatasetInfo};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
-use sim::generate::{Mix, Plan};
+use sim::run::generate::{Mix, Plan};
 use sim::scenario::knobs::KnobSetting;
 use sim::Scenario;
 
@@ -78,7 +78,7 @@ pub struct GenerateArgs {
     #[arg(long, value_enum, default_value = "brain4cars")]
     mix: MixArg,
     /// Episodes per shard (the unit of work and of determinism)
-    #[arg(long, default_value_t = sim::generate::DEFAULT_SHARD_SIZE)]
+    #[arg(long, default_value_t = sim::run::generate::DEFAULT_SHARD_SIZE)]
     shard_size: usize,
     /// Cache of generated networks and per-run SUMO inputs
     /// [default: $B4C_WORK_DIR, else $XDG_CACHE_HOME/b4c or ~/.cache/b4c]
@@ -293,7 +293,7 @@ pub fn worker(a: WorkerArgs) -> Result<ExitCode> {
         if shard >= info.shard_count() {
             return Err(format!("shard {shard} does not exist (the data set has {})", info.shard_count()));
         }
-        sim::generate::write_shard(&env, &plan, dir, &info, shard, &work, &mut |e| say(&WorkerEvent::Written { index: e.index }))
+        sim::run::generate::write_shard(&env, &plan, dir, &info, shard, &work, &mut |e| say(&WorkerEvent::Written { index: e.index }))
             .map(|(_, check)| check)
             .map_err(|e| e.to_string())
     };

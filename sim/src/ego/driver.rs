@@ -203,7 +203,7 @@ pub struct Driver {
     pub route_dirty: bool,
     pub route_ended: bool,
     /// A lane change that must happen waits for a car alongside to pass:
-    /// the driver drops back behind it (see `run`).
+    /// the driver drops back behind it (see `run::frame`).
     pub make_room: bool,
 }
 
@@ -348,10 +348,6 @@ impl Driver {
             }
             None => (0.0, 0.0, 0.0),
         }
-    }
-
-    pub fn in_lane_change(&self) -> bool {
-        self.lane_change.is_some()
     }
 
     fn intend(&mut self, maneuver: Maneuver, t: f64, cause: Cause) -> usize {

@@ -22,10 +22,11 @@
 //! hand-over to its thread), `couple` (moveToXY) and `sumo_step`; after
 //! the frames `label` (detected maneuvers, ground truth, episodes),
 //! `inside` (the driver's head, cabin camera and face tracker over the
-//! whole drive, cues hung on the intentions) and `record`. [`drive`] reads
-//! as that list.
+//! whole drive, cues hung on the intentions) and `record`. `drive` reads
+//! as that list. [`generate`] runs many drives into a dataset.
 
 mod frame;
+pub mod generate;
 mod inside;
 mod label;
 mod observer;
@@ -57,11 +58,12 @@ use crate::truth::detect::Detected;
 use crate::truth::labels::GroundTruth;
 
 pub use options::{as_run, resolve_profile, PreflightPolicy, RunOptions};
-pub use prepare::{prepare, Prepared};
-pub use stage::{Stage, Timers};
+use prepare::{prepare, Prepared};
+pub use stage::Stage;
 pub use summary::{ManeuverCounts, Summary};
 
 use frame::{Drove, Fixed};
+use stage::Timers;
 use label::Events;
 use summary::Clock;
 

@@ -13,7 +13,7 @@ use crate::scenario::{Scenario, STEP_S};
 use crate::sumo::SumoTools;
 
 /// The SUMO inputs of a scenario: network file, route file, arguments.
-pub struct Prepared {
+pub(super) struct Prepared {
     pub net_file: PathBuf,
     pub net: RoadNet,
     pub routes_file: PathBuf,
@@ -32,7 +32,7 @@ impl Prepared {
 }
 
 /// Generate (or reuse) the network, check the ego's route, write the demand.
-pub fn prepare(sc: &Scenario, tools: &SumoTools, work_dir: &Path, params: &CarParams) -> Result<Prepared, SimError> {
+pub(super) fn prepare(sc: &Scenario, tools: &SumoTools, work_dir: &Path, params: &CarParams) -> Result<Prepared, SimError> {
     let net_file = netgen::network_file(tools, &sc.network, work_dir)?;
     let net = RoadNet::load(&net_file)?;
     let route = ego_route(sc, &net)?;

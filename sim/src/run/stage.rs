@@ -53,7 +53,7 @@ impl Stage {
 
 /// Wall time per stage.
 #[derive(Debug, Clone, Default)]
-pub struct Timers([f64; Stage::ALL.len()]);
+pub(super) struct Timers([f64; Stage::ALL.len()]);
 
 impl Timers {
     /// Runs `f`, its wall time counted to `s`.

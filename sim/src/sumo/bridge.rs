@@ -274,16 +274,6 @@ impl Sumo {
         })
     }
 
-    /// Advance until simulation time `t` (seconds).
-    pub fn step_until(&mut self, t: f64) -> Result<(), SumoError> {
-        self.with(|py, lib| {
-            lib.module
-                .bind(py)
-                .call_method1("simulationStep", (t,))
-                .map(drop)
-        })
-    }
-
     /// Current simulation time (seconds).
     pub fn time(&mut self) -> Result<f64, SumoError> {
         self.with(|py, lib| lib.simulation.bind(py).call_method0("getTime")?.extract())
@@ -292,16 +282,6 @@ impl Sumo {
     /// Step length (seconds).
     pub fn delta_t(&mut self) -> Result<f64, SumoError> {
         self.with(|py, lib| lib.simulation.bind(py).call_method0("getDeltaT")?.extract())
-    }
-
-    /// Vehicles running plus those still to depart; 0 when traffic is done.
-    pub fn min_expected_vehicles(&mut self) -> Result<i64, SumoError> {
-        self.with(|py, lib| {
-            lib.simulation
-                .bind(py)
-                .call_method0("getMinExpectedNumber")?
-                .extract()
-        })
     }
 
     /// Lower-left and upper-right corners of the network.
@@ -508,34 +488,12 @@ impl Sumo {
         })
     }
 
-    /// The speed (m/s) SUMO's own models would give the vehicle next, were
-    /// it not controlled through TraCI (car following, signals, limits).
-    pub fn vehicle_speed_without_traci(&mut self, id: &str) -> Result<f64, SumoError> {
-        self.with(|py, lib| {
-            lib.direct.vehicle_get_speed_without_traci.bind(py).call1((id,))?.extract()
-        })
-    }
-
     /// The lane-change model's state toward `direction` (+1 left, -1
     /// right): SUMO's `(state before TraCI, state after TraCI)` bit sets
     /// (LCA_LEFT = 2, LCA_RIGHT = 4, LCA_STRATEGIC = 8, ...).
     pub fn lane_change_state(&mut self, id: &str, direction: i32) -> Result<(i32, i32), SumoError> {
         self.with(|py, lib| {
             lib.direct.vehicle_get_lane_change_state.bind(py).call1((id, direction))?.extract()
-        })
-    }
-
-    /// The leader within `distance` m: its id and the gap (m), if any.
-    pub fn vehicle_leader(&mut self, id: &str, distance: f64) -> Result<Option<(String, f64)>, SumoError> {
-        self.with(|py, lib| leader(py, lib, id, distance))
-    }
-
-    /// Neighbours on the adjacent lanes: SUMO's `getNeighbors` mode bits
-    /// (1: right instead of left, 2: leaders instead of followers); pairs of
-    /// vehicle id and gap (m).
-    pub fn vehicle_neighbors(&mut self, id: &str, mode: i32) -> Result<Vec<(String, f64)>, SumoError> {
-        self.with(|py, lib| {
-            lib.direct.vehicle_get_neighbors.bind(py).call1((id, mode))?.extract()
         })
     }
 
@@ -575,14 +533,6 @@ impl Sumo {
                 .bind(py)
                 .call_method0("getCollidingVehiclesIDList")?
                 .extract()
-        })
-    }
-
-    /// How many vehicles collided in the last step (cheaper than the list:
-    /// no strings cross into Rust).
-    pub fn colliding_vehicles_number(&mut self) -> Result<i64, SumoError> {
-        self.with(|py, lib| {
-            lib.direct.simulation_get_colliding_vehicles_number.bind(py).call0()?.extract()
         })
     }
 

@@ -82,10 +82,4 @@ impl SumoTools {
         cmd
     }
 
-    /// `python <SUMO_HOME/tools/relative>` with the environment's Python.
-    pub fn script_command(&self, relative: &str) -> Command {
-        let mut cmd = self.command(&self.python);
-        cmd.arg(self.script(relative));
-        cmd
-    }
 }

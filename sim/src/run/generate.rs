@@ -12,7 +12,7 @@
 //! with [`Mix::Brain4cars`] the drive is scripted: the generator writes the
 //! ego's lane changes and turns in the Brain4Cars class shares, spaced so
 //! each has its 6 s of history and straight stretches lie between them.
-//! The labels still come from the ego's motion (`labels.rs`), so a
+//! The labels still come from the ego's motion (`truth::labels`), so a
 //! scripted maneuver that SUMO's traffic prevented is simply not there; a
 //! shard drives again (next derived seed) until every class quota is met.
 //!
@@ -30,14 +30,14 @@ use crate::truth::detect::Check;
 use crate::head::DriverProfile;
 use crate::scenario::knobs::{self, KnobSetting};
 use crate::sumo::python_env::PythonEnv;
-use crate::run::{self, RunOptions};
+use super::{self as run, RunOptions};
 use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
 
 /// Bumped when the same plan would make different episodes.
 pub const GENERATOR_VERSION: u32 = 2;
 /// `scenarios/generate.toml`, the scenario when none is given.
-pub const GENERATE_SCENARIO: &str = include_str!("../../scenarios/generate.toml");
+pub const GENERATE_SCENARIO: &str = include_str!("../../../scenarios/generate.toml");
 pub const DEFAULT_SHARD_SIZE: usize = 10;
 /// Drives one shard may take to fill its quotas before giving up (the
 /// scenario cannot give some class).
@@ -468,7 +468,7 @@ pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Pat
 }
 
 /// Where an episode started in its drive, for ordering a drive's episodes
-/// by time: the `<lo>` of its `..._<lo>_<f>` id (labels.rs).
+/// by time: the `<lo>` of its `..._<lo>_<f>` id (`truth::labels`).
 trait DriveOrder {
     fn maneuver_start_frame_in_drive(&self) -> usize;
 }
