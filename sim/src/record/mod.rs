@@ -1,5 +1,7 @@
 //! The run file: one MCAP holding the continuous drive, the driver's
-//! intentions, the ground truth and the cut episodes.
+//! intentions, the ground truth and the cut episodes. Here: the recorded
+//! frame types; `channels` (topics and JSON Schemas), `foxglove` (the
+//! viewer's message types), [`write_run`] and [`read_run`].
 //!
 //! Channels (JSON messages, JSON Schema; log times in ns from the run's
 //! start, non-decreasing through the file):

@@ -16,8 +16,8 @@
 //!
 //! A run is the list of stages of [`Stage`], each a function in a module
 //! of its name, each timed: `prepare` (the inputs), `start` (SUMO and the
-//! ego's insertion), then per frame ([`frame`]) `observe` (the outside
-//! stream, [`observer`]), `sumo_read` (SUMO's view of the ego), `driver`
+//! ego's insertion), then per frame (`frame`) `observe` (the outside
+//! stream, `observer`), `sumo_read` (SUMO's view of the ego), `driver`
 //! (decisions), `physics` (the controller, and rapier's step or the
 //! hand-over to its thread), `couple` (moveToXY) and `sumo_step`; after
 //! the frames `label` (detected maneuvers, ground truth, episodes),
