@@ -540,7 +540,7 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
     r.steady_dx_sd_px = sd0;
     r.steady_dx_sd_per_rad_px = per_rad;
     r.shape_jitter_px = sd0 / 2f64.sqrt();
-    let (event_sd, window_sd) = pose_spreads(&straight);
+    let (event_sd, window_sd) = pose_spreads(straight);
     r.euler_event_sd_rad = event_sd;
     r.euler_window_sd_rad = window_sd;
     r.window_dx_per_yaw_px = motion_per_yaw(&turns);
