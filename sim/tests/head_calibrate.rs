@@ -2,7 +2,7 @@
 //! under `tests/common/require.rs`'s rule).
 
 use anticipator::import::params_mat::{list_params_files, read_params_file};
-use sim::calibrate::fit_profile;
+use sim::head::calibrate::fit_profile;
 use sim::head::DriverProfile;
 
 #[path = "../../tests/common/require.rs"]

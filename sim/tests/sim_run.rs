@@ -16,8 +16,8 @@ use sim::Scenario;
 mod require;
 
 /// The environment sim finds itself, under the one skip-or-require rule.
-fn sumo_env() -> Option<sim::python_env::PythonEnv> {
-    require::or_skip(require::Need::Sumo, sim::python_env::find().map_err(|e| e.to_string()))
+fn sumo_env() -> Option<sim::sumo::python_env::PythonEnv> {
+    require::or_skip(require::Need::Sumo, sim::sumo::python_env::find(&sim::sumo::python_env::Lookup::new(std::env::var_os("B4C_PYTHON_ENV"), std::env::var_os("VIRTUAL_ENV"), sim::sumo::python_env::Lookup::process_dirs())).map_err(|e| e.to_string()))
 }
 
 /// A single-lane-per-direction grid at 50 km/h: a scripted lane change is
@@ -147,17 +147,17 @@ fn simulated_runs() {
     // file's own track (`/ego/state`): every detected maneuver labelled
     // within 0.2 s, every label a detected maneuver.
     let num = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
-    let track: Vec<sim::detect::TrackPoint> = read
+    let track: Vec<sim::truth::detect::TrackPoint> = read
         .ego
         .iter()
-        .map(|v| sim::detect::TrackPoint {
+        .map(|v| sim::truth::detect::TrackPoint {
             time_s: num(v, "time_s"),
             xy_m: [num(v, "x_m"), num(v, "y_m")],
             heading_rad: num(v, "heading_rad"),
             speed_ms: num(v, "speed_ms"),
         })
         .collect();
-    let detected = sim::detect::detect(&r.net, &track);
+    let detected = sim::truth::detect::detect(&r.net, &track);
     let labels: Vec<(String, f64)> = read
         .ground_truth
         .iter()

@@ -13,7 +13,7 @@ use std::fs;
 use std::path::Path;
 use std::sync::Mutex;
 
-use sim::python_env::{self, PythonEnv};
+use sim::sumo::python_env::{self, Lookup, PythonEnv};
 use sim::sumo::{LonLat, Preflight, Sumo, SumoError, SumoTools, VehicleSpec, LIBSUMO_VERSION, XY};
 
 static SUMO_LOCK: Mutex<()> = Mutex::new(());
@@ -23,7 +23,7 @@ mod require;
 
 /// The environment sim finds itself, under the one skip-or-require rule.
 fn sumo_env() -> Option<PythonEnv> {
-    require::or_skip(require::Need::Sumo, python_env::find().map_err(|e| e.to_string()))
+    require::or_skip(require::Need::Sumo, python_env::find(&Lookup::new(std::env::var_os("B4C_PYTHON_ENV"), std::env::var_os("VIRTUAL_ENV"), Lookup::process_dirs())).map_err(|e| e.to_string()))
 }
 
 fn strings(args: &[&str]) -> Vec<String> {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use super::error::SumoError;
-use crate::python_env::PythonEnv;
+use crate::sumo::python_env::PythonEnv;
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SumoTools {
@@ -82,10 +82,4 @@ impl SumoTools {
         cmd
     }
 
-    /// `python <SUMO_HOME/tools/relative>` with the environment's Python.
-    pub fn script_command(&self, relative: &str) -> Command {
-        let mut cmd = self.command(&self.python);
-        cmd.arg(self.script(relative));
-        cmd
-    }
 }
