@@ -30,6 +30,14 @@ pub enum SimError {
     Io { what: String, message: String },
 }
 
+/// A whole-file write that failed: `Io`, naming the file, as every other
+/// write error of the run reads.
+impl From<anticipator::atomic_file::AtomicWriteError> for SimError {
+    fn from(e: anticipator::atomic_file::AtomicWriteError) -> SimError {
+        SimError::io(format!("cannot write {}", e.path.display()), e.source)
+    }
+}
+
 impl SimError {
     pub(crate) fn io(what: impl Into<String>, e: std::io::Error) -> SimError {
         SimError::Io { what: what.into(), message: e.to_string() }

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
+use anticipator::atomic_file::write_atomically_with;
 use anticipator::episode_mcap::{self, schema};
 use anticipator::Episode;
 use mcap::records::{MessageHeader, Metadata};
@@ -185,32 +186,26 @@ const PIPELINE_DEPTH: usize = 512;
 pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".b4c-run.")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .map_err(|e| SimError::io(format!("cannot create a temporary file in {}", dir.display()), e))?;
-    std::thread::scope(|scope| -> Result<(), SimError> {
-        let (to_writer, from_serialiser) = std::sync::mpsc::sync_channel::<Msg>(PIPELINE_DEPTH);
-        // Written bodies come back for reuse: no allocation per message.
-        let (recycle, recycled) = std::sync::mpsc::channel::<Vec<u8>>();
-        let serialiser = scope.spawn(move || -> Result<(), SimError> {
-            each_msg(r, &mut |time_ns, channel, sequence, v| {
-                let mut body = recycled.try_recv().unwrap_or_default();
-                body.clear();
-                v.to_json(&mut body).map_err(|e| SimError::Record(e.to_string()))?;
-                // A closed channel: the writer failed and says why.
-                to_writer.send(Msg { time_ns, channel, sequence, body }).map_err(|_| SimError::Record("the run writer stopped".into()))
-            })
-        });
-        let written = write_messages(tmp.as_file(), r, from_serialiser, &recycle);
-        let serialised = serialiser.join().unwrap_or_else(|_| Err(SimError::Record("the run serialiser thread panicked".into())));
-        // The writer's error is the cause when both failed.
-        written.and(serialised)
-    })?;
-    tmp.as_file().sync_all().map_err(|e| SimError::io("syncing the run file", e))?;
-    tmp.persist(path).map_err(|e| SimError::io(format!("cannot write {}", path.display()), e.error))?;
-    Ok(())
+    write_atomically_with(path, |file| {
+        std::thread::scope(|scope| -> Result<(), SimError> {
+            let (to_writer, from_serialiser) = std::sync::mpsc::sync_channel::<Msg>(PIPELINE_DEPTH);
+            // Written bodies come back for reuse: no allocation per message.
+            let (recycle, recycled) = std::sync::mpsc::channel::<Vec<u8>>();
+            let serialiser = scope.spawn(move || -> Result<(), SimError> {
+                each_msg(r, &mut |time_ns, channel, sequence, v| {
+                    let mut body = recycled.try_recv().unwrap_or_default();
+                    body.clear();
+                    v.to_json(&mut body).map_err(|e| SimError::Record(e.to_string()))?;
+                    // A closed channel: the writer failed and says why.
+                    to_writer.send(Msg { time_ns, channel, sequence, body }).map_err(|_| SimError::Record("the run writer stopped".into()))
+                })
+            });
+            let written = write_messages(file, r, from_serialiser, &recycle);
+            let serialised = serialiser.join().unwrap_or_else(|_| Err(SimError::Record("the run serialiser thread panicked".into())));
+            // The writer's error is the cause when both failed.
+            written.and(serialised)
+        })
+    })
 }
 
 /// The MCAP container around the message stream: metadata, channels, the
