@@ -2,6 +2,7 @@
 
 mod cmd;
 mod data_dir;
+mod model_arg;
 mod paper_plots;
 mod parallel;
 mod progress;

@@ -16,7 +16,7 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use anticipator::features::{window_features, Window, WINDOW_FRAMES};
-use anticipator::model::Model;
+use anticipator::sequence_model::SequenceModel;
 use anticipator::{Episode, Maneuver};
 use anyhow::{Context, Result};
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
@@ -61,7 +61,11 @@ pub struct RrdSummary {
 
 /// Inputs beyond the run itself.
 pub struct RerunInputs<'a> {
-    pub model: &'a Model,
+    /// Any model of the one interface: the shipped RNN, a weights file or
+    /// a fitted baseline (`b4c run --model`).
+    pub model: &'a dyn SequenceModel,
+    /// The model's threshold, drawn beside its probabilities.
+    pub threshold: f32,
     /// For the image-sized 2D space and to turn the tracker's head pose
     /// (relative to facing the camera) back into the driver's frame.
     pub camera: &'a CameraSpec,
@@ -213,7 +217,7 @@ fn log_run(rec: &RecordingStream, run: &RunOutput, drive: &Episode, inputs: &Rer
         }
     }
 
-    let (windows, alarms) = log_anticipator(rec, drive, frames, dt_s, inputs.model)?;
+    let (windows, alarms) = log_anticipator(rec, drive, frames, dt_s, inputs.model, inputs.threshold)?;
     log_events(rec, run, dt_s)?;
     Ok(RrdSummary {
         path: String::new(),
@@ -261,12 +265,11 @@ fn log_static(rec: &RecordingStream, run: &RunOutput, inputs: &RerunInputs<'_>) 
     Ok(())
 }
 
-/// The shipped anticipator online over the drive: every 20 frames (0.8 s)
+/// The anticipator online over the drive: every 20 frames (0.8 s)
 /// one window of features, stepped over the last [`CONTEXT_WINDOWS`]
 /// windows. Returns (windows stepped, alarms).
-fn log_anticipator(rec: &RecordingStream, drive: &Episode, frames: usize, dt_s: f64, model: &Model) -> Result<(usize, usize)> {
-    let classes = model.classes();
-    let threshold = model.threshold();
+fn log_anticipator(rec: &RecordingStream, drive: &Episode, frames: usize, dt_s: f64, model: &dyn SequenceModel, threshold: f32) -> Result<(usize, usize)> {
+    let classes = model.setting().classes();
     let layout = model.layout();
     let paths: Vec<String> = classes.iter().map(|c| format!("series/anticipator/p_{}", c.name())).collect();
     let mut context: VecDeque<Vec<f32>> = VecDeque::with_capacity(CONTEXT_WINDOWS);
@@ -404,11 +407,11 @@ pub fn spawn_viewer(file: &Path) -> String {
     }
 }
 
-/// The shipped anticipator (`$B4C_MODEL` overrides it) and the cabin
-/// camera of the fitted default driver profile (the spec's defaults if it
-/// cannot be read).
-pub fn inputs() -> Result<(Model, CameraSpec)> {
-    let model = anticipator::model::load_default().context("loading the anticipator for the Rerun view")?;
+/// The anticipator `--model` names (the shipped one by default) and the
+/// cabin camera of the fitted default driver profile (the spec's defaults
+/// if it cannot be read).
+pub fn inputs(model: &crate::model_arg::ModelArgs) -> Result<(crate::model_arg::Anticipator, CameraSpec)> {
+    let anticipator = model.load().context("loading the anticipator for the Rerun view")?;
     let camera = sim::head::profile::DriverProfile::fitted_default().map(|p| p.camera).unwrap_or_default();
-    Ok((model, camera))
+    Ok((anticipator, camera))
 }

@@ -2,22 +2,23 @@
 //! against their labels: the one path from episodes to figures that
 //! `b4c eval --episodes`, the demo, the stress sweeps and the suites share.
 //!
-//! Each episode goes through the one feature extractor
-//! ([`crate::features::extract`]) and the model's streaming `step`, one
-//! 0.8 s window at a time, exactly as online; the scorer then applies the
-//! paper's rule (the first step above the threshold is the prediction).
+//! Any model of the one interface ([`SequenceModel`]: an RNN or a
+//! baseline) serves. Each episode goes through the one feature extractor
+//! ([`crate::features::extract`]) and the model's `step`, one 0.8 s window
+//! at a time, exactly as online; the scorer then applies the paper's rule
+//! (the first step above the threshold is the prediction).
 
 use serde::Serialize;
 
 use crate::features::extract_f32;
-use crate::model::{Model, ModelError};
 use crate::scoring::{score, Report, ScoreError};
+use crate::sequence_model::{SequenceModel, StepError};
 use crate::{Episode, Maneuver};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     #[error("episode {id}: {source}")]
-    Model { id: String, source: ModelError },
+    Model { id: String, source: StepError },
     #[error(transparent)]
     Score(#[from] ScoreError),
     #[error("no episode could be scored ({too_short} too short for a window, {other_class} of classes the model does not predict)")]
@@ -44,10 +45,9 @@ pub struct EpisodeEval {
     pub other_class: usize,
 }
 
-/// Runs `model` over every episode and scores it at `threshold` (the
-/// model's own when `None`).
-pub fn evaluate_episodes(model: &Model, episodes: &[Episode], threshold: Option<f32>) -> Result<EpisodeEval, EvalError> {
-    let classes = model.classes();
+/// Runs `model` over every episode and scores it at `threshold`.
+pub fn evaluate_episodes(model: &dyn SequenceModel, episodes: &[Episode], threshold: f32) -> Result<EpisodeEval, EvalError> {
+    let classes = model.setting().classes();
     let layout = model.layout();
     let (mut too_short, mut other_class) = (0, 0);
     let mut scored = Vec::with_capacity(episodes.len());
@@ -62,7 +62,7 @@ pub fn evaluate_episodes(model: &Model, episodes: &[Episode], threshold: Option<
             continue;
         }
         let step_probs = model
-            .sequence_probs(&features)
+            .sequence(&features)
             .map_err(|source| EvalError::Model { id: ep.id.clone(), source })?;
         scored.push(EpisodeProbs { id: ep.id.clone(), actual: ep.maneuver, step_probs });
     }
@@ -70,6 +70,6 @@ pub fn evaluate_episodes(model: &Model, episodes: &[Episode], threshold: Option<
         return Err(EvalError::Nothing { too_short, other_class });
     }
     let events: Vec<(Vec<Vec<f32>>, Maneuver)> = scored.iter().map(|e| (e.step_probs.clone(), e.actual)).collect();
-    let report = score(&events, classes, threshold.unwrap_or_else(|| model.threshold()))?;
+    let report = score(&events, classes, threshold)?;
     Ok(EpisodeEval { report, scored, too_short, other_class })
 }

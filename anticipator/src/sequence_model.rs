@@ -1,21 +1,84 @@
-//! What every anticipation model offers the scorer: per-step probabilities
-//! over a setting's outputs for each prefix of a feature sequence. The deep
-//! models and the baselines all implement it, so one scorer and one report
-//! serve them all.
+//! The one interface every anticipation model offers (the RNNs of
+//! [`crate::model`] and every baseline of [`crate::baselines`]): a stream's
+//! [`SequenceModel::zero_state`], one [`SequenceModel::step`] per 0.8 s
+//! window (online), and [`SequenceModel::sequence`] for a whole sequence
+//! (batch), which is defined as the fold of `step`. So the scorer, the
+//! paper's report, the episode evaluation, the suites, the stress sweeps and
+//! the Rerun view serve any model alike.
+//!
+//! The trait is object safe (commands pick a model at run time), so a
+//! stream's state is a [`StepState`]: a box holding whatever the model that
+//! made it keeps (an RNN's activations, an HMM's forward variables, a
+//! windowed model's last windows), checked when it is handed back.
 
+use std::any::Any;
+
+use crate::baselines::BaselineError;
+use crate::features::FeatureLayout;
+use crate::model::{layout_of, ModelError};
 use crate::scoring::Setting;
+
+/// Why a model could not score a window.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    #[error(transparent)]
+    Rnn(#[from] ModelError),
+    #[error("{model}: {source}")]
+    Baseline { model: String, source: BaselineError },
+    /// A state made by another model (or another kind of model) was handed
+    /// to `step`: a caller's mistake, reported rather than trusted.
+    #[error("{model}: the stream state was made by another model")]
+    ForeignState { model: String },
+}
+
+/// One stream's state between steps, made by [`SequenceModel::zero_state`]
+/// of the model that steps it.
+pub struct StepState(Box<dyn Any + Send>);
+
+impl std::fmt::Debug for StepState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("StepState(..)")
+    }
+}
+
+impl StepState {
+    pub fn new<T: Any + Send>(state: T) -> StepState {
+        StepState(Box::new(state))
+    }
+
+    /// The model's own state type, or [`StepError::ForeignState`] naming
+    /// `model` when the state came from elsewhere.
+    pub fn get_mut<T: Any>(&mut self, model: &str) -> Result<&mut T, StepError> {
+        self.0.downcast_mut::<T>().ok_or_else(|| StepError::ForeignState { model: model.to_string() })
+    }
+}
 
 /// A trained model for one setting.
 ///
 /// Outputs per step: `setting.output_count()` probabilities (K+1), output 0
 /// being the padding label and output `i` (1..=K) the setting's class
-/// `setting.classes()[i - 1]`; each row sums to 1. Step `t`'s row may only
-/// depend on steps `0..=t` (causal), because the anticipator runs online.
+/// `setting.classes()[i - 1]`; each row sums to 1. Step `t`'s row depends
+/// on steps `0..=t` only (causal), because the anticipator runs online.
+/// A window the model cannot score is an error, never a guessed row.
 pub trait SequenceModel {
     /// A short name for reports (`f-rnn-el`, `hmm-e+f`, ...).
     fn name(&self) -> &str;
     fn setting(&self) -> Setting;
-    /// Per-step output probabilities for one sequence (`T x D` features, time
-    /// order, no padding steps).
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>>;
+    /// The feature layout of the windows it reads.
+    fn layout(&self) -> FeatureLayout {
+        layout_of(self.setting())
+    }
+    /// A stream before its first window.
+    fn zero_state(&self) -> StepState;
+    /// One window of a stream: the output probabilities after it, from the
+    /// stream's state, which advances.
+    fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError>;
+    /// Per-step probabilities of one sequence (`T x D`, time order, no
+    /// padding steps): the fold of [`SequenceModel::step`] from a zero
+    /// state. A model may override it with a faster batch path only if it
+    /// gives the same bits (each such model has a test saying so).
+    fn sequence(&self, sequence: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, StepError> {
+        let mut state = self.zero_state();
+        sequence.iter().map(|w| self.step(&mut state, w).map(<[f32]>::to_vec)).collect()
+    }
 }

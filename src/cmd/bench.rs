@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use anticipator::import::fold_pickle::read_fold;
 use anticipator::model::{default_model_path, load, ModelKind};
+use anticipator::sequence_model::SequenceModel;
 use anticipator::scoring::Setting;
 use anticipator::train::{train, TrainConfig};
 use anyhow::{bail, Context, Result};
@@ -154,7 +155,7 @@ fn bench_infer(a: InferBench) -> Result<ExitCode> {
         // A drive is many updates long; restart every 64 so the state stays
         // in the range real drives give.
         if i % 64 == 0 {
-            state.reset();
+            state = model.zero_state();
         }
         let t = Instant::now();
         let p = model.step(&mut state, &inputs[i % inputs.len()])?;
@@ -185,7 +186,7 @@ pub struct BaselinesBench {
     #[arg(long)]
     folds: Option<PathBuf>,
     /// Baselines, comma-separated
-    #[arg(long, value_delimiter = ',', default_value = "chance,svm,random-forest,hmm-e,hmm-f,hmm-e+f,iohmm,aio-hmm")]
+    #[arg(long, value_delimiter = ',', value_parser = crate::model_arg::baseline_parser(), default_values_t = anticipator::baselines::BaselineKind::ALL)]
     baselines: Vec<anticipator::baselines::BaselineKind>,
 }
 

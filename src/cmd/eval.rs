@@ -1,13 +1,13 @@
-//! `b4c eval`: a saved model on a published test fold, at its own
-//! threshold (and the best threshold of the reference grid, for reference);
-//! or on episodes (imported, generated, or cut from a simulated run), run
-//! online window by window and scored against their labels.
+//! `b4c eval`: a saved model or a baseline (`--model`, see
+//! [`crate::model_arg`]) on a published test fold, at its own threshold (and
+//! the best threshold of the reference grid, for reference); or on episodes
+//! (imported, generated, or cut from a simulated run), run online window by
+//! window and scored against their labels.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anticipator::import::fold_pickle::read_fold;
-use anticipator::model::{default_model_path, load};
 use anticipator::scoring::{reference_threshold_grid, score, sweep_threshold};
 use anticipator::train::events_from_split;
 use anyhow::{bail, Context, Result};
@@ -15,13 +15,13 @@ use clap::Args;
 
 use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
 use crate::data_dir;
+use crate::model_arg::{Anticipator, ModelArgs};
 use anticipator::episode_eval::evaluate_episodes;
 
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Weights file (its .json card beside it) [default: the shipped anticipator]
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArgs,
     /// Fold number (1-based) of the model's setting
     #[arg(long, default_value_t = 1)]
     pub fold: usize,
@@ -45,23 +45,22 @@ pub struct EvalArgs {
 }
 
 pub fn run(a: EvalArgs) -> Result<ExitCode> {
-    let path = a.model.clone().unwrap_or_else(default_model_path);
-    let model = load(&path).with_context(|| format!("cannot load the model {}", path.display()))?;
+    let anticipator = a.model.load()?;
     if a.episodes.is_some() || a.params.is_some() || a.run.is_some() {
-        return eval_episodes(&a, &path, &model);
+        return eval_episodes(&a, &anticipator);
     }
-    let setting = model.card().setting;
-    let folds = data_dir::or_default(a.folds, "folds")?;
+    let Anticipator { model, threshold, source, .. } = &anticipator;
+    let setting = model.setting();
+    let folds = data_dir::or_default(a.folds.clone(), "folds")?;
     let dir = folds.join(setting.name()).join(format!("fold_{}", a.fold));
     data_dir::require_dir(&dir, "fold")?;
     let fold = read_fold(&dir)?;
-    let dims = model.card().shape.input_dims;
+    let dims = model.layout().dims();
     if fold.test.feature_dim() != Some(dims) {
         bail!(
-            "{}: test features have {:?} dimensions but the model {} takes {dims} ({})",
+            "{}: test features have {:?} dimensions but the model {source} takes {dims} ({})",
             dir.display(),
             fold.test.feature_dim(),
-            path.display(),
             model.layout().name()
         );
     }
@@ -69,28 +68,32 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
     let probs = events
         .iter()
         .enumerate()
-        .map(|(i, e)| model.sequence_probs(&e.features).map(|p| (p, e.actual)).with_context(|| format!("test event {i}")))
+        .map(|(i, e)| model.sequence(&e.features).map(|p| (p, e.actual)).with_context(|| format!("{}: test event {i}", dir.display())))
         .collect::<Result<Vec<_>>>()?;
     let classes = setting.classes();
-    let at_own = score(&probs, classes, model.threshold())?;
+    let at_own = score(&probs, classes, *threshold)?;
     let best = sweep_threshold(&probs, classes, &reference_threshold_grid())?.best;
-    let out = serde_json::json!({
-        "model": path.display().to_string(),
-        "name": model.card().name,
+    let mut out = serde_json::json!({
+        "model": source,
+        "name": model.name(),
         "setting": setting.name(),
         "fold": a.fold,
         "events": at_own.events,
-        "threshold": model.threshold(),
+        "threshold": threshold,
         "pr": at_own.pr_macro, "re": at_own.re_macro, "f1": at_own.f1_macro,
         "ttm_s": at_own.ttm_s, "fpp": at_own.fpp,
         "pr_micro": at_own.pr_micro, "re_micro": at_own.re_micro,
         "best_on_test": {"threshold": best.threshold, "f1": best.f1_macro, "pr": best.pr_macro, "re": best.re_macro},
     });
+    if let Some(fit) = &anticipator.fit {
+        out["fit"] = serde_json::to_value(fit)?;
+        out["fit"]["fit_s"] = serde_json::json!(fit.fit_s);
+    }
     println!("{out}");
     Ok(ExitCode::SUCCESS)
 }
 
-fn eval_episodes(a: &EvalArgs, path: &std::path::Path, model: &anticipator::model::Model) -> Result<ExitCode> {
+fn eval_episodes(a: &EvalArgs, anticipator: &Anticipator) -> Result<ExitCode> {
     if let Some(t) = a.threshold {
         anyhow::ensure!(t.is_finite() && (0.0..=1.0).contains(&t), "--threshold must be in [0, 1], got {t}");
     }
@@ -107,11 +110,12 @@ fn eval_episodes(a: &EvalArgs, path: &std::path::Path, model: &anticipator::mode
         let shown = a.episodes.as_ref().or(a.params.as_ref()).map(|p| p.display().to_string()).unwrap_or_default();
         (episodes, shown)
     };
-    let eval = evaluate_episodes(model, &episodes, a.threshold)?;
+    let model = anticipator.model.as_ref();
+    let eval = evaluate_episodes(model, &episodes, a.threshold.unwrap_or(anticipator.threshold)).with_context(|| format!("scoring {source}"))?;
     let r = &eval.report;
-    let out = serde_json::json!({
-        "model": path.display().to_string(),
-        "name": model.card().name,
+    let mut out = serde_json::json!({
+        "model": anticipator.source,
+        "name": model.name(),
         "source": source,
         "episodes": episodes.len(),
         "events": r.events,
@@ -123,6 +127,10 @@ fn eval_episodes(a: &EvalArgs, path: &std::path::Path, model: &anticipator::mode
         "pr_micro": r.pr_micro, "re_micro": r.re_micro,
         "per_class": r.per_class,
     });
+    if let Some(fit) = &anticipator.fit {
+        out["fit"] = serde_json::to_value(fit)?;
+        out["fit"]["fit_s"] = serde_json::json!(fit.fit_s);
+    }
     println!("{out}");
     Ok(ExitCode::SUCCESS)
 }

@@ -65,8 +65,8 @@ pub struct PaperArgs {
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
     // --- baselines (issue 4) ---
-    /// Baselines of Tables I-II, comma-separated (chance, svm, random-forest, hmm-e, hmm-f, hmm-e+f, iohmm, aio-hmm; also iohmm-cond, aio-hmm-cond)
-    #[arg(long, value_delimiter = ',', default_value = "chance,svm,random-forest,hmm-e,hmm-f,hmm-e+f,iohmm,aio-hmm")]
+    /// Baselines, comma-separated [default: the rows of Tables I-II]
+    #[arg(long, value_delimiter = ',', value_parser = crate::model_arg::baseline_parser(), default_values_t = anticipator::baselines::BaselineKind::ALL)]
     pub baselines: Vec<anticipator::baselines::BaselineKind>,
     /// Skip the baselines
     #[arg(long)]

@@ -163,7 +163,7 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     let distances = feature_distances(&real, &synthetic, FeatureLayout::HeadPose16)?;
     let auc_face13 = domain_auc(&real, &synthetic, FeatureLayout::Face13, a.folds, a.seed)?;
     let auc_head16 = domain_auc(&real, &synthetic, FeatureLayout::HeadPose16, a.folds, a.seed)?;
-    let trts = evaluate_episodes(&model, &synthetic, None)?;
+    let trts = evaluate_episodes(&model, &synthetic, model.threshold())?;
     let tstr_row = if a.no_tstr { None } else { Some(tstr(&a, &real, &synthetic)?) };
 
     let count = |eps: &[Episode]| {

@@ -50,10 +50,14 @@ pub struct RunArgs {
     #[arg(long)]
     keep_inputs: bool,
     /// Also write the drive as a Rerun recording (.rrd, Rerun 0.36): roads,
-    /// ego and traffic, the driver's head and face, features, the shipped
-    /// anticipator's probabilities and the ground truth on one timeline
+    /// ego and traffic, the driver's head and face, features, the
+    /// anticipator's (--model) probabilities and the ground truth on one
+    /// timeline
     #[arg(long, value_name = "FILE")]
     rerun: Option<PathBuf>,
+    /// The anticipator of the --rerun view
+    #[command(flatten)]
+    model: crate::model_arg::ModelArgs,
     /// Open the --rerun file in a Rerun viewer when one is installed
     #[arg(long, requires = "rerun")]
     spawn: bool,
@@ -99,7 +103,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let rerun_inputs = match &a.rerun {
         Some(path) => {
             crate::rerun_view::check_target(path)?;
-            Some(crate::rerun_view::inputs()?)
+            Some(crate::rerun_view::inputs(&a.model)?)
         }
         None => None,
     };
@@ -126,9 +130,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // Written before the summary is printed, so a failure to write it fails
     // the command rather than leaving a summary that names a missing file.
     let rrd = match (&a.rerun, &rerun_inputs) {
-        (Some(path), Some((model, camera))) => {
+        (Some(path), Some((anticipator, camera))) => {
             let params = sim::ego::CarParams::default();
-            let inputs = crate::rerun_view::RerunInputs { model, camera, car_length_m: params.length_m, car_width_m: params.width_m };
+            let inputs = crate::rerun_view::RerunInputs {
+                model: anticipator.model.as_ref(),
+                threshold: anticipator.threshold,
+                camera,
+                car_length_m: params.length_m,
+                car_width_m: params.width_m,
+            };
             Some(crate::rerun_view::write_rrd(path, &output, &inputs)?)
         }
         _ => None,

@@ -1,5 +1,6 @@
-//! `b4c stress`: how the anticipator holds up as cues come later, go
-//! missing or compete with distraction. Per grid point it runs
+//! `b4c stress`: how an anticipator (the shipped one, a weights file or a
+//! baseline: `--model`) holds up as cues come later, go missing or compete
+//! with distraction. Per grid point it runs
 //! `b4c generate --set KNOB=VALUE` as a child process (resumable and
 //! parallel by itself), scores the data set online with the model, and
 //! writes stress.json, stress.md and one PNG per knob (see `crate::stress`).
@@ -9,10 +10,10 @@ use std::process::{Command, ExitCode, Stdio};
 
 use anticipator::dataset::Dataset;
 use anticipator::episode_eval::evaluate_episodes;
-use anticipator::model::{default_model_path, load};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
+use crate::model_arg::ModelArgs;
 use crate::stress::grid::{points, Point, Sweep};
 use crate::stress::monotone::{assess, expectations};
 use crate::stress::report::{markdown, PointReport, StressReport, SweepReport, FORMAT_VERSION};
@@ -28,13 +29,9 @@ use crate::suite::pool::last_line;
 /// (kept: a second run with the same options resumes and reuses them).
 #[derive(Args)]
 pub struct StressArgs {
-    /// Anticipator weights (card beside them) [default: the shipped model]
-    #[arg(long)]
-    model: Option<PathBuf>,
-    /// KNOB=LO:HI:STEP or KNOB=V1,V2,... (repeatable, one knob each):
-    /// cue-lead-s, cue-omit-p, distraction-rate-per-min,
-    /// distraction-duration-s, tracker-noise, traffic-density
-    #[arg(long = "sweep", required = true, value_name = "KNOB=LO:HI:STEP")]
+    #[command(flatten)]
+    model: ModelArgs,
+    #[arg(long = "sweep", required = true, value_name = "KNOB=LO:HI:STEP", help = sweep_help())]
     sweeps: Vec<Sweep>,
     /// Episodes generated per grid point
     #[arg(long)]
@@ -61,6 +58,10 @@ pub struct StressArgs {
     /// Brain4Cars class shares; scenario: the scenario's own policy)
     #[arg(long, value_enum, default_value = "brain4cars")]
     mix: Mix,
+}
+
+fn sweep_help() -> String {
+    format!("KNOB=LO:HI:STEP or KNOB=V1,V2,... (repeatable, one knob each): {}", sim::knobs::Knob::ALL.map(sim::knobs::Knob::name).join(", "))
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -138,8 +139,9 @@ pub fn run(a: StressArgs) -> Result<ExitCode> {
             bail!("--sweep {} is given twice; give all its values in one --sweep", s.knob);
         }
     }
-    let model_path = a.model.clone().unwrap_or_else(default_model_path);
-    let model = load(&model_path).with_context(|| format!("cannot load the model {}", model_path.display()))?;
+    let anticipator = a.model.load()?;
+    let model = anticipator.model.as_ref();
+    let threshold = a.threshold.unwrap_or(anticipator.threshold);
     std::fs::create_dir_all(a.out.join("points")).with_context(|| format!("cannot create {}", a.out.display()))?;
     let grid = points(&a.sweeps);
     let bar = crate::progress::bar(grid.len() as u64, "points");
@@ -149,9 +151,9 @@ pub fn run(a: StressArgs) -> Result<ExitCode> {
         let dir = a.out.join("points").join(p.dir_name());
         generate(&a, p, &dir)?;
         let (episodes, digest) = episodes_of(&dir)?;
-        let eval = evaluate_episodes(&model, &episodes, a.threshold).with_context(|| format!("scoring {}", p.setting))?;
+        let eval = evaluate_episodes(model, &episodes, threshold).with_context(|| format!("scoring {}", p.setting))?;
         let b = Bootstrap { resamples: a.bootstrap, level: 0.95, seed: point_seed(a.seed, p) };
-        scored.push((point_scores(&eval, model.classes(), b).with_context(|| format!("bootstrap at {}", p.setting))?, digest));
+        scored.push((point_scores(&eval, model.setting().classes(), b).with_context(|| format!("bootstrap at {}", p.setting))?, digest));
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -170,9 +172,10 @@ pub fn run(a: StressArgs) -> Result<ExitCode> {
     }
     let report = StressReport {
         format_version: FORMAT_VERSION,
-        model: model_path.display().to_string(),
-        model_name: model.card().name.clone(),
-        threshold: a.threshold.unwrap_or_else(|| model.threshold()),
+        model: anticipator.source.clone(),
+        model_name: model.name().to_string(),
+        fit: anticipator.fit.clone(),
+        threshold,
         scenario: a.scenario.as_ref().map_or_else(|| "generate-default".to_string(), |s| s.display().to_string()),
         seed: a.seed,
         episodes_per_point: a.episodes,

@@ -33,9 +33,8 @@ pub struct Common {
     /// `results.json`) [default: a temporary folder, removed afterwards]
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Anticipator weights (card beside them) [default: the shipped model]
-    #[arg(long)]
-    model: Option<PathBuf>,
+    #[command(flatten)]
+    model: crate::model_arg::ModelArgs,
     /// Reuse runs already in --out made with the same arguments (the
     /// anticipator is still rescored); for re-checking edited bounds
     #[arg(long, requires = "out")]
@@ -93,11 +92,6 @@ fn out_dir(arg: &Option<PathBuf>) -> Result<(PathBuf, Option<tempfile::TempDir>)
     }
 }
 
-fn load_model(path: &Option<PathBuf>) -> Result<anticipator::model::Model> {
-    let path = path.clone().unwrap_or_else(anticipator::model::default_model_path);
-    anticipator::model::load(&path).with_context(|| format!("cannot load the model {}", path.display()))
-}
-
 fn jobs(arg: Option<usize>) -> Result<usize> {
     match arg {
         Some(0) => anyhow::bail!("--jobs must be at least 1"),
@@ -109,9 +103,9 @@ fn jobs(arg: Option<usize>) -> Result<usize> {
 /// Runs (or reuses) every case; the results are also written to
 /// `<out>/results.json`.
 fn measure(c: &Common, suite: &Suite, out: &Path) -> Result<(Vec<exec::RunPlan>, Vec<RunResult>)> {
-    let model = load_model(&c.model)?;
+    let anticipator = c.model.load()?;
     let plans = exec::plan(suite, out);
-    let results = exec::execute(suite, &plans, jobs(c.jobs)?, &model, c.reuse)?;
+    let results = exec::execute(suite, &plans, jobs(c.jobs)?, &anticipator, c.reuse)?;
     let file = out.join("results.json");
     std::fs::write(&file, serde_json::to_string_pretty(&results)?).with_context(|| format!("cannot write {}", file.display()))?;
     Ok((plans, results))

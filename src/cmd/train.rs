@@ -77,8 +77,10 @@ pub fn config(kind: ModelKind, setting: Setting, epochs: Option<usize>, lr: Opti
     cfg
 }
 
-pub(super) fn probs(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec<f32>>, anticipator::Maneuver)> {
-    events.iter().map(|e| (model.step_probs(&e.features), e.actual)).collect()
+/// The model's rows for each event; the first event it cannot score is the
+/// error, named by its index.
+pub(super) fn probs(model: &dyn SequenceModel, events: &[Event]) -> Result<Vec<(Vec<Vec<f32>>, anticipator::Maneuver)>> {
+    events.iter().enumerate().map(|(i, e)| model.sequence(&e.features).map(|p| (p, e.actual)).with_context(|| format!("event {i}"))).collect()
 }
 
 pub(super) fn put(metrics: &mut std::collections::BTreeMap<String, f64>, set: &str, r: &Report) {
@@ -118,8 +120,9 @@ pub(super) fn train_selected(
         if select == Selection::Last && c.epoch != epochs {
             return Ok(());
         }
-        let s = sweep_threshold(&probs(c.model, validation), classes, &grid)
-            .map_err(|e| anticipator::train::TrainError::Callback(e.to_string()))?;
+        let callback = |e: &dyn std::fmt::Display| anticipator::train::TrainError::Callback(e.to_string());
+        let rows = probs(c.model, validation).map_err(|e| callback(&format!("validation {e:#}")))?;
+        let s = sweep_threshold(&rows, classes, &grid).map_err(|e| callback(&e))?;
         if best.as_ref().is_none_or(|b| s.best.f1_macro > b.0) {
             best = Some((s.best.f1_macro, s.best.threshold, c.model.clone()));
         }
@@ -151,8 +154,8 @@ pub fn run(a: TrainArgs) -> Result<ExitCode> {
     let cfg = config(a.model, a.setting, a.epochs, a.learning_rate, a.seed, a.threads);
     let classes = a.setting.classes();
     let (threshold, mut model) = train_selected(&cfg, &train_set, &validation, classes, a.select)?;
-    let val_report = score(&probs(&model, &validation), classes, threshold)?;
-    let test_report = score(&probs(&model, &test), classes, threshold)?;
+    let val_report = score(&probs(&model, &validation).context("validation")?, classes, threshold)?;
+    let test_report = score(&probs(&model, &test).context("test")?, classes, threshold)?;
     let card = model.card_mut();
     card.threshold = threshold;
     card.training.selection = match a.select {

@@ -77,7 +77,7 @@ pub fn run(a: &TrainArgs, dir: &Path) -> Result<ExitCode> {
     let validation: Vec<Event> = val_events.iter().map(|e| Event { features: e.features.clone(), actual: e.maneuver }).collect();
     let cfg = config(a.model, setting, a.epochs, a.learning_rate, a.seed, a.threads);
     let (threshold, mut model) = train_selected(&cfg, &sequences, &validation, classes, a.select)?;
-    let val_report = score(&probs(&model, &validation), classes, threshold)?;
+    let val_report = score(&probs(&model, &validation).context("validation")?, classes, threshold)?;
     let card = model.card_mut();
     card.threshold = threshold;
     card.training.selection = match a.select {

@@ -13,6 +13,9 @@ pub struct StressReport {
     pub format_version: u32,
     pub model: String,
     pub model_name: String,
+    /// How a baseline named by `--model` was fitted; absent for weights.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fit: Option<crate::model_arg::Fit>,
     pub threshold: f32,
     /// The scenario file, or `generate-default` (b4c generate's own).
     pub scenario: String,
@@ -69,6 +72,13 @@ pub fn markdown(r: &StressReport) -> String {
         "Model `{}` ({}) at its threshold {:.2}; scenario `{}`, mix `{}`; seed {}; {} episodes per point.\n\n",
         r.model, r.model_name, r.threshold, r.scenario, r.mix, r.seed, r.episodes_per_point
     );
+    if let Some(f) = &r.fit {
+        s += &format!(
+            "The baseline was fitted on the training part of published fold {} of `{}` ({} sequences, fit seed {}); \
+             candidate `{}` and the threshold were picked on held-out training events (macro F1 {:.1} %).\n\n",
+            f.fold, f.setting, f.train_sequences, f.seed, f.candidate, 100.0 * f.validation_f1
+        );
+    }
     s += &format!(
         "Sweeps are one knob at a time; the other knobs stay at the driver profile's and scenario's values. \
          Every point uses the same seed, so points differ by the knob and not by the drives. \

@@ -1,6 +1,6 @@
 //! Running a suite: one `b4c run` child process per (case, seed), `jobs` at
-//! a time, then the anticipator over each recording's episodes in this
-//! process, and every bound checked.
+//! a time, then the anticipator (any model: `--model`) over each
+//! recording's episodes in this process, and every bound checked.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::metrics::{self, anticipator_metrics};
 use super::pool::last_line;
+use crate::model_arg::Anticipator;
 use crate::parallel::map_jobs;
 use super::spec::{Bound, ScenarioRef, Suite};
 
@@ -100,7 +101,9 @@ fn child_summary(exe: &Path, p: &RunPlan, jobs: usize) -> Result<serde_json::Val
     serde_json::from_str(&text[start..]).map_err(|e| format!("b4c run printed an unreadable summary: {e}"))
 }
 
-fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, model: &anticipator::model::Model, reuse: bool, jobs: usize) -> RunResult {
+/// The child run of one plan (or the stored one, with `reuse`), its
+/// summary's metrics in, not yet scored.
+fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, reuse: bool, jobs: usize) -> RunResult {
     let t0 = Instant::now();
     let mut r = RunResult {
         id: p.id.clone(),
@@ -125,35 +128,45 @@ fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, model: &anticipator::model::M
         Ok(s) => {
             r.metrics = metrics::flatten_summary(&s);
             r.summary = Some(s);
-            // The anticipator is scored here, not in the child, so a
-            // reused run is rescored with the model given now.
-            match sim::record::read_run(&p.recording) {
-                Ok(file) => {
-                    let (m, err) = anticipator_metrics(model, &file.episodes);
-                    r.metrics.extend(m);
-                    r.errors.extend(err);
-                }
-                Err(e) => r.errors.push(format!("cannot read the recording {}: {e}", p.recording.display())),
-            }
         }
         Err(e) => r.errors.push(e),
     }
     r.wall_s = t0.elapsed().as_secs_f64();
+    r
+}
+
+/// Scores a run's recording with the anticipator given now (so a reused
+/// run is rescored) and stores the result for `--reuse`.
+fn score_one(p: &RunPlan, r: &mut RunResult, anticipator: &Anticipator) {
+    let t0 = Instant::now();
+    if r.summary.is_some() {
+        match sim::record::read_run(&p.recording) {
+            Ok(file) => {
+                let (m, err) = anticipator_metrics(anticipator.model.as_ref(), anticipator.threshold, &file.episodes);
+                r.metrics.extend(m);
+                r.errors.extend(err);
+            }
+            Err(e) => r.errors.push(format!("cannot read the recording {}: {e}", p.recording.display())),
+        }
+    }
+    r.wall_s += t0.elapsed().as_secs_f64();
     if !r.reused {
         if let Ok(text) = serde_json::to_string_pretty(&r) {
             // Best effort: only `--reuse` reads it back.
             let _ = std::fs::write(result_path(p), text);
         }
     }
-    r
 }
 
-/// Runs every plan, `jobs` child processes at a time, in plan order.
+/// Runs every plan, `jobs` child processes at a time, in plan order, then
+/// scores each recording here, one after another: a model need not be
+/// shareable across threads (smartcore's SVM is not), and scoring is
+/// quick beside a drive.
 pub fn execute(
     suite: &Suite,
     plans: &[RunPlan],
     jobs: usize,
-    model: &anticipator::model::Model,
+    anticipator: &Anticipator,
     reuse: bool,
 ) -> anyhow::Result<Vec<RunResult>> {
     let exe = std::env::current_exe()?;
@@ -161,12 +174,15 @@ pub fn execute(
         std::fs::create_dir_all(dir)?;
     }
     let bar = crate::progress::bar(plans.len() as u64, "runs");
-    let results = map_jobs(plans, jobs, |p| {
-        let r = run_one(&exe, suite, p, model, reuse, jobs);
+    let mut results = map_jobs(plans, jobs, |p| {
+        let r = run_one(&exe, suite, p, reuse, jobs);
         bar.inc(1);
         r
     });
     bar.finish_and_clear();
+    for (p, r) in plans.iter().zip(&mut results) {
+        score_one(p, r, anticipator);
+    }
     Ok(results)
 }
 

@@ -107,12 +107,13 @@ pub fn flatten_summary(summary: &serde_json::Value) -> BTreeMap<String, f64> {
 /// the reason comes back as the error, so bounds on the scores fail with
 /// it rather than with a bare "missing".
 pub fn anticipator_metrics(
-    model: &anticipator::model::Model,
+    model: &dyn anticipator::sequence_model::SequenceModel,
+    threshold: f32,
     episodes: &[anticipator::Episode],
 ) -> (BTreeMap<String, f64>, Option<String>) {
     use anticipator::episode_eval::{evaluate_episodes, EvalError};
     let mut m = BTreeMap::new();
-    match evaluate_episodes(model, episodes, None) {
+    match evaluate_episodes(model, episodes, threshold) {
         Ok(eval) => {
             let r = &eval.report;
             for (k, v) in [

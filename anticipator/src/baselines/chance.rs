@@ -7,12 +7,17 @@
 use super::window_hash::hash_window;
 use crate::rng::SplitMix64;
 use crate::scoring::Setting;
-use crate::sequence_model::SequenceModel;
+use crate::sequence_model::{SequenceModel, StepError, StepState};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chance {
     pub setting: Setting,
     pub seed: u64,
+}
+
+/// The class drawn from the stream's first window, as a row.
+struct ChanceState {
+    row: Option<Vec<f32>>,
 }
 
 impl SequenceModel for Chance {
@@ -24,13 +29,20 @@ impl SequenceModel for Chance {
         self.setting
     }
 
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
+    fn zero_state(&self) -> StepState {
+        StepState::new(ChanceState { row: None })
+    }
+
+    fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
+        let state: &mut ChanceState = state.get_mut(self.name())?;
         let k = self.setting.classes().len();
-        let key = sequence.first().map(|w| hash_window(w)).unwrap_or(0);
-        let mut rng = SplitMix64::new(key ^ self.seed);
-        let class = (rng.next_u64() % k as u64) as usize;
-        let mut row = vec![0.0f32; k + 1];
-        row[class + 1] = 1.0;
-        vec![row; sequence.len()]
+        let row = state.row.get_or_insert_with(|| {
+            let mut rng = SplitMix64::new(hash_window(window) ^ self.seed);
+            let class = (rng.next_u64() % k as u64) as usize;
+            let mut row = vec![0.0f32; k + 1];
+            row[class + 1] = 1.0;
+            row
+        });
+        Ok(row)
     }
 }

@@ -8,6 +8,8 @@
 //! zero windows to 7, exactly as the train folds pad their shorter
 //! (augmented) sequences, so train and test vectors share one layout.
 
+use super::BaselineError;
+
 /// Windows per concatenated vector (the folds' T).
 pub const WINDOWS: usize = 7;
 
@@ -22,9 +24,45 @@ pub fn concat_prefix(prefix: &[Vec<f32>], dim: usize) -> Vec<f64> {
     v
 }
 
-/// One vector per prefix of `sequence`: row t sees windows 0..=t.
-pub fn prefix_vectors(sequence: &[Vec<f32>], dim: usize) -> Vec<Vec<f64>> {
-    (1..=sequence.len()).map(|t| concat_prefix(&sequence[..t], dim)).collect()
+/// A stream's last `WINDOWS` windows and its latest output row: the state
+/// of the models on concatenated windows.
+pub struct WindowState {
+    kept: Vec<Vec<f32>>,
+    pub probs: Vec<f32>,
+}
+
+impl WindowState {
+    pub fn new() -> WindowState {
+        WindowState { kept: Vec::with_capacity(WINDOWS), probs: Vec::new() }
+    }
+
+    /// Checks `window` (width `dim`, finite), keeps it, and returns the
+    /// concatenated vector of the stream so far.
+    pub fn push(&mut self, window: &[f32], dim: usize) -> Result<Vec<f64>, BaselineError> {
+        check_window(window, dim)?;
+        if self.kept.len() == WINDOWS {
+            self.kept.remove(0);
+        }
+        self.kept.push(window.to_vec());
+        Ok(concat_prefix(&self.kept, dim))
+    }
+}
+
+/// An error unless `window` has `dim` finite values: the smartcore models
+/// would otherwise score a misshapen vector or fail without saying why.
+pub fn check_window(window: &[f32], dim: usize) -> Result<(), BaselineError> {
+    if window.len() != dim {
+        return Err(BaselineError::Dimension { expected: dim, found: window.len() });
+    }
+    if window.iter().any(|v| !v.is_finite()) {
+        return Err(BaselineError::NonFinite);
+    }
+    Ok(())
+}
+
+/// `[0, p_1, ..., p_K]`: class probabilities as an output row.
+pub fn output_row(class_probs: &[f64]) -> Vec<f32> {
+    std::iter::once(0.0f32).chain(class_probs.iter().map(|&x| x as f32)).collect()
 }
 
 /// Per-column z-scores fitted on the training vectors; the RBF and
@@ -62,11 +100,23 @@ mod tests {
 
     #[test]
     fn prefixes_are_left_padded() {
-        let seq = vec![vec![1.0f32, 2.0], vec![3.0, 4.0]];
-        let v = prefix_vectors(&seq, 2);
-        assert_eq!(v[0].len(), 14);
-        assert_eq!(&v[0][12..], &[1.0, 2.0]);
-        assert!(v[0][..12].iter().all(|&x| x == 0.0));
-        assert_eq!(&v[1][10..], &[1.0, 2.0, 3.0, 4.0]);
+        let mut state = WindowState::new();
+        let v0 = state.push(&[1.0, 2.0], 2).unwrap();
+        assert_eq!(v0.len(), 14);
+        assert_eq!(&v0[12..], &[1.0, 2.0]);
+        assert!(v0[..12].iter().all(|&x| x == 0.0));
+        let v1 = state.push(&[3.0, 4.0], 2).unwrap();
+        assert_eq!(&v1[10..], &[1.0, 2.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn the_stream_keeps_the_last_seven_windows() {
+        let seq: Vec<Vec<f32>> = (0..10).map(|i| vec![i as f32]).collect();
+        let mut state = WindowState::new();
+        for t in 0..seq.len() {
+            assert_eq!(state.push(&seq[t], 1).unwrap(), concat_prefix(&seq[..=t], 1), "step {t}");
+        }
+        assert_eq!(state.push(&[1.0, 2.0], 1), Err(BaselineError::Dimension { expected: 1, found: 2 }));
+        assert_eq!(state.push(&[f32::NAN], 1), Err(BaselineError::NonFinite));
     }
 }

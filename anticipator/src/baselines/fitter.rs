@@ -75,6 +75,12 @@ impl BaselineKind {
         BaselineKind::ALL.into_iter().chain(BaselineKind::EXTRA).find(|k| k.name() == name)
     }
 
+    /// Every baseline's name, the paper's rows first: what help texts and
+    /// error messages list.
+    pub fn names() -> Vec<&'static str> {
+        BaselineKind::ALL.iter().chain(&BaselineKind::EXTRA).map(|k| k.name()).collect()
+    }
+
     fn autoregressive(self) -> bool {
         matches!(self, BaselineKind::AioHmm | BaselineKind::AioHmmCond)
     }
@@ -229,6 +235,7 @@ fn borrowed(examples: &[Example]) -> Vec<(&[Vec<f32>], usize)> {
 /// the whole training fold (so their likelihoods are comparable).
 pub fn fit_likelihood(kind: BaselineKind, setting: Setting, examples: &[Example], em: &EmConfig) -> Result<LikelihoodClassifier, BaselineError> {
     let classes = setting.classes();
+    let dim = examples.iter().find_map(|e| e.features.first()).map(Vec::len).ok_or(BaselineError::NoTrainingData)?;
     let view = match kind {
         BaselineKind::HmmE => Some(FeatureView::Outside),
         BaselineKind::HmmF => Some(FeatureView::Face),
@@ -273,7 +280,7 @@ pub fn fit_likelihood(kind: BaselineKind, setting: Setting, examples: &[Example]
         models.push(model);
     }
     let input_models = kind.input_likelihood().then_some(input_models);
-    Ok(LikelihoodClassifier { name: kind.name().to_string(), setting, encoding, models, input_models })
+    Ok(LikelihoodClassifier { name: kind.name().to_string(), setting, dim, encoding, models, input_models })
 }
 
 /// The paper's figures for a baseline row: `(Pr, Re, TTM, fpp)` in percent
@@ -336,9 +343,12 @@ impl std::str::FromStr for BaselineKind {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        BaselineKind::from_name(s).ok_or_else(|| {
-            let names: Vec<&str> = BaselineKind::ALL.iter().chain(&BaselineKind::EXTRA).map(|k| k.name()).collect();
-            format!("unknown baseline {s:?}: expected one of {}", names.join(", "))
-        })
+        BaselineKind::from_name(s).ok_or_else(|| format!("unknown baseline {s:?}: expected one of {}", BaselineKind::names().join(", ")))
+    }
+}
+
+impl std::fmt::Display for BaselineKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }

@@ -10,10 +10,10 @@
 use smartcore::ensemble::random_forest_classifier::{RandomForestClassifier, RandomForestClassifierParameters};
 use smartcore::linalg::basic::matrix::DenseMatrix;
 
-use super::concat::{concat_prefix, prefix_vectors};
-use super::BaselineError;
+use super::concat::{concat_prefix, output_row, WindowState};
+use super::{step_error, BaselineError};
 use crate::scoring::Setting;
-use crate::sequence_model::SequenceModel;
+use crate::sequence_model::{SequenceModel, StepError, StepState};
 
 type Tree = RandomForestClassifier<f64, i32, DenseMatrix<f64>, Vec<i32>>;
 
@@ -67,25 +67,23 @@ impl Forest {
         Ok(Forest { name: name.to_string(), setting, dim, trees })
     }
 
-    /// Vote fractions (K, the setting's order) of each prefix.
-    pub fn prefix_class_probs(&self, sequence: &[Vec<f32>]) -> Result<Vec<Vec<f64>>, BaselineError> {
-        if sequence.is_empty() {
-            return Ok(Vec::new());
-        }
+    /// Vote fractions (K, the setting's order) of one concatenated vector.
+    fn class_probs(&self, vector: &[f64]) -> Result<Vec<f64>, BaselineError> {
         let k = self.setting.classes().len();
-        let rows = prefix_vectors(sequence, self.dim);
-        let x = DenseMatrix::from_2d_vec(&rows).map_err(smartcore_error)?;
-        let mut votes = vec![vec![0.0; k]; rows.len()];
+        let x = DenseMatrix::from_2d_vec(&vec![vector.to_vec()]).map_err(smartcore_error)?;
+        let mut votes = vec![0.0; k];
         for tree in &self.trees {
             let pred = tree.predict(&x).map_err(smartcore_error)?;
-            for (row, &c) in votes.iter_mut().zip(&pred) {
-                if let Some(v) = usize::try_from(c).ok().and_then(|c| row.get_mut(c)) {
-                    *v += 1.0;
-                }
-            }
+            let class = pred.first().copied().ok_or_else(|| BaselineError::Score("a tree predicted nothing".into()))?;
+            // A class outside the setting is a broken tree, not a vote to drop.
+            let vote = usize::try_from(class)
+                .ok()
+                .and_then(|c| votes.get_mut(c))
+                .ok_or_else(|| BaselineError::Score(format!("a tree predicted class {class} of {k}")))?;
+            *vote += 1.0;
         }
         let n = self.trees.len().max(1) as f64;
-        Ok(votes.into_iter().map(|r| r.into_iter().map(|v| v / n).collect()).collect())
+        Ok(votes.into_iter().map(|v| v / n).collect())
     }
 }
 
@@ -98,12 +96,14 @@ impl SequenceModel for Forest {
         self.setting
     }
 
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
-        let k = self.setting.classes().len();
-        let probs = self.prefix_class_probs(sequence).unwrap_or_else(|_| vec![vec![1.0 / k as f64; k]; sequence.len()]);
-        probs
-            .into_iter()
-            .map(|p| std::iter::once(0.0f32).chain(p.into_iter().map(|x| x as f32)).collect())
-            .collect()
+    fn zero_state(&self) -> StepState {
+        StepState::new(WindowState::new())
+    }
+
+    fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
+        let state: &mut WindowState = state.get_mut(&self.name)?;
+        let scored = state.push(window, self.dim).and_then(|v| self.class_probs(&v));
+        state.probs = scored.map(|p| output_row(&p)).map_err(|e| step_error(&self.name, e))?;
+        Ok(&state.probs)
     }
 }

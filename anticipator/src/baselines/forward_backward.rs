@@ -30,29 +30,28 @@ fn trans_into(log_trans: &[Matrix], t: usize) -> &Matrix {
 /// `log_emit` is `T x S`; `log_trans` holds `T - 1` matrices (`[i][j]` =
 /// `log P(h_t = j | h_{t-1} = i)`) or one shared matrix.
 pub fn log_forward(log_init: &[f64], log_trans: &[Matrix], log_emit: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let s = log_init.len();
     let mut alpha: Vec<Vec<f64>> = Vec::with_capacity(log_emit.len());
     for (t, emit) in log_emit.iter().enumerate() {
-        let row: Vec<f64> = if t == 0 {
-            (0..s).map(|j| log_init[j] + emit[j]).collect()
-        } else {
-            let a = trans_into(log_trans, t);
-            let prev = &alpha[t - 1];
-            (0..s)
-                .map(|j| log_sum_exp((0..s).map(|i| prev[i] + a[i][j])) + emit[j])
-                .collect()
+        let row = match t.checked_sub(1) {
+            None => forward_start(log_init, emit),
+            Some(p) => forward_step(&alpha[p], trans_into(log_trans, t), emit),
         };
         alpha.push(row);
     }
     alpha
 }
 
-/// `log p(o_1..o_t)` for every prefix: what a causal classifier needs.
-pub fn prefix_log_likelihoods(log_init: &[f64], log_trans: &[Matrix], log_emit: &[Vec<f64>]) -> Vec<f64> {
-    log_forward(log_init, log_trans, log_emit)
-        .iter()
-        .map(|row| log_sum_exp(row.iter().copied()))
-        .collect()
+/// The first forward variables: `log_init[j] + log_emit[j]`.
+pub fn forward_start(log_init: &[f64], emit: &[f64]) -> Vec<f64> {
+    (0..log_init.len()).map(|j| log_init[j] + emit[j]).collect()
+}
+
+/// One forward-filter update: `alpha_t` from `alpha_{t-1}`, the transition
+/// into step `t` and step `t`'s log emissions. The online baselines call it
+/// once a window; [`log_forward`] folds it, so both give the same bits.
+pub fn forward_step(prev: &[f64], log_trans: &Matrix, emit: &[f64]) -> Vec<f64> {
+    let s = prev.len();
+    (0..s).map(|j| log_sum_exp((0..s).map(|i| prev[i] + log_trans[i][j])) + emit[j]).collect()
 }
 
 /// Forward-backward on one sequence (non-empty).
@@ -160,7 +159,7 @@ mod tests {
             }
         }
         // Prefix likelihoods: the enumeration on each prefix.
-        let prefixes = prefix_log_likelihoods(&ln(&init), &log_trans, &log_emit);
+        let prefixes: Vec<f64> = log_forward(&ln(&init), &log_trans, &log_emit).iter().map(|row| log_sum_exp(row.iter().copied())).collect();
         for t in 1..=4 {
             let expected = if t == 1 {
                 (0..3).map(|i| init[i] * emit[0][i]).sum::<f64>().ln()

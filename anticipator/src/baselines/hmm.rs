@@ -2,7 +2,7 @@
 //! full-covariance Gaussian emissions, trained by Baum-Welch.
 
 use super::em::{check_sequences, converged, kmeans_assign, log_normalise, weighted_moments, EmConfig, EmTrace};
-use super::forward_backward::{posteriors, prefix_log_likelihoods};
+use super::forward_backward::{forward_start, forward_step, posteriors};
 use super::gaussian::Gaussian;
 use super::linalg::{zeros, Matrix};
 use crate::rng::SplitMix64;
@@ -25,13 +25,15 @@ impl GaussianHmm {
         sequence.iter().map(|x| self.emissions.iter().map(|g| g.log_density(x)).collect()).collect()
     }
 
-    /// `log p(x_1..x_t)` for t = 1..T.
-    pub fn prefix_log_likelihoods(&self, sequence: &[Vec<f64>]) -> Vec<f64> {
-        prefix_log_likelihoods(&self.log_init, std::slice::from_ref(&self.log_trans), &self.log_emit(sequence))
-    }
-
-    pub fn log_likelihood(&self, sequence: &[Vec<f64>]) -> f64 {
-        self.prefix_log_likelihoods(sequence).last().copied().unwrap_or(0.0)
+    /// One forward-filter update: the log forward variables after `x`,
+    /// from the previous ones (`None` before the first observation).
+    /// Their log-sum-exp is `log p(x_1..x_t)`.
+    pub fn filter(&self, alpha: Option<&[f64]>, x: &[f64]) -> Vec<f64> {
+        let emit: Vec<f64> = self.emissions.iter().map(|g| g.log_density(x)).collect();
+        match alpha {
+            None => forward_start(&self.log_init, &emit),
+            Some(prev) => forward_step(prev, &self.log_trans, &emit),
+        }
     }
 
     /// Baum-Welch from a k-means start. Deterministic for `config.seed`.

@@ -15,7 +15,7 @@
 //!   its part of that objective), so the likelihood never decreases.
 
 use super::em::{check_sequences, converged, kmeans_assign, log_normalise, weighted_moments, EmConfig, EmTrace};
-use super::forward_backward::{posteriors, prefix_log_likelihoods};
+use super::forward_backward::{forward_start, forward_step, posteriors};
 use super::gaussian::Gaussian;
 use super::hmm::sample_gaussian;
 use super::linalg::{add_outer, dot, log_sum_exp, mat_vec, solve_psd, zeros, Matrix};
@@ -79,44 +79,57 @@ impl IoHmm {
 
     /// The mean scale `1 + a . x_t + b . z_{t-1}` (1 for the IOHMM).
     fn scale(&self, state: &IoState, seq: &IoSequence, t: usize) -> f64 {
+        self.scale_at(state, &seq.inputs[t], t.checked_sub(1).map(|p| seq.outputs[p].as_slice()))
+    }
+
+    /// The scale at a step with inputs `x` after outputs `z_prev` (`None`
+    /// at the first step, where `z_0` is taken as 0).
+    fn scale_at(&self, state: &IoState, x: &[f64], z_prev: Option<&[f64]>) -> f64 {
         if !self.autoregressive {
             return 1.0;
         }
-        let prev = t.checked_sub(1).map(|p| dot(&state.b, &seq.outputs[p])).unwrap_or(0.0);
-        1.0 + dot(&state.a, &seq.inputs[t]) + prev
+        let prev = z_prev.map(|z| dot(&state.b, z)).unwrap_or(0.0);
+        1.0 + dot(&state.a, x) + prev
+    }
+
+    /// The transition into a step with inputs `x`.
+    fn log_trans_at(&self, x: &[f64]) -> Matrix {
+        let u = with_bias(x);
+        self.weights.iter().map(|w_i| log_softmax_row(w_i, &u)).collect()
+    }
+
+    /// Each state's log emission of `z` at a step with inputs `x`.
+    fn log_emit_at(&self, x: &[f64], z: &[f64], z_prev: Option<&[f64]>) -> Vec<f64> {
+        self.states
+            .iter()
+            .map(|st| {
+                let c = self.scale_at(st, x, z_prev);
+                let mean: Vec<f64> = st.emission.mean.iter().map(|m| c * m).collect();
+                st.emission.log_density_with_mean(z, &mean)
+            })
+            .collect()
     }
 
     fn log_trans(&self, seq: &IoSequence) -> Vec<Matrix> {
-        (1..seq.inputs.len())
-            .map(|t| {
-                let u = with_bias(&seq.inputs[t]);
-                self.weights.iter().map(|w_i| log_softmax_row(w_i, &u)).collect()
-            })
-            .collect()
+        (1..seq.inputs.len()).map(|t| self.log_trans_at(&seq.inputs[t])).collect()
     }
 
     fn log_emit(&self, seq: &IoSequence) -> Vec<Vec<f64>> {
         (0..seq.outputs.len())
-            .map(|t| {
-                self.states
-                    .iter()
-                    .map(|st| {
-                        let c = self.scale(st, seq, t);
-                        let mean: Vec<f64> = st.emission.mean.iter().map(|m| c * m).collect();
-                        st.emission.log_density_with_mean(&seq.outputs[t], &mean)
-                    })
-                    .collect()
-            })
+            .map(|t| self.log_emit_at(&seq.inputs[t], &seq.outputs[t], t.checked_sub(1).map(|p| seq.outputs[p].as_slice())))
             .collect()
     }
 
-    /// `log p(z_1..z_t | x_1..x_t)` for t = 1..T.
-    pub fn prefix_log_likelihoods(&self, seq: &IoSequence) -> Vec<f64> {
-        prefix_log_likelihoods(&self.log_init, &self.log_trans(seq), &self.log_emit(seq))
-    }
-
-    pub fn log_likelihood(&self, seq: &IoSequence) -> f64 {
-        self.prefix_log_likelihoods(seq).last().copied().unwrap_or(0.0)
+    /// One forward-filter update: the log forward variables after inputs
+    /// `x` and outputs `z`, from the previous ones (`None` before the first
+    /// step) and the previous outputs. Their log-sum-exp is
+    /// `log p(z_1..z_t | x_1..x_t)`.
+    pub fn filter(&self, alpha: Option<&[f64]>, x: &[f64], z: &[f64], z_prev: Option<&[f64]>) -> Vec<f64> {
+        let emit = self.log_emit_at(x, z, z_prev);
+        match alpha {
+            None => forward_start(&self.log_init, &emit),
+            Some(prev) => forward_step(prev, &self.log_trans_at(x), &emit),
+        }
     }
 
     /// EM from a k-means start on the outputs. Deterministic for the seed.

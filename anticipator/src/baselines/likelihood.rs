@@ -5,9 +5,11 @@
 
 use super::hmm::GaussianHmm;
 use super::iohmm::{IoHmm, IoSequence};
-use super::{FeatureView, Scaler};
+use super::concat::check_window;
+use super::linalg::log_sum_exp;
+use super::{step_error, BaselineError, FeatureView, Scaler};
 use crate::scoring::Setting;
-use crate::sequence_model::SequenceModel;
+use crate::sequence_model::{SequenceModel, StepError, StepState};
 
 /// One class's generative model.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,6 +52,8 @@ impl Encoding {
 pub struct LikelihoodClassifier {
     pub name: String,
     pub setting: Setting,
+    /// The width of the windows it was trained on.
+    pub dim: usize,
     pub encoding: Encoding,
     pub models: Vec<ClassModel>,
     /// Input-output models only: a per-class HMM over the inputs, giving
@@ -60,25 +64,51 @@ pub struct LikelihoodClassifier {
     pub input_models: Option<Vec<GaussianHmm>>,
 }
 
+/// A stream's forward variables: per class, its model's and (input-output
+/// models) its input model's; the previous encoded outputs for the
+/// autoregressive mean; the latest output row.
+struct LikelihoodState {
+    alphas: Vec<Option<Vec<f64>>>,
+    input_alphas: Vec<Option<Vec<f64>>>,
+    z_prev: Option<Vec<f64>>,
+    probs: Vec<f32>,
+}
+
 impl LikelihoodClassifier {
-    /// `[class][t]` prefix log-likelihoods.
-    pub fn prefix_log_likelihoods(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f64>> {
-        let io = matches!(self.encoding, Encoding::InputOutput { .. }).then(|| self.encoding.io_sequence(sequence));
-        self.models
-            .iter()
-            .enumerate()
-            .map(|(c, m)| {
-                let mut ll = match (m, &io) {
-                    (ClassModel::Io(model), Some(seq)) => model.prefix_log_likelihoods(seq),
-                    (ClassModel::Hmm(h), _) => h.prefix_log_likelihoods(&self.encoding.hmm_sequence(sequence)),
-                    (ClassModel::Io(_), None) => vec![f64::NEG_INFINITY; sequence.len()],
-                };
-                if let (Some(inputs), Some(seq)) = (self.input_models.as_ref().and_then(|v| v.get(c)), &io) {
-                    ll.iter_mut().zip(inputs.prefix_log_likelihoods(&seq.inputs)).for_each(|(a, b)| *a += b);
-                }
-                ll
-            })
-            .collect()
+    /// Filters one window into `state` and sets its output row: the
+    /// posterior over classes of the prefix so far.
+    fn advance(&self, state: &mut LikelihoodState, window: &[f32]) -> Result<(), BaselineError> {
+        check_window(window, self.dim)?;
+        let (x, z) = match &self.encoding {
+            Encoding::Joint { view, scaler } => (scaler.apply(&view.select(window)), Vec::new()),
+            Encoding::InputOutput { inputs, outputs } => {
+                (inputs.apply(&FeatureView::Outside.select(window)), outputs.apply(&FeatureView::Face.select(window)))
+            }
+        };
+        let joint = matches!(self.encoding, Encoding::Joint { .. });
+        let mut log_likelihoods = Vec::with_capacity(self.models.len());
+        for (c, model) in self.models.iter().enumerate() {
+            let prev = state.alphas[c].as_deref();
+            let alpha = match model {
+                ClassModel::Hmm(h) if joint => h.filter(prev, &x),
+                ClassModel::Io(m) if !joint => m.filter(prev, &x, &z, state.z_prev.as_deref()),
+                _ => return Err(BaselineError::Config(format!("{}: class model {c} does not match the encoding", self.name))),
+            };
+            let mut ll = log_sum_exp(alpha.iter().copied());
+            state.alphas[c] = Some(alpha);
+            if let Some(input_model) = self.input_models.as_ref().and_then(|v| v.get(c)) {
+                let input_alpha = input_model.filter(state.input_alphas[c].as_deref(), &x);
+                ll += log_sum_exp(input_alpha.iter().copied());
+                state.input_alphas[c] = Some(input_alpha);
+            }
+            log_likelihoods.push(ll);
+        }
+        if !joint {
+            state.z_prev = Some(z);
+        }
+        let p = posterior(&log_likelihoods).ok_or(BaselineError::NonFinite)?;
+        state.probs = std::iter::once(0.0f32).chain(p.into_iter().map(|v| v as f32)).collect();
+        Ok(())
     }
 }
 
@@ -91,28 +121,28 @@ impl SequenceModel for LikelihoodClassifier {
         self.setting
     }
 
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
-        let ll = self.prefix_log_likelihoods(sequence);
-        (0..sequence.len())
-            .map(|t| {
-                let col: Vec<f64> = ll.iter().map(|c| c[t]).collect();
-                let mut row = vec![0.0f32];
-                row.extend(posterior(&col).into_iter().map(|p| p as f32));
-                row
-            })
-            .collect()
+    fn zero_state(&self) -> StepState {
+        let k = self.models.len();
+        StepState::new(LikelihoodState { alphas: vec![None; k], input_alphas: vec![None; k], z_prev: None, probs: Vec::new() })
+    }
+
+    /// The forward filter of every class model, one window on.
+    fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
+        let state: &mut LikelihoodState = state.get_mut(&self.name)?;
+        self.advance(state, window).map_err(|e| step_error(&self.name, e))?;
+        Ok(&state.probs)
     }
 }
 
-/// Softmax of log-likelihoods (uniform prior). Classes at `-inf` get 0; if
-/// every class is at `-inf` (or NaN) the posterior is uniform rather than NaN.
-pub fn posterior(log_likelihoods: &[f64]) -> Vec<f64> {
+/// Softmax of log-likelihoods (uniform prior). Classes at `-inf` get 0;
+/// `None` when every class is at `-inf` (or NaN): no class explains the
+/// input, and a uniform row would hide it.
+pub fn posterior(log_likelihoods: &[f64]) -> Option<Vec<f64>> {
     let max = log_likelihoods.iter().copied().filter(|x| x.is_finite()).fold(f64::NEG_INFINITY, f64::max);
     if max == f64::NEG_INFINITY {
-        let k = log_likelihoods.len().max(1) as f64;
-        return vec![1.0 / k; log_likelihoods.len()];
+        return None;
     }
     let e: Vec<f64> = log_likelihoods.iter().map(|&l| if l.is_finite() { (l - max).exp() } else { 0.0 }).collect();
     let total: f64 = e.iter().sum();
-    e.iter().map(|x| x / total).collect()
+    Some(e.iter().map(|x| x / total).collect())
 }

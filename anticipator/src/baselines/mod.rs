@@ -1,7 +1,8 @@
 //! The paper's baselines (Tables I and II): Chance, SVM and random forest on
 //! concatenated windows, HMM E / F / E+F, IOHMM and AIO-HMM, each behind
-//! [`SequenceModel`](crate::sequence_model::SequenceModel) so the common
-//! scorer and the `b4c paper` report serve them as the deep models.
+//! [`SequenceModel`](crate::sequence_model::SequenceModel), online and
+//! batch, so the common scorer, the `b4c paper` report and every command
+//! that takes `--model` serve them as the deep models.
 //!
 //! Features: the first `D - 4` dims of a window are the face ("F", `z`),
 //! the last 4 the outside context ("E", `x`), as in every published fold.
@@ -9,6 +10,7 @@
 pub mod bench;
 pub mod chance;
 pub mod concat;
+pub mod deploy;
 pub mod em;
 pub mod fitter;
 pub mod forest;
@@ -46,6 +48,11 @@ pub enum BaselineError {
     Fold(String),
     #[error("scoring: {0}")]
     Score(String),
+}
+
+/// A baseline's scoring error as the model interface's, naming the model.
+pub(crate) fn step_error(model: &str, source: BaselineError) -> crate::sequence_model::StepError {
+    crate::sequence_model::StepError::Baseline { model: model.to_string(), source }
 }
 
 /// Which part of a window a model sees.

@@ -16,10 +16,10 @@ use smartcore::linalg::basic::matrix::DenseMatrix;
 use smartcore::svm::svc::{SVCParameters, SVC};
 use smartcore::svm::Kernels;
 
-use super::concat::{concat_prefix, prefix_vectors, Standardizer};
-use super::BaselineError;
+use super::concat::{concat_prefix, output_row, Standardizer, WindowState};
+use super::{step_error, BaselineError};
 use crate::scoring::Setting;
-use crate::sequence_model::SequenceModel;
+use crate::sequence_model::{SequenceModel, StepError, StepState};
 
 type Params = SVCParameters<f64, i32, DenseMatrix<f64>, Vec<i32>>;
 type Machine<'a> = SVC<'a, f64, i32, DenseMatrix<f64>, Vec<i32>>;
@@ -244,27 +244,29 @@ impl Svm {
         Ok(Svm { name: name.to_string(), setting, dim, standardizer, platt, cell })
     }
 
-    /// Class probabilities (K, the setting's order) of each prefix.
-    pub fn prefix_class_probs(&self, sequence: &[Vec<f32>]) -> Result<Vec<Vec<f64>>, BaselineError> {
-        if sequence.is_empty() {
-            return Ok(Vec::new());
-        }
-        let rows: Vec<Vec<f64>> = prefix_vectors(sequence, self.dim).iter().map(|v| self.standardizer.apply(v)).collect();
-        let x = DenseMatrix::from_2d_vec(&rows).map_err(smartcore_error)?;
-        let decisions = self
+    /// Class probabilities (K, the setting's order) of one concatenated
+    /// vector: Platt-scaled one-vs-rest decisions, normalised. When every
+    /// machine puts the vector at probability 0 there is no answer, and
+    /// that is an error, not a uniform guess.
+    fn class_probs(&self, vector: &[f64]) -> Result<Vec<f64>, BaselineError> {
+        let row = self.standardizer.apply(vector);
+        let x = DenseMatrix::from_2d_vec(&vec![row]).map_err(smartcore_error)?;
+        let p = self
             .cell
             .borrow_dependent()
             .iter()
-            .map(|m| m.decision_function(&x))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(smartcore_error)?;
-        Ok((0..rows.len())
-            .map(|t| {
-                let p: Vec<f64> = self.platt.iter().zip(&decisions).map(|(pl, d)| pl.prob(d[t])).collect();
-                let total: f64 = p.iter().sum();
-                p.iter().map(|x| if total > 0.0 { x / total } else { 1.0 / p.len() as f64 }).collect()
+            .zip(&self.platt)
+            .map(|(m, pl)| {
+                let d = m.decision_function(&x)?;
+                Ok(pl.prob(d.first().copied().unwrap_or(f64::NAN)))
             })
-            .collect())
+            .collect::<Result<Vec<f64>, smartcore::error::Failed>>()
+            .map_err(smartcore_error)?;
+        let total: f64 = p.iter().sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return Err(BaselineError::Score(format!("every one-vs-rest machine gives probability {total} (sum)")));
+        }
+        Ok(p.iter().map(|x| x / total).collect())
     }
 }
 
@@ -277,14 +279,14 @@ impl SequenceModel for Svm {
         self.setting
     }
 
-    /// A sequence smartcore cannot score (it never fails on finite input)
-    /// gets uniform rows rather than a panic.
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
-        let k = self.setting.classes().len();
-        let probs = self.prefix_class_probs(sequence).unwrap_or_else(|_| vec![vec![1.0 / k as f64; k]; sequence.len()]);
-        probs
-            .into_iter()
-            .map(|p| std::iter::once(0.0f32).chain(p.into_iter().map(|x| x as f32)).collect())
-            .collect()
+    fn zero_state(&self) -> StepState {
+        StepState::new(WindowState::new())
+    }
+
+    fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
+        let state: &mut WindowState = state.get_mut(&self.name)?;
+        let scored = state.push(window, self.dim).and_then(|v| self.class_probs(&v));
+        state.probs = scored.map(|p| output_row(&p)).map_err(|e| step_error(&self.name, e))?;
+        Ok(&state.probs)
     }
 }

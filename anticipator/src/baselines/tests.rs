@@ -179,7 +179,9 @@ fn aio_hmm_em_never_decreases_with_a_binding_variance_floor() {
 }
 
 mod models {
+    use super::super::deploy::fit_deployed;
     use super::super::fitter::{BaselineConfig, BaselineFitter, BaselineKind};
+    use crate::sequence_model::StepError;
     use super::super::forest::ForestConfig;
     use crate::rng::SplitMix64;
     use super::super::svm::SvmKernel;
@@ -222,20 +224,30 @@ mod models {
         }
     }
 
+    /// Every baseline, the paper's rows and the extra ones.
+    fn every_kind() -> impl Iterator<Item = BaselineKind> {
+        BaselineKind::ALL.into_iter().chain(BaselineKind::EXTRA)
+    }
+
     #[test]
-    fn every_baseline_gives_causal_normalised_step_probabilities() {
+    fn every_baseline_steps_online_as_its_sequence_call_bit_for_bit() {
         // 40 per class: smartcore's SVC needs more vectors than dimensions.
         let train = synthetic_lane(40);
         let test = synthetic_lane(3);
-        for kind in BaselineKind::ALL {
+        for kind in every_kind() {
             let fitter = BaselineFitter::new(kind, small_config());
             let candidate = fitter.candidates()[0];
             let model = fitter.train(Setting::Lane, &train, &candidate, 1).expect("train");
             for seq in &test {
                 let u = seq.unpadded();
-                let full = model.step_probs(&u.features);
-                assert_eq!(full.len(), u.features.len());
-                for row in &full {
+                let batch = model.sequence(&u.features).expect("scores");
+                assert_eq!(batch.len(), u.features.len());
+                let mut state = model.zero_state();
+                for (t, window) in u.features.iter().enumerate() {
+                    let online = model.step(&mut state, window).expect("scores");
+                    assert_eq!(bits(online), bits(&batch[t]), "{}: step {t} online differs from the sequence call", kind.name());
+                }
+                for row in &batch {
                     assert_eq!(row.len(), 4);
                     assert_eq!(row[0], 0.0, "{}: the padding output", kind.name());
                     let sum: f32 = row.iter().sum();
@@ -243,15 +255,62 @@ mod models {
                 }
                 // Causal: a prefix's rows are the full sequence's first rows.
                 for t in 1..u.features.len() {
-                    let prefix = model.step_probs(&u.features[..t]);
-                    for (a, b) in prefix.iter().zip(&full) {
-                        for (x, y) in a.iter().zip(b) {
-                            assert!((x - y).abs() < 1e-6, "{}: step probabilities depend on the future", kind.name());
-                        }
-                    }
+                    let prefix = model.sequence(&u.features[..t]).expect("scores");
+                    assert_eq!(prefix.iter().map(|r| bits(r)).collect::<Vec<_>>(), batch[..t].iter().map(|r| bits(r)).collect::<Vec<_>>(), "{}: depends on the future", kind.name());
                 }
             }
         }
+    }
+
+    fn bits(row: &[f32]) -> Vec<u32> {
+        row.iter().map(|v| v.to_bits()).collect()
+    }
+
+    #[test]
+    fn a_window_a_baseline_cannot_score_is_an_error_naming_it() {
+        let train = synthetic_lane(40);
+        let good = synthetic_lane(1)[0].unpadded().features;
+        // Chance reads no feature (its draw only hashes the first window),
+        // so every window is one it can answer.
+        for kind in every_kind().filter(|&k| k != BaselineKind::Chance) {
+            let fitter = BaselineFitter::new(kind, small_config());
+            let model = fitter.train(Setting::Lane, &train, &fitter.candidates()[0], 1).expect("train");
+            let mut nan = good.clone();
+            nan[1][2] = f32::NAN;
+            let mut narrow = good.clone();
+            narrow[0].pop();
+            for (what, seq) in [("NaN", nan), ("12 of 13 features", narrow)] {
+                match model.sequence(&seq) {
+                    Err(StepError::Baseline { model, .. }) => assert_eq!(model, kind.name(), "{what}"),
+                    other => panic!("{}: a window with {what} gave {other:?}, not an error", kind.name()),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_state_from_another_model_is_refused() {
+        let train = synthetic_lane(40);
+        let window = &synthetic_lane(1)[0].unpadded().features[0];
+        let hmm = BaselineFitter::new(BaselineKind::HmmE, small_config());
+        let hmm = hmm.train(Setting::Lane, &train, &hmm.candidates()[0], 1).expect("train");
+        let forest = BaselineFitter::new(BaselineKind::RandomForest, small_config());
+        let forest = forest.train(Setting::Lane, &train, &forest.candidates()[0], 1).expect("train");
+        let mut state = forest.zero_state();
+        assert!(matches!(hmm.step(&mut state, window), Err(StepError::ForeignState { .. })));
+    }
+
+    #[test]
+    fn a_deployed_baseline_picks_a_grid_threshold_deterministically() {
+        let train = synthetic_lane(40);
+        let config = BaselineConfig { states: vec![2, 3], ..small_config() };
+        let a = fit_deployed(BaselineKind::HmmEF, &config, Setting::Lane, &train).expect("fit");
+        let b = fit_deployed(BaselineKind::HmmEF, &config, Setting::Lane, &train).expect("fit");
+        assert!(crate::scoring::reference_threshold_grid().contains(&a.threshold), "{}", a.threshold);
+        assert_eq!((a.threshold, &a.candidate, a.validation_f1), (b.threshold, &b.candidate, b.validation_f1));
+        assert!(a.validation_f1 > 0.5, "easy classes: validation F1 {}", a.validation_f1);
+        let seq = &synthetic_lane(1)[0].unpadded().features;
+        assert_eq!(a.model.sequence(seq).expect("scores"), b.model.sequence(seq).expect("scores"));
     }
 
     #[test]
@@ -265,7 +324,7 @@ mod models {
                 .iter()
                 .filter(|s| {
                     let u = s.unpadded();
-                    let last = model.step_probs(&u.features).pop().unwrap_or_default();
+                    let last = model.sequence(&u.features).expect("scores").pop().unwrap_or_default();
                     let arg = (1..4).max_by(|&a, &b| last[a].total_cmp(&last[b])).unwrap_or(0);
                     arg == usize::from(u.labels[0])
                 })

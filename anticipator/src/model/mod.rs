@@ -4,8 +4,8 @@
 //! A [`Model`] is one or more [`net::Net`]s (an ensemble averages their
 //! probabilities), the input normalisation they were trained with, and a
 //! [`ModelCard`]: what the model expects and where it came from. It runs
-//! online one window at a time ([`Model::step`] on a [`StreamState`]) and
-//! offline through the [`SequenceModel`] trait; both go through the same
+//! through the [`SequenceModel`] trait, online one window at a time and
+//! offline over whole sequences; both go through the same
 //! [`net::Net::step`] that training uses.
 //!
 //! On disk a model is `NAME.safetensors` (the weights) and `NAME.json` (the
@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::episode::Maneuver;
 use crate::features::{FeatureLayout, OUTSIDE_DIMS};
 use crate::scoring::Setting;
-use crate::sequence_model::SequenceModel;
+use crate::sequence_model::{SequenceModel, StepError, StepState};
 pub use io::{default_model_path, load, load_default, save, ModelCard, Provenance, TrainingRecord, CARD_FORMAT, CARD_FORMAT_VERSION};
 pub use net::{Arch, Net, Shape};
 
@@ -184,29 +184,16 @@ pub struct Model {
     members: Vec<Net>,
 }
 
-/// One stream's recurrent state and scratch, for [`Model::step`].
+/// One stream's recurrent state and scratch: what the RNN's
+/// [`StepState`] holds.
 #[derive(Debug, Clone)]
-pub struct StreamState {
+struct StreamState {
     /// Per member: the previous step's activations (`None` before the first
     /// step) and the current step's.
     prev: Vec<Option<net::StepActs>>,
     cur: Vec<net::StepActs>,
     x_norm: Vec<f32>,
     probs: Vec<f32>,
-    steps: usize,
-}
-
-impl StreamState {
-    /// Windows seen since the last reset.
-    pub fn steps(&self) -> usize {
-        self.steps
-    }
-
-    /// Forgets the stream (a new drive or episode).
-    pub fn reset(&mut self) {
-        self.prev.iter_mut().for_each(|p| *p = None);
-        self.steps = 0;
-    }
 }
 
 impl Model {
@@ -234,10 +221,6 @@ impl Model {
         self.card.threshold
     }
 
-    pub fn layout(&self) -> FeatureLayout {
-        self.card.feature_layout
-    }
-
     /// An error unless the model was trained on `layout` features.
     pub fn check_layout(&self, layout: FeatureLayout) -> Result<(), ModelError> {
         if layout == self.card.feature_layout {
@@ -245,50 +228,6 @@ impl Model {
         } else {
             Err(ModelError::WrongLayout { model: self.card.feature_layout.name(), given: layout.name() })
         }
-    }
-
-    /// A fresh stream.
-    pub fn zero_state(&self) -> StreamState {
-        StreamState {
-            prev: vec![None; self.members.len()],
-            cur: self.members.iter().map(|m| m.acts(1)).collect(),
-            x_norm: vec![0.0; self.card.shape.input_dims],
-            probs: vec![0.0; self.card.shape.outputs],
-            steps: 0,
-        }
-    }
-
-    /// One 0.8 s window of one stream: the output probabilities (padding
-    /// output first, then the setting's classes), from the stream's state,
-    /// which advances. Incremental: O(1) in the stream's length.
-    pub fn step<'s>(&self, state: &'s mut StreamState, features: &[f32]) -> Result<&'s [f32], ModelError> {
-        self.check_input(features)?;
-        match &self.card.normalisation {
-            Some(n) => n.apply(features, &mut state.x_norm),
-            None => state.x_norm.copy_from_slice(features),
-        }
-        state.probs.fill(0.0);
-        let scale = 1.0 / self.members.len() as f32;
-        for (k, net) in self.members.iter().enumerate() {
-            let prev = state.prev[k].as_ref().map(|a| (a.h.as_slice(), a.c.as_slice()));
-            net.step(&state.x_norm, prev, None, &mut state.cur[k], 1);
-            for (p, &q) in state.probs.iter_mut().zip(&state.cur[k].p) {
-                *p += q * scale;
-            }
-            // The current activations become the previous ones; the old
-            // previous buffer is reused next step.
-            let mut spare = state.prev[k].take().unwrap_or_else(|| net.acts(1));
-            std::mem::swap(&mut spare, &mut state.cur[k]);
-            state.prev[k] = Some(spare);
-        }
-        state.steps += 1;
-        Ok(&state.probs)
-    }
-
-    /// Probabilities for every prefix of one sequence (`T x D`).
-    pub fn sequence_probs(&self, sequence: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, ModelError> {
-        let mut state = self.zero_state();
-        sequence.iter().map(|x| self.step(&mut state, x).map(<[f32]>::to_vec)).collect()
     }
 
     fn check_input(&self, features: &[f32]) -> Result<(), ModelError> {
@@ -317,12 +256,42 @@ impl SequenceModel for Model {
         self.card.setting
     }
 
-    /// Bad input (wrong width, NaN) cannot be returned through this trait,
-    /// so it yields NaN rows, which the scorer rejects with an error naming
-    /// the event: never a silent answer. Use [`Model::sequence_probs`] to get
-    /// the error itself.
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
-        self.sequence_probs(sequence)
-            .unwrap_or_else(|_| vec![vec![f32::NAN; self.card.shape.outputs]; sequence.len().max(1)])
+    fn layout(&self) -> FeatureLayout {
+        self.card.feature_layout
+    }
+
+    fn zero_state(&self) -> StepState {
+        StepState::new(StreamState {
+            prev: vec![None; self.members.len()],
+            cur: self.members.iter().map(|m| m.acts(1)).collect(),
+            x_norm: vec![0.0; self.card.shape.input_dims],
+            probs: vec![0.0; self.card.shape.outputs],
+        })
+    }
+
+    /// The members' [`Net::step`] (the one training uses) at batch 1,
+    /// averaged. Incremental: O(1) in the stream's length.
+    fn step<'s>(&self, state: &'s mut StepState, features: &[f32]) -> Result<&'s [f32], StepError> {
+        let state: &mut StreamState = state.get_mut(&self.card.name)?;
+        self.check_input(features)?;
+        match &self.card.normalisation {
+            Some(n) => n.apply(features, &mut state.x_norm),
+            None => state.x_norm.copy_from_slice(features),
+        }
+        state.probs.fill(0.0);
+        let scale = 1.0 / self.members.len() as f32;
+        for (k, net) in self.members.iter().enumerate() {
+            let prev = state.prev[k].as_ref().map(|a| (a.h.as_slice(), a.c.as_slice()));
+            net.step(&state.x_norm, prev, None, &mut state.cur[k], 1);
+            for (p, &q) in state.probs.iter_mut().zip(&state.cur[k].p) {
+                *p += q * scale;
+            }
+            // The current activations become the previous ones; the old
+            // previous buffer is reused next step.
+            let mut spare = state.prev[k].take().unwrap_or_else(|| net.acts(1));
+            std::mem::swap(&mut spare, &mut state.cur[k]);
+            state.prev[k] = Some(spare);
+        }
+        Ok(&state.probs)
     }
 }

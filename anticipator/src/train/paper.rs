@@ -43,6 +43,9 @@ pub enum PaperError {
     Score(#[from] ScoreError),
     #[error("{0}")]
     Fit(String),
+    /// A model could not score an event: the error, never a guessed row.
+    #[error("{set} event {event}: {source}")]
+    Model { set: &'static str, event: usize, source: crate::sequence_model::StepError },
     #[error("fold {fold}: no candidate model was produced")]
     NoCandidate { fold: usize },
     #[error("no folds")]
@@ -157,8 +160,12 @@ pub trait Fitter {
     fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError>;
 }
 
-fn probs_of(model: &dyn SequenceModel, events: &[Event]) -> Vec<(Vec<Vec<f32>>, crate::episode::Maneuver)> {
-    events.iter().map(|e| (model.step_probs(&e.features), e.actual)).collect()
+fn probs_of(model: &dyn SequenceModel, events: &[Event], set: &'static str) -> Result<Vec<(Vec<Vec<f32>>, crate::episode::Maneuver)>, PaperError> {
+    events
+        .iter()
+        .enumerate()
+        .map(|(i, e)| model.sequence(&e.features).map(|p| (p, e.actual)).map_err(|source| PaperError::Model { set, event: i, source }))
+        .collect()
 }
 
 struct Best {
@@ -196,12 +203,12 @@ pub fn evaluate(
         };
         let mut best: Option<Best> = None;
         let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<(), PaperError> {
-            let test_probs = probs_of(model, &fold.test);
+            let test_probs = probs_of(model, &fold.test, "test")?;
             let test_sweep = sweep_threshold(&test_probs, classes, &grid)?;
             let (sel_f1, threshold, test) = match &selection {
                 None => (test_sweep.best.f1_macro, test_sweep.best.threshold, test_sweep.best),
                 Some(val) => {
-                    let s = sweep_threshold(&probs_of(model, val), classes, &grid)?;
+                    let s = sweep_threshold(&probs_of(model, val, "validation")?, classes, &grid)?;
                     let test = score(&test_probs, classes, s.best.threshold)?;
                     (s.best.f1_macro, s.best.threshold, test)
                 }
