@@ -97,3 +97,40 @@ fn bad_sweeps_are_usage_errors() {
     assert!(stderr(&o).contains("given twice"), "{}", stderr(&o));
     assert!(run(&["stress", "--help"]).status.success());
 }
+
+#[test]
+fn a_baseline_by_name_runs_in_stress_and_eval_on_a_run() {
+    // The baseline is fitted on the real fold first.
+    let Some(_) = data_root() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("hmm");
+    let o = run(&[
+        "stress", "--model", "hmm-e", "--sweep", "distraction-rate-per-min=0,6", "--mix", "scenario", "--episodes", "10",
+        "--jobs", "2", "--seed", "7", "--bootstrap", "50", "--out", out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "stress --model hmm-e failed:\n{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("stress.json")).unwrap()).unwrap();
+    assert_eq!((r["model"].as_str(), r["model_name"].as_str()), (Some("hmm-e"), Some("hmm-e")), "{r}");
+    assert_eq!((r["fit"]["setting"].as_str(), r["fit"]["fold"].as_u64(), r["fit"]["seed"].as_u64()), (Some("all_new_features"), Some(1), Some(1)), "{r}");
+    assert!(r["fit"].get("fit_s").is_none(), "a wall time in stress.json: {r}");
+    let threshold = r["threshold"].as_f64().unwrap();
+    assert!((0.15..=0.95).contains(&threshold), "{threshold}");
+    for p in r["sweeps"][0]["points"].as_array().unwrap() {
+        assert!(p["events"].as_u64().unwrap() > 0, "{p}");
+    }
+    assert!(std::fs::read_to_string(out.join("stress.md")).unwrap().contains("The baseline was fitted on the training part of published fold 1"));
+
+    let scenario = tmp.path().join("grid.toml");
+    std::fs::write(&scenario, GRID_SCENARIO).unwrap();
+    let rec = tmp.path().join("run.mcap");
+    let o = run(&["run", scenario.to_str().unwrap(), "--out", rec.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["eval", "--model", "hmm-e", "--run", rec.to_str().unwrap()]);
+    assert!(o.status.success(), "eval --model hmm-e --run failed:\n{}", stderr(&o));
+    let j = json_line(&o);
+    assert_eq!((j["model"].as_str(), j["name"].as_str(), j["fit"]["candidate"].as_str().is_some()), (Some("hmm-e"), Some("hmm-e"), true), "{j}");
+    assert!(j["events"].as_u64().unwrap() > 0 && j["fit"]["fit_s"].as_f64().is_some(), "{j}");
+    // The same fit seed, the same baseline: the same scores.
+    let again = json_line(&run(&["eval", "--model", "hmm-e", "--run", rec.to_str().unwrap()]));
+    assert_eq!((&again["f1"], &again["threshold"], &again["per_class"]), (&j["f1"], &j["threshold"], &j["per_class"]));
+}

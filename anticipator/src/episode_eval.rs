@@ -73,3 +73,58 @@ pub fn evaluate_episodes(model: &dyn SequenceModel, episodes: &[Episode], thresh
     let report = score(&events, classes, threshold)?;
     Ok(EpisodeEval { report, scored, too_short, other_class })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::baselines::{BaselineConfig, BaselineFitter, BaselineKind};
+    use crate::import::fold_pickle::LabelledSequence;
+    use crate::rng::SplitMix64;
+    use crate::scoring::Setting;
+    use crate::{InsideFrame, OutsideFrame, Source};
+
+    fn episode() -> Episode {
+        Episode {
+            id: "unit_lchange_0".into(),
+            source: Source::Synthetic { scenario: "unit".into(), seed: 0 },
+            maneuver: Maneuver::LChange,
+            frame_rate_hz: 25.0,
+            first_tracked_frame: 0,
+            maneuver_start_frame: 150,
+            inside: vec![InsideFrame::default(); 151],
+            outside: vec![OutsideFrame::default(); 151],
+        }
+    }
+
+    /// Windows of `dim` features, every class of `all` present.
+    fn training(dim: usize) -> Vec<LabelledSequence> {
+        let mut rng = SplitMix64::new(5);
+        (0..40)
+            .map(|i| {
+                let class = (i % 5 + 1) as u8;
+                let features = (0..5).map(|_| (0..dim).map(|k| (rng.normal() + if k == usize::from(class) { 2.0 } else { 0.0 }) as f32).collect()).collect();
+                LabelledSequence { features, labels: vec![class; 5] }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_baseline_that_cannot_score_an_episode_names_the_episode_and_the_model() {
+        // Fitted on 12 features; the `all` layout gives episodes 13.
+        let fitter = BaselineFitter::new(BaselineKind::HmmE, BaselineConfig { states: vec![2], ..BaselineConfig::default() });
+        let model = fitter.train(Setting::All, &training(12), &fitter.candidates()[0], 1).expect("train");
+        let err = evaluate_episodes(model.as_ref(), &[episode()], 0.5).expect_err("13 features into a 12-feature model");
+        let text = err.to_string();
+        assert!(matches!(err, EvalError::Model { .. }), "{text}");
+        assert!(text.contains("unit_lchange_0") && text.contains("hmm-e") && text.contains("expected 12"), "{text}");
+    }
+
+    #[test]
+    fn any_model_of_the_interface_is_scored_the_same_way() {
+        let fitter = BaselineFitter::new(BaselineKind::HmmE, BaselineConfig { states: vec![2], ..BaselineConfig::default() });
+        let model = fitter.train(Setting::All, &training(13), &fitter.candidates()[0], 1).expect("train");
+        let eval = evaluate_episodes(model.as_ref(), &[episode()], 0.5).expect("scores");
+        assert_eq!(eval.scored.len(), 1);
+        assert_eq!(eval.scored[0].step_probs, model.sequence(&extract_f32(&episode(), model.layout())).expect("scores"));
+    }
+}

@@ -9,8 +9,8 @@ use anticipator::import::fold_pickle::LabelledSequence;
 use anticipator::model::net::Trace;
 use anticipator::rng::SplitMix64;
 use anticipator::model::{load, save, Model, ModelError, ModelKind};
-use anticipator::scoring::{score, Setting};
-use anticipator::sequence_model::SequenceModel;
+use anticipator::scoring::Setting;
+use anticipator::sequence_model::{SequenceModel, StepError};
 use anticipator::train::{train, TrainConfig};
 
 /// Synthetic lane-setting data of the `Face13` width: the class shows in
@@ -76,7 +76,7 @@ fn save_load_round_trip_gives_the_same_probabilities() {
         let loaded = load(&path).unwrap();
         assert_eq!(loaded.card(), model.card());
         let seq = &synthetic(5, 9)[4].features;
-        assert_eq!(loaded.step_probs(seq), model.step_probs(seq), "{kind}");
+        assert_eq!(loaded.sequence(seq).unwrap(), model.sequence(seq).unwrap(), "{kind}");
         assert_eq!(loaded.layout(), FeatureLayout::Face13);
     }
 }
@@ -102,7 +102,7 @@ fn the_online_step_matches_the_batched_pass() {
     let mut trace = Trace::default();
     net.forward(&xs, &mask, t, b, &mut trace);
     for (i, s) in seqs.iter().enumerate() {
-        let online = model.sequence_probs(&s.features).unwrap();
+        let online = model.sequence(&s.features).unwrap();
         let offset = t - s.features.len();
         for (k, row) in online.iter().enumerate() {
             let o = 4;
@@ -115,34 +115,40 @@ fn the_online_step_matches_the_batched_pass() {
 }
 
 #[test]
-fn streaming_state_is_incremental_and_resettable() {
-    let model = quick(ModelKind::FRnnEl, 1, 5);
-    let seq = &synthetic(3, 2)[2].features;
-    let whole = model.sequence_probs(seq).unwrap();
-    let mut state = model.zero_state();
-    for (k, x) in seq.iter().enumerate() {
-        let p = model.step(&mut state, x).unwrap().to_vec();
-        assert_eq!(p, whole[k]);
-        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+fn the_sequence_call_is_the_fold_of_the_online_step_bit_for_bit() {
+    for kind in [ModelKind::SRnn, ModelKind::FRnnEl, ModelKind::FRnnElPlus] {
+        let model = quick(kind, 1, 5);
+        let seq = &synthetic(3, 2)[2].features;
+        let whole = model.sequence(seq).unwrap();
+        let mut state = model.zero_state();
+        for (k, x) in seq.iter().enumerate() {
+            let p = model.step(&mut state, x).unwrap().to_vec();
+            assert_eq!(p.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), whole[k].iter().map(|v| v.to_bits()).collect::<Vec<_>>(), "{kind} step {k}");
+            assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        }
+        // A fresh state starts the stream again.
+        let mut state = model.zero_state();
+        assert_eq!(model.step(&mut state, &seq[0]).unwrap(), whole[0].as_slice());
     }
-    assert_eq!(state.steps(), seq.len());
-    state.reset();
-    assert_eq!(model.step(&mut state, &seq[0]).unwrap(), whole[0].as_slice());
 }
 
 #[test]
 fn bad_inputs_are_errors_not_answers() {
     let model = quick(ModelKind::FRnnEl, 1, 5);
     let mut state = model.zero_state();
-    assert!(matches!(model.step(&mut state, &[0.0; 16]), Err(ModelError::WrongDims { expected: 13, got: 16, .. })));
+    assert!(matches!(model.step(&mut state, &[0.0; 16]), Err(StepError::Rnn(ModelError::WrongDims { expected: 13, got: 16, .. }))));
     let mut nan = vec![0.1f32; 13];
     nan[3] = f32::NAN;
     let err = model.step(&mut state, &nan).unwrap_err();
-    assert!(matches!(err, ModelError::NonFinite { dim: 3, .. }), "{err}");
-    // Through the SequenceModel trait the NaN reaches the scorer, which
-    // refuses to score it.
-    let probs = model.step_probs(&[nan]);
-    assert!(score(&[(probs, anticipator::Maneuver::LChange)], Setting::Lane.classes(), 0.5).is_err());
+    assert!(matches!(err, StepError::Rnn(ModelError::NonFinite { dim: 3, .. })), "{err}");
+    // The sequence call reports it too: no row reaches the scorer.
+    assert!(matches!(model.sequence(&[vec![0.1; 13], nan]), Err(StepError::Rnn(ModelError::NonFinite { dim: 3, .. }))));
+    // A state made by another model is refused, not misread: another
+    // kind of state, or an RNN's of another shape (an ensemble's).
+    let mut not_a_stream = anticipator::sequence_model::StepState::new(0u8);
+    assert!(matches!(model.step(&mut not_a_stream, &[0.1; 13]), Err(StepError::ForeignState { .. })));
+    let mut ensembles = quick(ModelKind::FRnnElPlus, 1, 5).zero_state();
+    assert!(matches!(model.step(&mut ensembles, &[0.1; 13]), Err(StepError::ForeignState { .. })));
     assert!(model.check_layout(FeatureLayout::HeadPose16).is_err());
     assert!(model.check_layout(FeatureLayout::Face13).is_ok());
 }

@@ -3,7 +3,7 @@
 
 use anticipator::import::fold_pickle::LabelledSequence;
 use anticipator::scoring::Setting;
-use anticipator::sequence_model::SequenceModel;
+use anticipator::sequence_model::{SequenceModel, StepError, StepState};
 use anticipator::train::paper::{evaluate, CandidateSink, Fitter, FoldData, MeanSe, PaperError, Protocol};
 use anticipator::train::{carve_validation, Event};
 use anticipator::Maneuver;
@@ -56,19 +56,18 @@ impl SequenceModel for Toy {
     fn setting(&self) -> Setting {
         Setting::Lane
     }
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
-        sequence
-            .iter()
-            .map(|x| {
-                let mut k = x[1] as usize;
-                if self.wrong {
-                    k = 1 + (k % 3);
-                }
-                let mut p = vec![(1.0 - self.confidence) / 3.0; 4];
-                p[k] = self.confidence;
-                p
-            })
-            .collect()
+    fn zero_state(&self) -> StepState {
+        StepState::new(Vec::<f32>::new())
+    }
+    fn step<'s>(&self, state: &'s mut StepState, x: &[f32]) -> Result<&'s [f32], StepError> {
+        let row: &mut Vec<f32> = state.get_mut("toy")?;
+        let mut k = x[1] as usize;
+        if self.wrong {
+            k = 1 + (k % 3);
+        }
+        *row = vec![(1.0 - self.confidence) / 3.0; 4];
+        row[k] = self.confidence;
+        Ok(row)
     }
 }
 

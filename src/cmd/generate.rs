@@ -69,10 +69,7 @@ pub struct GenerateArgs {
     /// Base seed every drive's seed derives from [default: the scenario's seed]
     #[arg(long)]
     seed: Option<u64>,
-    /// Stress knob KNOB=VALUE (repeatable), applied to every drive's scenario
-    /// and driver profile: cue-lead-s, cue-omit-p, distraction-rate-per-min,
-    /// distraction-duration-s, tracker-noise, traffic-density
-    #[arg(long = "set", value_name = "KNOB=VALUE")]
+    #[arg(long = "set", value_name = "KNOB=VALUE", help = format!("Stress knob KNOB=VALUE (repeatable), applied to every drive's scenario and driver profile: {}", crate::stress::grid::knob_names()))]
     set: Vec<KnobSetting>,
     /// Which maneuvers the drives make
     #[arg(long, value_enum, default_value = "brain4cars")]

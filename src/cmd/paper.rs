@@ -65,7 +65,7 @@ pub struct PaperArgs {
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
     // --- baselines (issue 4) ---
-    /// Baselines, comma-separated [default: the rows of Tables I-II]
+    /// Baselines, comma-separated; by default the rows of Tables I-II
     #[arg(long, value_delimiter = ',', value_parser = crate::model_arg::baseline_parser(), default_values_t = anticipator::baselines::BaselineKind::ALL)]
     pub baselines: Vec<anticipator::baselines::BaselineKind>,
     /// Skip the baselines

@@ -40,10 +40,7 @@ pub struct RunArgs {
     /// --driver distraction.rate_per_min=4
     #[arg(long = "driver", value_name = "KEY=VALUE", value_parser = parse_override)]
     driver: Vec<(String, String)>,
-    /// Set a stress knob (cue-lead-s, cue-omit-p, distraction-rate-per-min,
-    /// distraction-duration-s, tracker-noise, traffic-density); repeatable,
-    /// applied after --driver
-    #[arg(long = "set", value_name = "KNOB=VALUE")]
+    #[arg(long = "set", value_name = "KNOB=VALUE", help = format!("Set a stress knob ({}); repeatable, applied after --driver", crate::stress::grid::knob_names()))]
     set: Vec<sim::knobs::KnobSetting>,
     /// Keep the per-run SUMO inputs (route file, SUMO log) under
     /// WORK_DIR/runs for inspection instead of deleting them

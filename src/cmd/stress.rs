@@ -61,7 +61,7 @@ pub struct StressArgs {
 }
 
 fn sweep_help() -> String {
-    format!("KNOB=LO:HI:STEP or KNOB=V1,V2,... (repeatable, one knob each): {}", sim::knobs::Knob::ALL.map(sim::knobs::Knob::name).join(", "))
+    format!("KNOB=LO:HI:STEP or KNOB=V1,V2,... (repeatable, one knob each): {}", crate::stress::grid::knob_names())
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

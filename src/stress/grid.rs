@@ -14,6 +14,11 @@ pub struct Sweep {
     pub values: Vec<f64>,
 }
 
+/// Every knob's name, for help texts: from [`Knob::ALL`], never typed.
+pub fn knob_names() -> String {
+    Knob::ALL.map(Knob::name).join(", ")
+}
+
 /// More points than this is a typo (a step of 0.0001), not a sweep.
 const MAX_POINTS: usize = 200;
 

@@ -36,6 +36,9 @@ impl SequenceModel for Chance {
     fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
         let state: &mut ChanceState = state.get_mut(self.name())?;
         let k = self.setting.classes().len();
+        if state.row.as_ref().is_some_and(|r| r.len() != k + 1) {
+            return Err(StepError::ForeignState { model: self.name().to_string() });
+        }
         let row = state.row.get_or_insert_with(|| {
             let mut rng = SplitMix64::new(hash_window(window) ^ self.seed);
             let class = (rng.next_u64() % k as u64) as usize;

@@ -27,18 +27,26 @@ pub fn concat_prefix(prefix: &[Vec<f32>], dim: usize) -> Vec<f64> {
 /// A stream's last `WINDOWS` windows and its latest output row: the state
 /// of the models on concatenated windows.
 pub struct WindowState {
+    /// The window width of the model that made the state.
+    dim: usize,
     kept: Vec<Vec<f32>>,
     pub probs: Vec<f32>,
 }
 
 impl WindowState {
-    pub fn new() -> WindowState {
-        WindowState { kept: Vec::with_capacity(WINDOWS), probs: Vec::new() }
+    pub fn new(dim: usize) -> WindowState {
+        WindowState { dim, kept: Vec::with_capacity(WINDOWS), probs: Vec::new() }
     }
 
-    /// Checks `window` (width `dim`, finite), keeps it, and returns the
-    /// concatenated vector of the stream so far.
-    pub fn push(&mut self, window: &[f32], dim: usize) -> Result<Vec<f64>, BaselineError> {
+    /// Whether a model of window width `dim` made it.
+    pub fn fits(&self, dim: usize) -> bool {
+        self.dim == dim
+    }
+
+    /// Checks `window` (the state's width, finite), keeps it, and returns
+    /// the concatenated vector of the stream so far.
+    pub fn push(&mut self, window: &[f32]) -> Result<Vec<f64>, BaselineError> {
+        let dim = self.dim;
         check_window(window, dim)?;
         if self.kept.len() == WINDOWS {
             self.kept.remove(0);
@@ -100,23 +108,23 @@ mod tests {
 
     #[test]
     fn prefixes_are_left_padded() {
-        let mut state = WindowState::new();
-        let v0 = state.push(&[1.0, 2.0], 2).unwrap();
+        let mut state = WindowState::new(2);
+        let v0 = state.push(&[1.0, 2.0]).unwrap();
         assert_eq!(v0.len(), 14);
         assert_eq!(&v0[12..], &[1.0, 2.0]);
         assert!(v0[..12].iter().all(|&x| x == 0.0));
-        let v1 = state.push(&[3.0, 4.0], 2).unwrap();
+        let v1 = state.push(&[3.0, 4.0]).unwrap();
         assert_eq!(&v1[10..], &[1.0, 2.0, 3.0, 4.0]);
     }
 
     #[test]
     fn the_stream_keeps_the_last_seven_windows() {
         let seq: Vec<Vec<f32>> = (0..10).map(|i| vec![i as f32]).collect();
-        let mut state = WindowState::new();
+        let mut state = WindowState::new(1);
         for t in 0..seq.len() {
-            assert_eq!(state.push(&seq[t], 1).unwrap(), concat_prefix(&seq[..=t], 1), "step {t}");
+            assert_eq!(state.push(&seq[t]).unwrap(), concat_prefix(&seq[..=t], 1), "step {t}");
         }
-        assert_eq!(state.push(&[1.0, 2.0], 1), Err(BaselineError::Dimension { expected: 1, found: 2 }));
-        assert_eq!(state.push(&[f32::NAN], 1), Err(BaselineError::NonFinite));
+        assert_eq!(state.push(&[1.0, 2.0]), Err(BaselineError::Dimension { expected: 1, found: 2 }));
+        assert_eq!(state.push(&[f32::NAN]), Err(BaselineError::NonFinite));
     }
 }

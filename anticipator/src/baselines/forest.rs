@@ -97,12 +97,15 @@ impl SequenceModel for Forest {
     }
 
     fn zero_state(&self) -> StepState {
-        StepState::new(WindowState::new())
+        StepState::new(WindowState::new(self.dim))
     }
 
     fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
         let state: &mut WindowState = state.get_mut(&self.name)?;
-        let scored = state.push(window, self.dim).and_then(|v| self.class_probs(&v));
+        if !state.fits(self.dim) {
+            return Err(StepError::ForeignState { model: self.name.clone() });
+        }
+        let scored = state.push(window).and_then(|v| self.class_probs(&v));
         state.probs = scored.map(|p| output_row(&p)).map_err(|e| step_error(&self.name, e))?;
         Ok(&state.probs)
     }

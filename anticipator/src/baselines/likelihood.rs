@@ -75,10 +75,32 @@ struct LikelihoodState {
 }
 
 impl LikelihoodClassifier {
+    /// Whether this classifier made `state`: one slot per class, each
+    /// filter (when started) as wide as its model's hidden states.
+    fn fits(&self, state: &LikelihoodState) -> bool {
+        let width = |a: &Option<Vec<f64>>, states: usize| a.as_ref().is_none_or(|a| a.len() == states);
+        let inputs_fit = match &self.input_models {
+            Some(m) => state.input_alphas.len() == m.len() && state.input_alphas.iter().zip(m).all(|(a, h)| width(a, h.states())),
+            None => true,
+        };
+        state.alphas.len() == self.models.len()
+            && state.alphas.iter().zip(&self.models).all(|(a, m)| {
+                width(
+                    a,
+                    match m {
+                        ClassModel::Hmm(h) => h.states(),
+                        ClassModel::Io(io) => io.state_count(),
+                    },
+                )
+            })
+            && inputs_fit
+    }
+
     /// Filters one window into `state` and sets its output row: the
     /// posterior over classes of the prefix so far.
     fn advance(&self, state: &mut LikelihoodState, window: &[f32]) -> Result<(), BaselineError> {
         check_window(window, self.dim)?;
+        // Checked by `step` first: the state is this classifier's.
         let (x, z) = match &self.encoding {
             Encoding::Joint { view, scaler } => (scaler.apply(&view.select(window)), Vec::new()),
             Encoding::InputOutput { inputs, outputs } => {
@@ -123,12 +145,16 @@ impl SequenceModel for LikelihoodClassifier {
 
     fn zero_state(&self) -> StepState {
         let k = self.models.len();
-        StepState::new(LikelihoodState { alphas: vec![None; k], input_alphas: vec![None; k], z_prev: None, probs: Vec::new() })
+        let inputs = self.input_models.as_ref().map_or(0, Vec::len);
+        StepState::new(LikelihoodState { alphas: vec![None; k], input_alphas: vec![None; inputs], z_prev: None, probs: Vec::new() })
     }
 
     /// The forward filter of every class model, one window on.
     fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
         let state: &mut LikelihoodState = state.get_mut(&self.name)?;
+        if !self.fits(state) {
+            return Err(StepError::ForeignState { model: self.name.clone() });
+        }
         self.advance(state, window).map_err(|e| step_error(&self.name, e))?;
         Ok(&state.probs)
     }

@@ -273,6 +273,14 @@ impl SequenceModel for Model {
     /// averaged. Incremental: O(1) in the stream's length.
     fn step<'s>(&self, state: &'s mut StepState, features: &[f32]) -> Result<&'s [f32], StepError> {
         let state: &mut StreamState = state.get_mut(&self.card.name)?;
+        let shape = &self.card.shape;
+        let fits = state.prev.len() == self.members.len()
+            && state.x_norm.len() == shape.input_dims
+            && state.probs.len() == shape.outputs
+            && state.cur.iter().all(|a| a.h.len() == shape.hidden);
+        if !fits {
+            return Err(StepError::ForeignState { model: self.card.name.clone() });
+        }
         self.check_input(features)?;
         match &self.card.normalisation {
             Some(n) => n.apply(features, &mut state.x_norm),

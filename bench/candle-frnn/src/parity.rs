@@ -2,7 +2,7 @@
 //! own (`anticipator::model`), in one process.
 //!
 //! 1. Forward: the shipped `anticipator/models/f-rnn-el.safetensors` loaded
-//!    by both; one stream of windows through `Model::step` and through the
+//!    by both; one stream of windows through `SequenceModel::sequence` and through the
 //!    candle step; the largest difference of the output probabilities.
 //! 2. Training: a fresh F-RNN-EL of the `all` setting (`Net::init`, seed 1);
 //!    a batch of sequences of mixed lengths (so left padding and the mask
@@ -18,6 +18,7 @@ use std::path::PathBuf;
 use anticipator::import::fold_pickle::LabelledSequence;
 use anticipator::model::{load, ModelKind, Net};
 use anticipator::scoring::Setting;
+use anticipator::sequence_model::SequenceModel;
 use anticipator::train::loss_and_gradient;
 use anyhow::Result;
 use candle_core::{Device, Tensor};
@@ -53,7 +54,7 @@ pub fn run(args: &[String]) -> Result<Value> {
     let mut rng = SplitMix64::new(3);
     let steps = 40;
     let seq: Vec<Vec<f32>> = (0..steps).map(|_| (0..d).map(|_| (rng.uniform() * 2.0 - 0.5) as f32).collect()).collect();
-    let ours_p = ours.sequence_probs(&seq)?;
+    let ours_p = ours.sequence(&seq)?;
     let mut stream = Stream::default();
     let mut x_norm = vec![0.0f32; d];
     let mut fwd_diff = 0.0f64;
