@@ -149,8 +149,6 @@ fn bad_inputs_are_errors_not_answers() {
     assert!(matches!(model.step(&mut not_a_stream, &[0.1; 13]), Err(StepError::ForeignState { .. })));
     let mut ensembles = quick(ModelKind::FRnnElPlus, 1, 5).zero_state();
     assert!(matches!(model.step(&mut ensembles, &[0.1; 13]), Err(StepError::ForeignState { .. })));
-    assert!(model.check_layout(FeatureLayout::HeadPose16).is_err());
-    assert!(model.check_layout(FeatureLayout::Face13).is_ok());
 }
 
 fn saved(dir: &Path) -> PathBuf {

@@ -20,7 +20,6 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::episode::Maneuver;
 use crate::features::{FeatureLayout, OUTSIDE_DIMS};
 use crate::scoring::Setting;
 use crate::sequence_model::{SequenceModel, StepError, StepState};
@@ -161,8 +160,6 @@ pub enum ModelError {
     WrongDims { expected: usize, got: usize, layout: &'static str },
     #[error("feature {dim} is not finite ({value}); the model does not guess")]
     NonFinite { dim: usize, value: f32 },
-    #[error("the model was trained on {model} features, these are {given}")]
-    WrongLayout { model: &'static str, given: &'static str },
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
     #[error("{path}: the model card (JSON sidecar) is missing; every model file needs its {expected}")]
@@ -221,15 +218,6 @@ impl Model {
         self.card.threshold
     }
 
-    /// An error unless the model was trained on `layout` features.
-    pub fn check_layout(&self, layout: FeatureLayout) -> Result<(), ModelError> {
-        if layout == self.card.feature_layout {
-            Ok(())
-        } else {
-            Err(ModelError::WrongLayout { model: self.card.feature_layout.name(), given: layout.name() })
-        }
-    }
-
     fn check_input(&self, features: &[f32]) -> Result<(), ModelError> {
         let expected = self.card.shape.input_dims;
         if features.len() != expected {
@@ -239,11 +227,6 @@ impl Model {
             Some(dim) => Err(ModelError::NonFinite { dim, value: features[dim] }),
             None => Ok(()),
         }
-    }
-
-    /// The classes of the outputs 1..=K.
-    pub fn classes(&self) -> &'static [Maneuver] {
-        self.card.setting.classes()
     }
 }
 
