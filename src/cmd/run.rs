@@ -42,20 +42,21 @@ pub struct RunArgs {
     /// --driver distraction.rate_per_min=4
     #[arg(long = "driver", value_name = "KEY=VALUE", value_parser = parse_override)]
     driver: Vec<(String, String)>,
-    /// Set a stress knob (cue-lead-s, cue-omit-p, distraction-rate-per-min,
-    /// distraction-duration-s, tracker-noise, traffic-density); repeatable,
-    /// applied after --driver
-    #[arg(long = "set", value_name = "KNOB=VALUE")]
+    #[arg(long = "set", value_name = "KNOB=VALUE", help = format!("Set a stress knob ({}); repeatable, applied after --driver", crate::stress::grid::knob_names()))]
     set: Vec<sim::scenario::knobs::KnobSetting>,
     /// Keep the per-run SUMO inputs (route file, SUMO log) under
     /// WORK_DIR/runs for inspection instead of deleting them
     #[arg(long)]
     keep_inputs: bool,
     /// Also write the drive as a Rerun recording (.rrd, Rerun 0.36): roads,
-    /// ego and traffic, the driver's head and face, features, the shipped
-    /// anticipator's probabilities and the ground truth on one timeline
+    /// ego and traffic, the driver's head and face, features, the
+    /// anticipator's (--model) probabilities and the ground truth on one
+    /// timeline
     #[arg(long, value_name = "FILE")]
     rerun: Option<PathBuf>,
+    /// The anticipator of the --rerun view
+    #[command(flatten)]
+    model: crate::model_arg::ModelArgs,
     /// Open the --rerun file in a Rerun viewer when one is installed
     #[arg(long, requires = "rerun")]
     spawn: bool,
@@ -93,7 +94,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let rerun_inputs = match &a.rerun {
         Some(path) => {
             crate::rerun_view::check_target(path)?;
-            Some(crate::rerun_view::inputs()?)
+            Some(crate::rerun_view::inputs(&a.model)?)
         }
         None => None,
     };
@@ -120,9 +121,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // Written before the summary is printed, so a failure to write it fails
     // the command rather than leaving a summary that names a missing file.
     let rrd = match (&a.rerun, &rerun_inputs) {
-        (Some(path), Some((model, camera))) => {
+        (Some(path), Some((anticipator, camera))) => {
             let params = sim::ego::body::CarParams::default();
-            let inputs = crate::rerun_view::RerunInputs { model, camera, car_length_m: params.length_m, car_width_m: params.width_m };
+            let inputs = crate::rerun_view::RerunInputs {
+                model: anticipator.model.as_ref(),
+                threshold: anticipator.threshold,
+                camera,
+                car_length_m: params.length_m,
+                car_width_m: params.width_m,
+            };
             Some(crate::rerun_view::write_rrd(path, &output, &inputs)?)
         }
         _ => None,

@@ -4,8 +4,8 @@
 //! A [`Model`] is one or more [`net::Net`]s (an ensemble averages their
 //! probabilities), the input normalisation they were trained with, and a
 //! [`ModelCard`]: what the model expects and where it came from. It runs
-//! online one window at a time ([`Model::step`] on a [`StreamState`]) and
-//! offline through the [`SequenceModel`] trait; both go through the same
+//! through the [`SequenceModel`] trait, online one window at a time and
+//! offline over whole sequences; both go through the same
 //! [`net::Net::step`] that training uses.
 //!
 //! On disk a model is `NAME.safetensors` (the weights) and `NAME.json` (the
@@ -20,10 +20,9 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::episode::Maneuver;
 use crate::features::{FeatureLayout, OUTSIDE_DIMS};
 use crate::setting::Setting;
-use crate::sequence_model::SequenceModel;
+use crate::sequence_model::{SequenceModel, StepError, StepState};
 pub use io::{load, save, shipped_model_path, ModelCard, Provenance, TrainingRecord, CARD_FORMAT, CARD_FORMAT_VERSION};
 pub use net::{Arch, Net, Shape};
 
@@ -161,8 +160,6 @@ pub enum ModelError {
     WrongDims { expected: usize, got: usize, layout: &'static str },
     #[error("feature {dim} is not finite ({value}); the model does not guess")]
     NonFinite { dim: usize, value: f32 },
-    #[error("the model was trained on {model} features, these are {given}")]
-    WrongLayout { model: &'static str, given: &'static str },
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
     #[error("{path}: the model card (JSON sidecar) is missing; every model file needs its {expected}")]
@@ -184,29 +181,16 @@ pub struct Model {
     members: Vec<Net>,
 }
 
-/// One stream's recurrent state and scratch, for [`Model::step`].
+/// One stream's recurrent state and scratch: what the RNN's
+/// [`StepState`] holds.
 #[derive(Debug, Clone)]
-pub struct StreamState {
+struct StreamState {
     /// Per member: the previous step's activations (`None` before the first
     /// step) and the current step's.
     prev: Vec<Option<net::StepActs>>,
     cur: Vec<net::StepActs>,
     x_norm: Vec<f32>,
     probs: Vec<f32>,
-    steps: usize,
-}
-
-impl StreamState {
-    /// Windows seen since the last reset.
-    pub fn steps(&self) -> usize {
-        self.steps
-    }
-
-    /// Forgets the stream (a new drive or episode).
-    pub fn reset(&mut self) {
-        self.prev.iter_mut().for_each(|p| *p = None);
-        self.steps = 0;
-    }
 }
 
 impl Model {
@@ -234,34 +218,52 @@ impl Model {
         self.card.threshold
     }
 
-    pub fn layout(&self) -> FeatureLayout {
+    fn check_input(&self, features: &[f32]) -> Result<(), ModelError> {
+        let expected = self.card.shape.input_dims;
+        if features.len() != expected {
+            return Err(ModelError::WrongDims { expected, got: features.len(), layout: self.card.feature_layout.name() });
+        }
+        match features.iter().position(|v| !v.is_finite()) {
+            Some(dim) => Err(ModelError::NonFinite { dim, value: features[dim] }),
+            None => Ok(()),
+        }
+    }
+}
+
+impl SequenceModel for Model {
+    fn name(&self) -> &str {
+        &self.card.name
+    }
+
+    fn setting(&self) -> Setting {
+        self.card.setting
+    }
+
+    fn layout(&self) -> FeatureLayout {
         self.card.feature_layout
     }
 
-    /// An error unless the model was trained on `layout` features.
-    pub fn check_layout(&self, layout: FeatureLayout) -> Result<(), ModelError> {
-        if layout == self.card.feature_layout {
-            Ok(())
-        } else {
-            Err(ModelError::WrongLayout { model: self.card.feature_layout.name(), given: layout.name() })
-        }
-    }
-
-    /// A fresh stream.
-    pub fn zero_state(&self) -> StreamState {
-        StreamState {
+    fn zero_state(&self) -> StepState {
+        StepState::new(StreamState {
             prev: vec![None; self.members.len()],
             cur: self.members.iter().map(|m| m.acts(1)).collect(),
             x_norm: vec![0.0; self.card.shape.input_dims],
             probs: vec![0.0; self.card.shape.outputs],
-            steps: 0,
-        }
+        })
     }
 
-    /// One 0.8 s window of one stream: the output probabilities (padding
-    /// output first, then the setting's classes), from the stream's state,
-    /// which advances. Incremental: O(1) in the stream's length.
-    pub fn step<'s>(&self, state: &'s mut StreamState, features: &[f32]) -> Result<&'s [f32], ModelError> {
+    /// The members' [`Net::step`] (the one training uses) at batch 1,
+    /// averaged. Incremental: O(1) in the stream's length.
+    fn step<'s>(&self, state: &'s mut StepState, features: &[f32]) -> Result<&'s [f32], StepError> {
+        let state: &mut StreamState = state.get_mut(&self.card.name)?;
+        let shape = &self.card.shape;
+        let fits = state.prev.len() == self.members.len()
+            && state.x_norm.len() == shape.input_dims
+            && state.probs.len() == shape.outputs
+            && state.cur.iter().all(|a| a.h.len() == shape.hidden);
+        if !fits {
+            return Err(StepError::ForeignState { model: self.card.name.clone() });
+        }
         self.check_input(features)?;
         match &self.card.normalisation {
             Some(n) => n.apply(features, &mut state.x_norm),
@@ -281,48 +283,6 @@ impl Model {
             std::mem::swap(&mut spare, &mut state.cur[k]);
             state.prev[k] = Some(spare);
         }
-        state.steps += 1;
         Ok(&state.probs)
-    }
-
-    /// Probabilities for every prefix of one sequence (`T x D`).
-    pub fn sequence_probs(&self, sequence: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, ModelError> {
-        let mut state = self.zero_state();
-        sequence.iter().map(|x| self.step(&mut state, x).map(<[f32]>::to_vec)).collect()
-    }
-
-    fn check_input(&self, features: &[f32]) -> Result<(), ModelError> {
-        let expected = self.card.shape.input_dims;
-        if features.len() != expected {
-            return Err(ModelError::WrongDims { expected, got: features.len(), layout: self.card.feature_layout.name() });
-        }
-        match features.iter().position(|v| !v.is_finite()) {
-            Some(dim) => Err(ModelError::NonFinite { dim, value: features[dim] }),
-            None => Ok(()),
-        }
-    }
-
-    /// The classes of the outputs 1..=K.
-    pub fn classes(&self) -> &'static [Maneuver] {
-        self.card.setting.classes()
-    }
-}
-
-impl SequenceModel for Model {
-    fn name(&self) -> &str {
-        &self.card.name
-    }
-
-    fn setting(&self) -> Setting {
-        self.card.setting
-    }
-
-    /// Bad input (wrong width, NaN) cannot be returned through this trait,
-    /// so it yields NaN rows, which the scorer rejects with an error naming
-    /// the event: never a silent answer. Use [`Model::sequence_probs`] to get
-    /// the error itself.
-    fn step_probs(&self, sequence: &[Vec<f32>]) -> Vec<Vec<f32>> {
-        self.sequence_probs(sequence)
-            .unwrap_or_else(|_| vec![vec![f32::NAN; self.card.shape.outputs]; sequence.len().max(1)])
     }
 }
