@@ -1,5 +1,6 @@
 //! `b4c`: a thin command line over the `anticipator` and `sim` crates.
 
+mod child;
 mod cmd;
 mod data_dir;
 mod model_arg;

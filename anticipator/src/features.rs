@@ -35,12 +35,6 @@ impl FeatureLayout {
         }
     }
 
-    /// The dimensions that describe the driver (the face stream of the
-    /// fusion models); the rest describe the road.
-    pub fn inside_dims(self) -> usize {
-        self.dims() - OUTSIDE_DIMS
-    }
-
     pub fn name(self) -> &'static str {
         match self {
             FeatureLayout::Face13 => "face13",

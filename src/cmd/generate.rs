@@ -16,7 +16,7 @@
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
-use std::process::{Child, ChildStdin, Command, ExitCode, Stdio};
+use std::process::{Child, ChildStdin, ExitCode, Stdio};
 use std::sync::mpsc;
 use std::time::Instant;
 
@@ -402,9 +402,8 @@ pub fn generate(req: &Request) -> Result<Summary> {
 }
 
 fn spawn_worker(req: &Request) -> Result<Worker> {
-    let exe = std::env::current_exe().context("cannot find the b4c binary to start workers")?;
-    let mut child = Command::new(exe)
-        .arg("generate-worker")
+    let mut child = crate::child::b4c(["generate-worker"])
+        .map_err(anyhow::Error::msg)?
         .arg("--stdin")
         .arg("--out")
         .arg(&req.out)

@@ -6,7 +6,7 @@
 //! writes stress.json, stress.md and one PNG per knob (see `crate::stress`).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode, Stdio};
+use std::process::ExitCode;
 
 use anticipator::dataset::Dataset;
 use anticipator::episode_eval::evaluate_episodes;
@@ -18,7 +18,6 @@ use crate::stress::grid::{points, Point, Sweep};
 use crate::stress::monotone::{assess, expectations};
 use crate::stress::report::{markdown, PointReport, StressReport, SweepReport, FORMAT_VERSION};
 use crate::stress::stats::{point_scores, Bootstrap};
-use crate::suite::pool::last_line;
 
 /// Sweep stress knobs one at a time and score the anticipator at each value.
 ///
@@ -81,9 +80,8 @@ impl Mix {
 
 /// Generates (or resumes) one point's data set.
 fn generate(a: &StressArgs, p: &Point, dir: &Path) -> Result<()> {
-    let exe = std::env::current_exe().context("cannot find the b4c binary")?;
-    let mut cmd = Command::new(exe);
-    cmd.arg("generate").arg("--episodes").arg(a.episodes.to_string()).arg("--out").arg(dir);
+    let mut cmd = crate::child::b4c(["generate"]).map_err(anyhow::Error::msg)?;
+    cmd.arg("--episodes").arg(a.episodes.to_string()).arg("--out").arg(dir);
     cmd.arg("--seed").arg(a.seed.to_string()).arg("--set").arg(p.setting.to_string()).arg("--mix").arg(a.mix.name());
     if let Some(j) = a.jobs {
         cmd.arg("--jobs").arg(j.to_string());
@@ -91,12 +89,7 @@ fn generate(a: &StressArgs, p: &Point, dir: &Path) -> Result<()> {
     if let Some(s) = &a.scenario {
         cmd.arg("--scenario").arg(s);
     }
-    // Both captured: stdout is generate's JSON summary, and the last line of
-    // stderr is its error when it fails.
-    let out = cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).output().context("cannot start b4c generate")?;
-    if !out.status.success() {
-        bail!("b4c generate for {} failed ({}): {}", p.setting, out.status, last_line(&out.stderr));
-    }
+    crate::child::output(&mut cmd, &format!("b4c generate for {}", p.setting)).map_err(anyhow::Error::msg)?;
     Ok(())
 }
 

@@ -4,13 +4,11 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
 use super::metrics::{self, anticipator_metrics};
-use super::pool::last_line;
 use crate::model_arg::Anticipator;
 use crate::parallel::map_jobs;
 use super::spec::{Bound, ScenarioRef, Suite};
@@ -80,30 +78,23 @@ fn reusable(p: &RunPlan) -> Option<RunResult> {
 }
 
 /// The child's summary: `b4c run` prints one pretty JSON object.
-fn child_summary(exe: &Path, p: &RunPlan, jobs: usize) -> Result<serde_json::Value, String> {
-    let mut cmd = Command::new(exe);
-    cmd.args(&p.args);
+fn child_summary(p: &RunPlan, jobs: usize) -> Result<serde_json::Value, String> {
+    let mut cmd = crate::child::b4c(&p.args)?;
     // Parallel children fill the cores already; a polling physics thread
     // each would take turns with their SUMO. Not part of `args`: the run is
     // the same either way, so `--reuse` matches it.
     if jobs > 1 {
         cmd.args(["--threads", "1"]);
     }
-    let out = cmd
-        .stdin(Stdio::null())
-        .output()
-        .map_err(|e| format!("cannot start {}: {e}", exe.display()))?;
-    if !out.status.success() {
-        return Err(format!("b4c run failed ({}): {}", out.status, last_line(&out.stderr)));
-    }
-    let text = String::from_utf8_lossy(&out.stdout);
+    let stdout = crate::child::output(&mut cmd, "b4c run")?;
+    let text = String::from_utf8_lossy(&stdout);
     let start = text.find('{').ok_or_else(|| "b4c run printed no JSON summary".to_string())?;
     serde_json::from_str(&text[start..]).map_err(|e| format!("b4c run printed an unreadable summary: {e}"))
 }
 
 /// The child run of one plan (or the stored one, with `reuse`), its
 /// summary's metrics in, not yet scored.
-fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, reuse: bool, jobs: usize) -> RunResult {
+fn run_one(suite: &Suite, p: &RunPlan, reuse: bool, jobs: usize) -> RunResult {
     let t0 = Instant::now();
     let mut r = RunResult {
         id: p.id.clone(),
@@ -122,7 +113,7 @@ fn run_one(exe: &Path, suite: &Suite, p: &RunPlan, reuse: bool, jobs: usize) -> 
             r.reused = true;
             s.summary.ok_or_else(String::new)
         }
-        None => child_summary(exe, p, jobs),
+        None => child_summary(p, jobs),
     };
     match summary {
         Ok(s) => {
@@ -169,13 +160,12 @@ pub fn execute(
     anticipator: &Anticipator,
     reuse: bool,
 ) -> anyhow::Result<Vec<RunResult>> {
-    let exe = std::env::current_exe()?;
     if let Some(dir) = plans.first().and_then(|p| p.recording.parent()) {
         std::fs::create_dir_all(dir)?;
     }
     let bar = crate::progress::bar(plans.len() as u64, "runs");
     let mut results = map_jobs(plans, jobs, |p| {
-        let r = run_one(&exe, suite, p, reuse, jobs);
+        let r = run_one(suite, p, reuse, jobs);
         bar.inc(1);
         r
     });

@@ -6,6 +6,5 @@ pub mod bless;
 pub mod exec;
 pub mod junit;
 pub mod metrics;
-pub mod pool;
 pub mod spec;
 pub mod table;

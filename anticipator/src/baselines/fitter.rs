@@ -283,12 +283,6 @@ pub fn fit_likelihood(kind: BaselineKind, setting: Setting, examples: &[Example]
     Ok(LikelihoodClassifier { name: kind.name().to_string(), setting, dim, encoding, models, input_models })
 }
 
-/// Every baseline of Tables I and II as a fitter, in table order: what the
-/// `b4c paper` command adds to its deep-model fitters.
-pub fn all_fitters(config: &BaselineConfig) -> Vec<BaselineFitter> {
-    BaselineKind::ALL.iter().map(|&k| BaselineFitter::new(k, config.clone())).collect()
-}
-
 impl std::str::FromStr for BaselineKind {
     type Err = String;
 

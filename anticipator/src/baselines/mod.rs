@@ -25,7 +25,7 @@ pub mod svm;
 #[cfg(test)]
 mod tests;
 
-pub use fitter::{all_fitters, BaselineConfig, BaselineFitter, BaselineKind, Candidate};
+pub use fitter::{BaselineConfig, BaselineFitter, BaselineKind, Candidate};
 
 /// Outside features per window in every published fold.
 pub const OUTSIDE_DIM: usize = 4;

@@ -258,8 +258,9 @@ impl Sumo {
     /// SUMO's advice to a vehicle it does not drive: the speed its car
     /// following wants (`getSpeedWithoutTraCI`), and with `wishes` its
     /// lane-change model's state toward the left and the right (the first
-    /// of [`Sumo::lane_change_state`]'s pair), under one hold of the
-    /// interpreter.
+    /// of `getLaneChangeState`'s pair: SUMO's bit sets before TraCI,
+    /// LCA_LEFT = 2, LCA_RIGHT = 4, LCA_STRATEGIC = 8, ...), under one hold
+    /// of the interpreter.
     pub fn advice(&mut self, id: &str, wishes: bool) -> Result<Advice, SumoError> {
         self.with(|py, lib| {
             let d = &lib.direct;
@@ -485,15 +486,6 @@ impl Sumo {
                 .bind(py)
                 .call_method1("setRoute", (id, edges.to_vec()))
                 .map(drop)
-        })
-    }
-
-    /// The lane-change model's state toward `direction` (+1 left, -1
-    /// right): SUMO's `(state before TraCI, state after TraCI)` bit sets
-    /// (LCA_LEFT = 2, LCA_RIGHT = 4, LCA_STRATEGIC = 8, ...).
-    pub fn lane_change_state(&mut self, id: &str, direction: i32) -> Result<(i32, i32), SumoError> {
-        self.with(|py, lib| {
-            lib.direct.vehicle_get_lane_change_state.bind(py).call1((id, direction))?.extract()
         })
     }
 
