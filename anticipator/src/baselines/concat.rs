@@ -8,7 +8,8 @@
 //! zero windows to 7, exactly as the train folds pad their shorter
 //! (augmented) sequences, so train and test vectors share one layout.
 
-use super::BaselineError;
+use super::{step_error, BaselineError};
+use crate::sequence_model::{StepError, StepState};
 
 /// Windows per concatenated vector (the folds' T).
 pub const WINDOWS: usize = 7;
@@ -54,6 +55,26 @@ impl WindowState {
         self.kept.push(window.to_vec());
         Ok(concat_prefix(&self.kept, dim))
     }
+}
+
+/// One online step of a model that scores the concatenated windows
+/// (`class_probs`: the model's class probabilities of a vector): the step
+/// of every windowed baseline, so they check their state and report a
+/// failed score alike.
+pub fn window_step<'s>(
+    name: &str,
+    dim: usize,
+    state: &'s mut StepState,
+    window: &[f32],
+    class_probs: impl FnOnce(&[f64]) -> Result<Vec<f64>, BaselineError>,
+) -> Result<&'s [f32], StepError> {
+    let state: &mut WindowState = state.get_mut(name)?;
+    if !state.fits(dim) {
+        return Err(StepError::ForeignState { model: name.to_string() });
+    }
+    let scored = state.push(window).and_then(|v| class_probs(&v));
+    state.probs = scored.map(|p| output_row(&p)).map_err(|e| step_error(name, e))?;
+    Ok(&state.probs)
 }
 
 /// An error unless `window` has `dim` finite values: the smartcore models

@@ -10,8 +10,8 @@
 use smartcore::ensemble::random_forest_classifier::{RandomForestClassifier, RandomForestClassifierParameters};
 use smartcore::linalg::basic::matrix::DenseMatrix;
 
-use super::concat::{concat_prefix, output_row, WindowState};
-use super::{step_error, BaselineError};
+use super::concat::{concat_prefix, window_step, WindowState};
+use super::BaselineError;
 use crate::setting::Setting;
 use crate::sequence_model::{SequenceModel, StepError, StepState};
 
@@ -101,12 +101,6 @@ impl SequenceModel for Forest {
     }
 
     fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
-        let state: &mut WindowState = state.get_mut(&self.name)?;
-        if !state.fits(self.dim) {
-            return Err(StepError::ForeignState { model: self.name.clone() });
-        }
-        let scored = state.push(window).and_then(|v| self.class_probs(&v));
-        state.probs = scored.map(|p| output_row(&p)).map_err(|e| step_error(&self.name, e))?;
-        Ok(&state.probs)
+        window_step(&self.name, self.dim, state, window, |v| self.class_probs(v))
     }
 }

@@ -16,8 +16,8 @@ use smartcore::linalg::basic::matrix::DenseMatrix;
 use smartcore::svm::svc::{SVCParameters, SVC};
 use smartcore::svm::Kernels;
 
-use super::concat::{concat_prefix, output_row, Standardizer, WindowState};
-use super::{step_error, BaselineError};
+use super::concat::{concat_prefix, window_step, Standardizer, WindowState};
+use super::BaselineError;
 use crate::setting::Setting;
 use crate::sequence_model::{SequenceModel, StepError, StepState};
 
@@ -284,12 +284,6 @@ impl SequenceModel for Svm {
     }
 
     fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
-        let state: &mut WindowState = state.get_mut(&self.name)?;
-        if !state.fits(self.dim) {
-            return Err(StepError::ForeignState { model: self.name.clone() });
-        }
-        let scored = state.push(window).and_then(|v| self.class_probs(&v));
-        state.probs = scored.map(|p| output_row(&p)).map_err(|e| step_error(&self.name, e))?;
-        Ok(&state.probs)
+        window_step(&self.name, self.dim, state, window, |v| self.class_probs(v))
     }
 }
