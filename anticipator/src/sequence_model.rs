@@ -13,18 +13,23 @@
 
 use std::any::Any;
 
-use crate::baselines::BaselineError;
 use crate::features::FeatureLayout;
-use crate::model::{layout_of, ModelError};
 use crate::setting::Setting;
+
+/// A model's own error, kept whole (its message and source chain): the
+/// trait does not know its implementors' error types.
+pub type ModelFailure = Box<dyn std::error::Error + Send + Sync>;
 
 /// Why a model could not score a window.
 #[derive(Debug, thiserror::Error)]
 pub enum StepError {
+    /// An RNN's error (`crate::model::ModelError`).
     #[error(transparent)]
-    Rnn(#[from] ModelError),
+    Rnn(ModelFailure),
+    /// A baseline's error (`crate::baselines::BaselineError`), with the
+    /// baseline's name.
     #[error("{model}: {source}")]
-    Baseline { model: String, source: BaselineError },
+    Baseline { model: String, source: ModelFailure },
     /// A state made by another model (or another kind of model) was handed
     /// to `step`: a caller's mistake, reported rather than trusted.
     #[error("{model}: the stream state was made by another model")]
@@ -66,7 +71,7 @@ pub trait SequenceModel {
     fn setting(&self) -> Setting;
     /// The feature layout of the windows it reads.
     fn layout(&self) -> FeatureLayout {
-        layout_of(self.setting())
+        self.setting().feature_layout()
     }
     /// A stream before its first window.
     fn zero_state(&self) -> StepState;

@@ -7,6 +7,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use crate::episode::Maneuver;
+use crate::features::FeatureLayout;
 
 /// The class sets of the published folds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -26,6 +27,14 @@ const LANE_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LChange, Man
 const TURN_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LTurn, Maneuver::RTurn];
 
 impl Setting {
+    /// The feature layout of the setting's published folds.
+    pub fn feature_layout(self) -> FeatureLayout {
+        match self {
+            Setting::AllNewFeatures => FeatureLayout::HeadPose16,
+            Setting::All | Setting::Lane | Setting::Turns => FeatureLayout::Face13,
+        }
+    }
+
     pub const ALL: [Setting; 4] = [
         Setting::Lane,
         Setting::Turns,

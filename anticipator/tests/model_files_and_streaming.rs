@@ -132,17 +132,25 @@ fn the_sequence_call_is_the_fold_of_the_online_step_bit_for_bit() {
     }
 }
 
+/// The RNN's own error inside the interface's.
+fn rnn_error<T>(r: Result<T, StepError>) -> Option<ModelError> {
+    match r {
+        Err(StepError::Rnn(e)) => e.downcast::<ModelError>().ok().map(|e| *e),
+        _ => None,
+    }
+}
+
 #[test]
 fn bad_inputs_are_errors_not_answers() {
     let model = quick(ModelKind::FRnnEl, 1, 5);
     let mut state = model.zero_state();
-    assert!(matches!(model.step(&mut state, &[0.0; 16]), Err(StepError::Rnn(ModelError::WrongDims { expected: 13, got: 16, .. }))));
+    assert!(matches!(rnn_error(model.step(&mut state, &[0.0; 16])), Some(ModelError::WrongDims { expected: 13, got: 16, .. })));
     let mut nan = vec![0.1f32; 13];
     nan[3] = f32::NAN;
-    let err = model.step(&mut state, &nan).unwrap_err();
-    assert!(matches!(err, StepError::Rnn(ModelError::NonFinite { dim: 3, .. })), "{err}");
+    let err = rnn_error(model.step(&mut state, &nan));
+    assert!(matches!(err, Some(ModelError::NonFinite { dim: 3, .. })), "{err:?}");
     // The sequence call reports it too: no row reaches the scorer.
-    assert!(matches!(model.sequence(&[vec![0.1; 13], nan]), Err(StepError::Rnn(ModelError::NonFinite { dim: 3, .. }))));
+    assert!(matches!(rnn_error(model.sequence(&[vec![0.1; 13], nan])), Some(ModelError::NonFinite { dim: 3, .. })));
     // A state made by another model is refused, not misread: another
     // kind of state, or an RNN's of another shape (an ensemble's).
     let mut not_a_stream = anticipator::sequence_model::StepState::new(0u8);

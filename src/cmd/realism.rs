@@ -11,7 +11,7 @@ use std::process::ExitCode;
 use anticipator::atomic_file::write_atomically;
 use anticipator::episode_eval::evaluate_episodes;
 use anticipator::features::{extract_f32, FeatureLayout};
-use anticipator::model::{layout_of, load, ModelKind};
+use anticipator::model::{load, ModelKind};
 use anticipator::paper::report::PaperRow;
 use anticipator::paper::rnn_fitter::RnnFitter;
 use anticipator::paper::{evaluate, FoldData, Protocol};
@@ -86,7 +86,7 @@ fn load_synthetic(a: &RealismArgs) -> Result<Vec<Episode>> {
 /// events scored once: the validation protocol with synthetic training.
 fn tstr(a: &RealismArgs, real: &[Episode], synthetic: &[Episode]) -> Result<PaperRow> {
     let classes = SETTING.classes();
-    let layout = layout_of(SETTING);
+    let layout = SETTING.feature_layout();
     let train_events: Vec<(u8, Vec<Vec<f32>>)> = synthetic
         .iter()
         .filter_map(|ep| {

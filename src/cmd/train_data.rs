@@ -54,7 +54,7 @@ pub fn run(a: &TrainArgs, dir: &Path) -> Result<ExitCode> {
     }
     let ds = Dataset::open(dir).with_context(|| format!("cannot open the data set {}", dir.display()))?;
     let setting = a.setting;
-    let layout = anticipator::model::layout_of(setting);
+    let layout = setting.feature_layout();
     let classes = setting.classes();
     let pb = progress::bar(ds.entries.len() as u64, "episodes");
     let (events, short) = feature_events(&ds, layout, classes, &mut || pb.inc(1))?;

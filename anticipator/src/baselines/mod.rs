@@ -50,7 +50,7 @@ pub enum BaselineError {
 
 /// A baseline's scoring error as the model interface's, naming the model.
 pub(crate) fn step_error(model: &str, source: BaselineError) -> crate::sequence_model::StepError {
-    crate::sequence_model::StepError::Baseline { model: model.to_string(), source }
+    crate::sequence_model::StepError::Baseline { model: model.to_string(), source: Box::new(source) }
 }
 
 /// Which part of a window a model sees.

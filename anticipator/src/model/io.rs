@@ -280,7 +280,7 @@ pub fn new_card(kind: ModelKind, setting: Setting, shape: Shape, seed: u64) -> M
         name: kind.name().into(),
         kind,
         setting,
-        feature_layout: super::layout_of(setting),
+        feature_layout: setting.feature_layout(),
         classes: setting.classes().to_vec(),
         shape,
         members: 1,

@@ -78,7 +78,7 @@ impl ModelKind {
     pub fn shape(self, setting: Setting) -> Shape {
         Shape {
             arch: self.arch(),
-            input_dims: layout_of(setting).dims(),
+            input_dims: setting.feature_layout().dims(),
             outside_dims: OUTSIDE_DIMS,
             hidden: HIDDEN,
             fusion: FUSION,
@@ -102,14 +102,6 @@ impl FromStr for ModelKind {
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         ModelKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| UnknownModel(s.to_string()))
-    }
-}
-
-/// The feature layout of a published setting.
-pub fn layout_of(setting: Setting) -> FeatureLayout {
-    match setting {
-        Setting::AllNewFeatures => FeatureLayout::HeadPose16,
-        Setting::All | Setting::Lane | Setting::Turns => FeatureLayout::Face13,
     }
 }
 
@@ -172,6 +164,13 @@ pub enum ModelError {
     Safetensors { path: String, source: safetensors::SafeTensorError },
     #[error("an ensemble needs at least one member with the card's shape")]
     NoMembers,
+}
+
+/// An RNN's error as the model interface's.
+impl From<ModelError> for StepError {
+    fn from(e: ModelError) -> StepError {
+        StepError::Rnn(Box::new(e))
+    }
 }
 
 /// A trained anticipator.

@@ -43,7 +43,7 @@ pub fn events_from_split(split: &FoldSplit, setting: Setting) -> Result<Vec<Even
 pub fn read_published_fold(dir: &Path, setting: Setting, fold: usize) -> Result<FoldData, FoldsError> {
     let read = read_fold(dir)?;
     let not_of_setting = |problem: String| FoldsError::NotOfSetting { dir: dir.to_path_buf(), problem };
-    let dims = crate::model::layout_of(setting).dims();
+    let dims = setting.feature_layout().dims();
     if read.train.feature_dim() != Some(dims) {
         return Err(not_of_setting(format!(
             "features of {:?} dimensions, the {setting} setting takes {dims}",
@@ -78,7 +78,7 @@ pub fn grouped_folds(
     setting: Setting,
     split: &crate::splits::Split,
 ) -> Vec<FoldData> {
-    let layout = crate::model::layout_of(setting);
+    let layout = setting.feature_layout();
     let classes = setting.classes();
     let fold_of: BTreeMap<&str, usize> =
         split.assignments.iter().map(|a| (a.event.event.as_str(), a.fold)).collect();

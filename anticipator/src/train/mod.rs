@@ -118,7 +118,7 @@ pub fn train(
     on_epoch: &mut dyn FnMut(usize, f64),
     on_checkpoint: &mut dyn FnMut(Checkpoint) -> Result<(), TrainError>,
 ) -> Result<Model, TrainError> {
-    let layout: FeatureLayout = crate::model::layout_of(cfg.setting);
+    let layout: FeatureLayout = cfg.setting.feature_layout();
     let set = SeqSet::from_sequences(sequences, layout.dims(), cfg.setting.output_count())?;
     let shape = cfg.kind.shape(cfg.setting);
     let normalisation = cfg.normalise.then(|| set.fit_normalisation());

@@ -178,7 +178,7 @@ fn ego(i: usize) -> EgoFrame {
 
 /// Card JSON, a NUL, the weights: the layout `harness::split_model` reads.
 fn tiny_model(setting: Setting, members: usize) -> Vec<u8> {
-    let layout = anticipator::model::layout_of(setting);
+    let layout = setting.feature_layout();
     let (kind, shape) = if setting == Setting::AllNewFeatures {
         (ModelKind::FRnnEl, Shape { arch: anticipator::model::net::Arch::Fusion, input_dims: layout.dims(), outside_dims: 4, hidden: 2, fusion: 2, outputs: setting.output_count() })
     } else {
