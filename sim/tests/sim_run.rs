@@ -10,13 +10,14 @@
 
 use anticipator::Maneuver;
 use sim::run::{self, RunOptions};
+use sim::sumo::python_env::PythonEnv;
 use sim::Scenario;
 
 #[path = "../../tests/common/require.rs"]
 mod require;
 
 /// The environment sim finds itself, under the one skip-or-require rule.
-fn sumo_env() -> Option<sim::sumo::python_env::PythonEnv> {
+fn sumo_env() -> Option<PythonEnv> {
     require::or_skip(require::Need::Sumo, sim::sumo::python_env::find(&sim::sumo::python_env::Lookup::new(std::env::var_os("B4C_PYTHON_ENV"), std::env::var_os("VIRTUAL_ENV"), sim::sumo::python_env::Lookup::process_dirs())).map_err(|e| e.to_string()))
 }
 
@@ -83,12 +84,20 @@ fn simulated_runs() {
     let Some(env) = sumo_env() else { return };
     let _lock = SUMO_LOCK.lock().unwrap_or_else(|p| p.into_inner());
     let work = tempfile::tempdir().expect("tempdir");
-    let opts = |out: Option<std::path::PathBuf>| RunOptions { out, ..RunOptions::new(work.path()) };
-
-    // Phase 1: scripted maneuvers.
     let sc = Scenario::parse(SCRIPTED, "scripted.toml").expect("scenario");
-    let out1 = work.path().join("a.mcap");
-    let r = run::run(&env, &sc, &opts(Some(out1.clone()))).expect("run");
+    let out1 = scripted_run_is_labelled_and_read_back(&env, work.path(), &sc);
+    runs_are_the_same_bytes(&env, work.path(), &sc, &out1);
+    bad_inputs_fail_cleanly(&env, work.path(), &sc);
+}
+
+fn opts(work: &std::path::Path, out: Option<std::path::PathBuf>) -> RunOptions {
+    RunOptions { out, ..RunOptions::new(work) }
+}
+
+fn scripted_run_is_labelled_and_read_back(env: &PythonEnv, work: &std::path::Path, sc: &Scenario) -> std::path::PathBuf {
+    // Phase 1: scripted maneuvers.
+    let out1 = work.join("a.mcap");
+    let r = run::run(env, sc, &opts(work, Some(out1.clone()))).expect("run");
     let executed = |m: Maneuver| -> Vec<f64> {
         r.intentions.iter().filter(|i| i.maneuver == m).filter_map(|i| i.executed_s).collect()
     };
@@ -173,23 +182,30 @@ fn simulated_runs() {
     let drive = anticipator::episode_mcap::read_episode(&out1).expect("anticipator reads the run");
     assert_eq!(drive.outside, read.drive.outside);
 
+    out1
+}
+
+fn runs_are_the_same_bytes(env: &PythonEnv, work: &std::path::Path, sc: &Scenario, out1: &std::path::Path) {
     // Phase 2: determinism, same bytes; also with the body stepped on the
     // run's own thread instead of its physics thread.
-    let out2 = work.path().join("b.mcap");
-    run::run(&env, &sc, &opts(Some(out2.clone()))).expect("second run");
-    assert!(std::fs::read(&out1).unwrap() == std::fs::read(&out2).unwrap(), "two runs differ");
-    let out3 = work.path().join("c.mcap");
-    run::run(&env, &sc, &RunOptions { body_thread: false, ..opts(Some(out3.clone())) }).expect("inline run");
-    assert!(std::fs::read(&out1).unwrap() == std::fs::read(&out3).unwrap(), "the body's thread changes the run");
+    let out2 = work.join("b.mcap");
+    run::run(env, sc, &opts(work, Some(out2.clone()))).expect("second run");
+    assert!(std::fs::read(out1).unwrap() == std::fs::read(&out2).unwrap(), "two runs differ");
+    let out3 = work.join("c.mcap");
+    run::run(env, sc, &RunOptions { body_thread: false, ..opts(work, Some(out3.clone())) }).expect("inline run");
+    assert!(std::fs::read(out1).unwrap() == std::fs::read(&out3).unwrap(), "the body's thread changes the run");
 
+}
+
+fn bad_inputs_fail_cleanly(env: &PythonEnv, work: &std::path::Path, sc: &Scenario) {
     // Phase 3: bad inputs fail with a clear error and leave no file.
-    let bad = work.path().join("bad.mcap");
+    let bad = work.join("bad.mcap");
     let unreachable = SCRIPTED.replace("route = [\"A0A1\", \"A1A2\"]", "route = [\"A0A1\", \"C2C1\"]");
     let sc_bad = Scenario::parse(&unreachable, "u.toml").expect("parses");
-    let e = run::run(&env, &sc_bad, &opts(Some(bad.clone()))).err().expect("unreachable route");
+    let e = run::run(env, &sc_bad, &opts(work, Some(bad.clone()))).err().expect("unreachable route");
     assert!(e.to_string().contains("unreachable"), "{e}");
     let missing = SCRIPTED.replace("route = [\"A0A1\", \"A1A2\"]", "route = [\"nowhere\"]");
-    let e = run::run(&env, &Scenario::parse(&missing, "m.toml").unwrap(), &opts(Some(bad.clone()))).err().expect("missing edge");
+    let e = run::run(env, &Scenario::parse(&missing, "m.toml").unwrap(), &opts(work, Some(bad.clone()))).err().expect("missing edge");
     assert!(e.to_string().contains("not in the network"), "{e}");
     let dir = tempfile::tempdir().unwrap();
     let netfile = dir.path().join("empty.net.xml");
@@ -200,16 +216,16 @@ fn simulated_runs() {
     assert!(e.to_string().contains("does not exist") && e.line == 3, "{e}");
     std::fs::write(&toml_path, "[network]\nkind = \"file\"\nfile = \"empty.net.xml\"\n").unwrap();
     let sc_empty = Scenario::load(&toml_path).expect("parses");
-    let e = run::run(&env, &sc_empty, &opts(Some(bad.clone()))).err().expect("empty network");
+    let e = run::run(env, &sc_empty, &opts(work, Some(bad.clone()))).err().expect("empty network");
     assert!(e.to_string().contains("network"), "{e}");
     // A bad driver override or knob fails before SUMO starts.
-    let mut o = opts(Some(bad.clone()));
+    let mut o = opts(work, Some(bad.clone()));
     o.driver_overrides = vec![("distraction.no_such_key".into(), "1".into())];
-    let e = run::run(&env, &sc, &o).err().expect("bad override");
+    let e = run::run(env, sc, &o).err().expect("bad override");
     assert!(e.to_string().contains("no_such_key"), "{e}");
     let e = Scenario::parse(&format!("{SCRIPTED}\n[driver]\ndistraction.rate_per_min = -3\n"), "d.toml").err().expect("bad [driver]");
     assert!(e.line > 20 && e.message.contains("rate_per_min"), "{e}");
     assert!(!bad.exists());
-    let leftovers: Vec<_> = std::fs::read_dir(work.path()).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).filter(|n| n.to_string_lossy().contains(".tmp")).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(work).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).filter(|n| n.to_string_lossy().contains(".tmp")).collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }

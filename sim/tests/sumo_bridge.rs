@@ -104,35 +104,45 @@ fn sumo_runs_in_process() {
     let dir = tempfile::tempdir().expect("tempdir");
     let (net, routes) = make_scenario(&tools, dir.path());
 
+    bad_inputs_are_errors_and_the_process_survives(&env, dir.path(), &net);
+    let args = run_args(&net, &routes);
+    let mut sumo = Sumo::start(&env, &args).expect("start SUMO");
+    a_real_run_moves_and_sees_neighbours(&env, &args, &mut sumo);
+    network_and_control_calls(&mut sumo);
+    sumo.close().expect("close");
+    restarts_in_the_same_process(&env, &args);
+}
+
+fn bad_inputs_are_errors_and_the_process_survives(env: &PythonEnv, dir: &Path, net: &str) {
     // Phase 1: bad inputs are errors with SUMO's message, and the process
     // survives them.
-    let missing = dir.path().join("missing.net.xml").display().to_string();
-    let err = Sumo::start(&env, &["-n", missing.as_str()]).expect_err("missing net");
+    let missing = dir.join("missing.net.xml").display().to_string();
+    let err = Sumo::start(env, &["-n", missing.as_str()]).expect_err("missing net");
     assert!(matches!(err, SumoError::Rejected { .. }), "{err}");
     assert!(err.to_string().contains("is not accessible"), "{err}");
     assert!(!err.to_string().contains('\n'));
 
     // In-process, libsumo only says "Process Error" for the same mistake:
     // why the dry run exists. It is an Err, not an abort.
-    let err = Sumo::start_with(&env, &["-n", missing.as_str()], Preflight::Skip)
+    let err = Sumo::start_with(env, &["-n", missing.as_str()], Preflight::Skip)
         .expect_err("missing net in-process");
     assert!(matches!(err, SumoError::TraCI { .. }), "{err}");
 
     // An empty network makes SUMO 1.28 segfault; in the child, not here.
-    let empty = dir.path().join("empty.net.xml");
+    let empty = dir.join("empty.net.xml");
     fs::write(&empty, "<net></net>\n").expect("write");
     let empty = empty.display().to_string();
-    let err = Sumo::start(&env, &["-n", empty.as_str()]).expect_err("empty net");
+    let err = Sumo::start(env, &["-n", empty.as_str()]).expect_err("empty net");
     assert!(err.to_string().contains("crashed"), "{err}");
 
-    let bad_routes = dir.path().join("bad.rou.xml");
+    let bad_routes = dir.join("bad.rou.xml");
     fs::write(
         &bad_routes,
         r#"<routes><route id="r" edges="nope"/><vehicle id="v" route="r" depart="0"/></routes>"#,
     )
     .expect("write");
     let bad_routes = bad_routes.display().to_string();
-    let err = Sumo::start(&env, &["-n", net.as_str(), "-r", bad_routes.as_str()])
+    let err = Sumo::start(env, &["-n", net, "-r", bad_routes.as_str()])
         .expect_err("bad routes");
     assert!(
         err.to_string()
@@ -140,8 +150,11 @@ fn sumo_runs_in_process() {
         "{err}"
     );
 
-    // Phase 2: a real run at 0.04 s steps.
-    let args = strings(&[
+}
+
+/// A real run at 0.04 s steps.
+fn run_args(net: &str, routes: &str) -> Vec<String> {
+    strings(&[
         "-n",
         &net,
         "-r",
@@ -151,11 +164,13 @@ fn sumo_runs_in_process() {
         "--no-step-log",
         "--seed",
         "1",
-    ]);
-    let mut sumo = Sumo::start(&env, &args).expect("start SUMO");
+    ])
+}
+
+fn a_real_run_moves_and_sees_neighbours(env: &PythonEnv, args: &[String], sumo: &mut Sumo) {
     assert_eq!(sumo.version_label(), format!("SUMO {LIBSUMO_VERSION}"));
     assert!(
-        matches!(Sumo::start(&env, &args), Err(SumoError::AlreadyRunning)),
+        matches!(Sumo::start(env, args), Err(SumoError::AlreadyRunning)),
         "a second instance must be refused"
     );
     assert_eq!(sumo.time().unwrap(), 0.0);
@@ -191,6 +206,9 @@ fn sumo_runs_in_process() {
     assert_eq!(around1.right_leader.as_ref().map(|n| n.id.as_str()), Some("car0"), "{around1:?}");
     assert!(around1.left_follower.is_none() && around1.left_leader.is_none(), "{around1:?}");
 
+}
+
+fn network_and_control_calls(sumo: &mut Sumo) {
     // Phase 3: the network and the control calls.
     assert_eq!(sumo.edge_lane_count("A0A1").unwrap(), 2);
     let shape = sumo.lane_shape("A0A1_0").unwrap();
@@ -244,13 +262,15 @@ fn sumo_runs_in_process() {
     let err = sumo.edge_lane_count("nowhere").expect_err("unknown edge");
     assert!(matches!(err, SumoError::TraCI { .. }), "{err}");
     sumo.step().unwrap();
-    sumo.close().expect("close");
 
+}
+
+fn restarts_in_the_same_process(env: &PythonEnv, args: &[String]) {
     // Phase 4: after close, one more start in the same process works.
-    let mut again = Sumo::start(&env, &args).expect("restart after close");
+    let mut again = Sumo::start(env, args).expect("restart after close");
     again.step().unwrap();
     assert!((again.time().unwrap() - 0.04).abs() < 1e-9);
     drop(again); // closes
-    let again = Sumo::start_with(&env, &args, Preflight::Skip).expect("start after drop");
+    let again = Sumo::start_with(env, args, Preflight::Skip).expect("start after drop");
     again.close().expect("close");
 }
