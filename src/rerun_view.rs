@@ -409,6 +409,6 @@ pub fn spawn_viewer(file: &Path) -> String {
 /// if it cannot be read).
 pub fn inputs(model: &crate::model_arg::ModelArgs) -> Result<(crate::model_arg::Anticipator, CameraSpec)> {
     let anticipator = model.load().context("loading the anticipator for the Rerun view")?;
-    let camera = sim::head::profile::DriverProfile::fitted_default().map(|p| p.camera).unwrap_or_default();
+    let camera = sim::driver::DriverProfile::fitted_default().map(|p| p.camera).unwrap_or_default();
     Ok((anticipator, camera))
 }

@@ -19,6 +19,7 @@
 pub use anticipator;
 
 pub mod cabin;
+pub mod driver;
 pub mod ego;
 pub mod error;
 pub mod head;

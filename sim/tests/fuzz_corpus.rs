@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use sim::head::profile::DriverProfile;
+use sim::driver::DriverProfile;
 use sim::scenario::Scenario;
 
 fn inputs(target: &str) -> Vec<(PathBuf, Vec<u8>)> {

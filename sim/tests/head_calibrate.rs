@@ -2,8 +2,8 @@
 //! under `tests/common/require.rs`'s rule).
 
 use anticipator::import::params_mat::{list_params_files, read_params_file};
-use sim::head::calibrate::fit_profile;
-use sim::head::DriverProfile;
+use sim::driver::calibrate::fit_profile;
+use sim::driver::DriverProfile;
 
 #[path = "../../tests/common/require.rs"]
 mod require;

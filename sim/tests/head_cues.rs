@@ -3,8 +3,9 @@
 //! leaves no trace; same seed, same frames.
 
 use anticipator::Maneuver;
-use sim::cabin::simulate_inside;
-use sim::head::{CueIntention, DriverProfile, FixationCause};
+use sim::driver::simulate_inside;
+use sim::driver::DriverProfile;
+use sim::head::{CueIntention, FixationCause};
 
 /// The fitted default, made quiet: no distraction, small glance scatter,
 /// no cue omitted, so each test sees exactly the cues it plants.

@@ -1,6 +1,7 @@
 //! Distraction glances occur at the configured rate.
 
-use sim::head::{plan_drive, DriverProfile, FixationCause};
+use sim::driver::DriverProfile;
+use sim::head::{plan_drive, FixationCause};
 use anticipator::rng::SplitMix64 as Rng;
 
 /// 99% two-sided interval of a Poisson count with mean `mu` (normal
@@ -22,7 +23,7 @@ fn distraction_count_matches_the_rate_over_a_long_drive() {
         let duration_s = 3600.0;
         let (mut n, mut mu) = (0.0, 0.0);
         for seed in 0..10u64 {
-            let (plan, _) = plan_drive(&profile, duration_s, &[], &mut Rng::new(1000 * rate as u64 + seed));
+            let (plan, _) = plan_drive(profile.gaze(), duration_s, &[], &mut Rng::new(1000 * rate as u64 + seed));
             n += plan.fixations.iter().filter(|f| f.cause == FixationCause::Distraction).count() as f64;
             // The rate is per minute of eyes-on-road time.
             mu += rate * plan.road_time_s(duration_s) / 60.0;
@@ -42,7 +43,7 @@ fn distraction_glances_show_in_the_yaw_trace() {
         .unwrap()
         .with_overrides(&[("distraction.rate_per_min".into(), "6".into()), ("targets.yaw_sd_rad".into(), "0.02".into())])
         .unwrap();
-    let trace = sim::cabin::simulate_inside(25 * 300, &[], &profile, 9);
+    let trace = sim::driver::simulate_inside(25 * 300, &[], &profile, 9);
     let rest = trace.head_poses[0].yaw_rad;
     // Every planned glance to a target well off the road moves the head there.
     for f in &trace.plan.fixations {
@@ -61,6 +62,6 @@ fn zero_rate_means_no_distraction() {
         .unwrap()
         .with_overrides(&[("distraction.rate_per_min".into(), "0".into())])
         .unwrap();
-    let (plan, _) = plan_drive(&profile, 3600.0, &[], &mut Rng::new(4));
+    let (plan, _) = plan_drive(profile.gaze(), 3600.0, &[], &mut Rng::new(4));
     assert!(plan.fixations.is_empty());
 }

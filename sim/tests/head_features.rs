@@ -3,8 +3,10 @@
 
 use anticipator::features::{extract, FeatureLayout};
 use anticipator::{Maneuver, OutsideFrame};
-use sim::cabin::{inside_stream, synthetic_episode};
-use sim::head::{CueIntention, DriverProfile};
+use sim::cabin::synthetic_episode;
+use sim::driver::inside_stream;
+use sim::driver::DriverProfile;
+use sim::head::CueIntention;
 
 fn quiet() -> DriverProfile {
     DriverProfile::fitted_default()

@@ -1,15 +1,16 @@
 //! Profile files: errors name the file, line and column; a bad profile is
 //! an error, never a panic.
 
-use sim::cabin::simulate_inside;
-use sim::head::{CueIntention, DriverProfile};
+use sim::driver::simulate_inside;
+use sim::driver::DriverProfile;
+use sim::head::CueIntention;
 
 #[test]
 fn the_committed_default_parses_and_says_how_it_was_made() {
     let p = DriverProfile::fitted_default().unwrap();
     assert_eq!(p.name, "fitted");
-    assert!(sim::head::profile::DEFAULT_PROFILE_TOML.starts_with("# Driver profile fitted to"));
-    assert!(sim::head::profile::DEFAULT_PROFILE_TOML.contains("b4c calibrate --params"));
+    assert!(sim::driver::profile::DEFAULT_PROFILE_TOML.starts_with("# Driver profile fitted to"));
+    assert!(sim::driver::profile::DEFAULT_PROFILE_TOML.contains("b4c calibrate --params"));
 }
 
 #[test]
@@ -57,7 +58,7 @@ fn bad_overrides_are_errors() {
 /// profile, and every profile that parses simulates without a panic.
 #[test]
 fn mutated_profiles_never_panic() {
-    let base = sim::head::profile::DEFAULT_PROFILE_TOML.as_bytes().to_vec();
+    let base = sim::driver::profile::DEFAULT_PROFILE_TOML.as_bytes().to_vec();
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut next = move || {
         state ^= state << 13;

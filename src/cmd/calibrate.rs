@@ -6,8 +6,8 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use sim::head::calibrate::fit_profile;
-use sim::head::DriverProfile;
+use sim::driver::calibrate::fit_profile;
+use sim::driver::DriverProfile;
 
 use super::features::SourceArgs;
 

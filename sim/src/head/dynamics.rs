@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::plan::GazePlan;
-use super::profile::HeadDynamics;
+use super::params::HeadDynamics;
 use super::sample::normal;
 use anticipator::rng::SplitMix64 as Rng;
 

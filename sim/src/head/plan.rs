@@ -5,7 +5,7 @@
 use anticipator::Maneuver;
 use serde::{Deserialize, Serialize};
 
-use super::profile::{Direction, DriverProfile};
+use super::params::{Direction, GazeParams};
 use super::sample::{self, exponential};
 use super::target::GazeTarget;
 use anticipator::rng::SplitMix64 as Rng;
@@ -78,7 +78,7 @@ pub struct CueOnset {
 
 /// Turns intentions into cue fixations.
 pub struct CuePlanner<'p> {
-    pub profile: &'p DriverProfile,
+    pub profile: GazeParams<'p>,
 }
 
 impl CuePlanner<'_> {
@@ -161,7 +161,7 @@ impl CuePlanner<'_> {
 /// is exponential), so over a drive the count is Poisson with mean
 /// `rate * road time` whatever the glance durations.
 pub struct DistractionProcess<'p> {
-    pub profile: &'p DriverProfile,
+    pub profile: GazeParams<'p>,
 }
 
 impl DistractionProcess<'_> {
@@ -216,7 +216,7 @@ impl DistractionProcess<'_> {
 
 /// The whole plan of a drive: cues, then distraction glances around them.
 pub fn plan_drive(
-    profile: &DriverProfile,
+    profile: GazeParams<'_>,
     duration_s: f64,
     intentions: &[CueIntention],
     rng: &mut Rng,

@@ -27,7 +27,7 @@ use anticipator::{Episode, Maneuver};
 use serde::{Deserialize, Serialize};
 
 use crate::truth::detect::Check;
-use crate::head::DriverProfile;
+use crate::driver::DriverProfile;
 use crate::scenario::knobs::{self, KnobSetting};
 use crate::sumo::python_env::PythonEnv;
 use super::{self as run, RunOptions};

@@ -4,9 +4,10 @@
 
 use anticipator::{Episode, Maneuver, OutsideFrame, Source};
 
-use crate::cabin::{simulate_inside, InsideTrace};
+use crate::driver::{simulate_inside, InsideTrace};
 use crate::ego::driver::Intention;
-use crate::head::{CueIntention, DriverProfile};
+use crate::driver::DriverProfile;
+use crate::head::CueIntention;
 use crate::scenario::{Scenario, STEP_S};
 use crate::truth::labels::{self, GroundTruth};
 

@@ -42,13 +42,13 @@ use std::time::Instant;
 
 use anticipator::Episode;
 
-use crate::cabin::InsideTrace;
+use crate::driver::InsideTrace;
 use crate::ego::body::CarParams;
 use crate::ego::controller::Controller;
 use crate::ego::driver::{Driver, Intention};
 use crate::ego::following::SafeFollowing;
 use crate::error::SimError;
-use crate::head::DriverProfile;
+use crate::driver::DriverProfile;
 use crate::record::EgoFrame;
 use crate::road::network::RoadNet;
 use crate::scenario::{Scenario, STEP_S};

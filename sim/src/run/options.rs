@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use crate::error::SimError;
-use crate::head::DriverProfile;
+use crate::driver::DriverProfile;
 use crate::scenario::knobs::{self, KnobSetting};
 use crate::scenario::Scenario;
 use crate::sumo::Preflight;

@@ -5,7 +5,7 @@ use std::path::Path;
 use super::Made;
 use crate::ego::body::CarParams;
 use crate::error::SimError;
-use crate::head::DriverProfile;
+use crate::driver::DriverProfile;
 use crate::record::{self, RunRecord};
 use crate::road::network::RoadNet;
 use crate::scenario::Scenario;

@@ -11,7 +11,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::head::sample::DurationDist;
-use crate::head::DriverProfile;
+use crate::driver::DriverProfile;
 use super::Scenario;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -338,7 +338,7 @@ impl Scenario {
         // Every profile has the default's keys: check the overrides on it.
         let overrides = self.driver_overrides();
         if !overrides.is_empty() {
-            let base = crate::head::DriverProfile::fitted_default().map_err(|e| ScenarioError {
+            let base = crate::driver::DriverProfile::fitted_default().map_err(|e| ScenarioError {
                 origin: origin.to_string(),
                 line: 0,
                 column: 0,

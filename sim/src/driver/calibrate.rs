@@ -19,8 +19,9 @@ use anticipator::features::WINDOW_FRAMES;
 use anticipator::{Episode, InsideFrame, Maneuver};
 use serde::Serialize;
 
-use crate::cabin::{simulate_inside, CabinCamera, Face3d};
-use crate::head::profile::DriverProfile;
+use crate::cabin::{CabinCamera, Face3d};
+use crate::driver::simulate_inside;
+use crate::driver::DriverProfile;
 use crate::head::sample::DurationDist;
 use crate::head::{CueIntention, HeadPose};
 
@@ -733,10 +734,10 @@ fn fit_pivot(mut profile: DriverProfile, target: f64) -> DriverProfile {
 
 /// Rise time of the head model with natural frequency `w` for a glance of
 /// `size_rad`, measured as [`fit_profile`] measures the real glances.
-fn step_rise_s(head: &crate::head::profile::HeadDynamics, w: f64, size_rad: f64) -> f64 {
+fn step_rise_s(head: &crate::head::params::HeadDynamics, w: f64, size_rad: f64) -> f64 {
     use crate::head::plan::{Fixation, FixationCause, GazePlan};
-    use crate::head::profile::Direction;
-    let params = crate::head::profile::HeadDynamics { natural_frequency_rad_s: w, sway_sd_rad: 0.0, ..head.clone() };
+    use crate::head::params::Direction;
+    let params = crate::head::params::HeadDynamics { natural_frequency_rad_s: w, sway_sd_rad: 0.0, ..head.clone() };
     let model = crate::head::HeadModel { params: &params };
     let plan = GazePlan {
         road: Some(Direction { yaw_rad: 0.0, pitch_rad: 0.0 }),

@@ -1,0 +1,306 @@
+//! The head's parameters, sections of the driver profile
+//! ([`crate::driver::DriverProfile`]): the head model's dynamics, where the
+//! gaze targets are, the cue sequences before each maneuver and the
+//! distraction process.
+//!
+//! Angles are in the driver frame: yaw positive to the driver's left, pitch
+//! positive up.
+
+use anticipator::Maneuver;
+use serde::{Deserialize, Serialize};
+
+use super::sample::DurationDist;
+use super::target::GazeTarget;
+
+/// Where the driver looks for each target, and how much one glance there
+/// scatters around it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Direction {
+    pub yaw_rad: f64,
+    pub pitch_rad: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Targets {
+    pub road: Direction,
+    pub left_mirror: Direction,
+    pub right_mirror: Direction,
+    pub rear_mirror: Direction,
+    pub left_shoulder: Direction,
+    pub right_shoulder: Direction,
+    pub cross_left: Direction,
+    pub cross_right: Direction,
+    pub passenger: Direction,
+    pub infotainment: Direction,
+    pub phone: Direction,
+    pub scenery_left: Direction,
+    pub scenery_right: Direction,
+    /// Per-glance scatter of the yaw around the target (people do not hit
+    /// the same angle twice).
+    pub yaw_sd_rad: f64,
+    pub pitch_sd_rad: f64,
+}
+
+impl Default for Targets {
+    fn default() -> Self {
+        let d = |yaw_rad: f64, pitch_rad: f64| Direction { yaw_rad, pitch_rad };
+        Targets {
+            road: d(0.0, 0.0),
+            left_mirror: d(0.70, -0.05),
+            right_mirror: d(-0.95, -0.10),
+            rear_mirror: d(-0.35, 0.15),
+            left_shoulder: d(1.30, 0.0),
+            right_shoulder: d(-1.40, 0.0),
+            cross_left: d(0.90, 0.0),
+            cross_right: d(-0.90, 0.0),
+            passenger: d(-0.80, -0.10),
+            infotainment: d(-0.45, -0.45),
+            phone: d(-0.10, -0.70),
+            scenery_left: d(0.60, 0.05),
+            scenery_right: d(-0.60, 0.05),
+            yaw_sd_rad: 0.08,
+            pitch_sd_rad: 0.03,
+        }
+    }
+}
+
+impl Targets {
+    pub fn direction(&self, t: GazeTarget) -> Direction {
+        match t {
+            GazeTarget::Road => self.road,
+            GazeTarget::LeftMirror => self.left_mirror,
+            GazeTarget::RightMirror => self.right_mirror,
+            GazeTarget::RearMirror => self.rear_mirror,
+            GazeTarget::LeftShoulder => self.left_shoulder,
+            GazeTarget::RightShoulder => self.right_shoulder,
+            GazeTarget::CrossLeft => self.cross_left,
+            GazeTarget::CrossRight => self.cross_right,
+            GazeTarget::Passenger => self.passenger,
+            GazeTarget::Infotainment => self.infotainment,
+            GazeTarget::Phone => self.phone,
+            GazeTarget::SceneryLeft => self.scenery_left,
+            GazeTarget::SceneryRight => self.scenery_right,
+        }
+    }
+}
+
+/// Head motion: a second-order system toward the current target, with a
+/// velocity limit, plus slow sway while fixating.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HeadDynamics {
+    /// Undamped natural frequency; 10 rad/s settles a glance in about 0.5 s,
+    /// the duration of a real head turn of 40-60 degrees.
+    pub natural_frequency_rad_s: f64,
+    pub damping_ratio: f64,
+    /// Peak head angular speed (people rarely exceed 3-4 rad/s).
+    pub max_rate_rad_s: f64,
+    /// Sway: an Ornstein-Uhlenbeck drift of the fixation point.
+    pub sway_sd_rad: f64,
+    pub sway_time_constant_s: f64,
+    /// Roll that comes with yaw (the head tilts slightly into a turn).
+    pub roll_per_yaw: f64,
+}
+
+impl Default for HeadDynamics {
+    fn default() -> Self {
+        HeadDynamics {
+            natural_frequency_rad_s: 10.0,
+            damping_ratio: 0.9,
+            max_rate_rad_s: 3.0,
+            sway_sd_rad: 0.015,
+            sway_time_constant_s: 1.5,
+            roll_per_yaw: 0.05,
+        }
+    }
+}
+
+/// The cues before one maneuver class.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CueSpec {
+    /// Targets glanced at, in order, each followed by a look back at the road.
+    pub sequence: Vec<GazeTarget>,
+    /// Time from the first cue's onset to the maneuver start.
+    pub lead_time: DurationDist,
+    /// Probability that one cue of the sequence is left out.
+    pub omit_probability: f64,
+    /// How long each glance holds its target.
+    pub fixation: DurationDist,
+    /// Road fixation between two cues.
+    pub gap: DurationDist,
+    /// Probability that the last cue given is held until the maneuver
+    /// starts (the driver keeps looking into a turn as it begins).
+    pub hold_probability: f64,
+}
+
+/// Cue specs as written: every key optional, filled from the kind's default.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CueSpecFile {
+    sequence: Option<Vec<GazeTarget>>,
+    lead_time: Option<DurationDist>,
+    omit_probability: Option<f64>,
+    fixation: Option<DurationDist>,
+    gap: Option<DurationDist>,
+    hold_probability: Option<f64>,
+}
+
+impl CueSpecFile {
+    fn over(self, d: CueSpec) -> CueSpec {
+        CueSpec {
+            sequence: self.sequence.unwrap_or(d.sequence),
+            lead_time: self.lead_time.unwrap_or(d.lead_time),
+            omit_probability: self.omit_probability.unwrap_or(d.omit_probability),
+            fixation: self.fixation.unwrap_or(d.fixation),
+            gap: self.gap.unwrap_or(d.gap),
+            hold_probability: self.hold_probability.unwrap_or(d.hold_probability),
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CuesFile {
+    lchange: Option<CueSpecFile>,
+    rchange: Option<CueSpecFile>,
+    lturn: Option<CueSpecFile>,
+    rturn: Option<CueSpecFile>,
+}
+
+impl<'de> Deserialize<'de> for Cues {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Cues, D::Error> {
+        let f = CuesFile::deserialize(d)?;
+        let base = Cues::default();
+        let merge = |x: Option<CueSpecFile>, b: CueSpec| match x {
+            Some(x) => x.over(b),
+            None => b,
+        };
+        Ok(Cues {
+            lchange: merge(f.lchange, base.lchange),
+            rchange: merge(f.rchange, base.rchange),
+            lturn: merge(f.lturn, base.lturn),
+            rturn: merge(f.rturn, base.rturn),
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Cues {
+    pub lchange: CueSpec,
+    pub rchange: CueSpec,
+    pub lturn: CueSpec,
+    pub rturn: CueSpec,
+}
+
+impl Default for Cues {
+    fn default() -> Self {
+        use GazeTarget::*;
+        let spec = |sequence: Vec<GazeTarget>, lead_mean_s: f64| CueSpec {
+            sequence,
+            lead_time: DurationDist { mean_s: lead_mean_s, sd_s: 1.0, min_s: 0.8, max_s: 5.5 },
+            omit_probability: 0.15,
+            fixation: DurationDist { mean_s: 0.8, sd_s: 0.3, min_s: 0.3, max_s: 2.0 },
+            gap: DurationDist { mean_s: 0.5, sd_s: 0.2, min_s: 0.2, max_s: 1.2 },
+            hold_probability: 0.0,
+        };
+        Cues {
+            lchange: spec(vec![LeftMirror, LeftShoulder], 3.5),
+            rchange: spec(vec![RightMirror, RightShoulder], 3.5),
+            lturn: spec(vec![CrossLeft, CrossRight, CrossLeft], 4.0),
+            rturn: spec(vec![CrossLeft, CrossRight], 4.0),
+        }
+    }
+}
+
+impl Cues {
+    pub fn for_maneuver(&self, m: Maneuver) -> Option<&CueSpec> {
+        match m {
+            Maneuver::LChange => Some(&self.lchange),
+            Maneuver::RChange => Some(&self.rchange),
+            Maneuver::LTurn => Some(&self.lturn),
+            Maneuver::RTurn => Some(&self.rturn),
+            Maneuver::EndAction => None,
+        }
+    }
+}
+
+/// Glances not followed by a maneuver.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Distraction {
+    /// Onsets per minute of eyes-on-road time (a Poisson process on the
+    /// road-looking clock, so the rate is exact whatever the durations).
+    pub rate_per_min: f64,
+    pub duration: DurationDist,
+    /// Relative weights of the distraction targets (need not sum to 1).
+    pub mix: DistractionMix,
+    /// How far toward its drawn direction (target plus scatter) a
+    /// distraction glance turns the head: the targets' directions are shared
+    /// with the maneuver cues, while glances on straight drives are smaller
+    /// (fitted by `b4c calibrate`).
+    pub yaw_scale: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DistractionMix {
+    pub passenger: f64,
+    pub infotainment: f64,
+    pub phone: f64,
+    pub scenery_left: f64,
+    pub scenery_right: f64,
+    /// Mirror checks while driving on: the glances that make lane keeping
+    /// look like a lane change.
+    pub left_mirror: f64,
+    pub right_mirror: f64,
+}
+
+impl Default for DistractionMix {
+    fn default() -> Self {
+        DistractionMix {
+            passenger: 0.15,
+            infotainment: 0.2,
+            phone: 0.1,
+            scenery_left: 0.15,
+            scenery_right: 0.15,
+            left_mirror: 0.125,
+            right_mirror: 0.125,
+        }
+    }
+}
+
+impl DistractionMix {
+    pub fn weights(&self) -> [(GazeTarget, f64); 7] {
+        [
+            (GazeTarget::Passenger, self.passenger),
+            (GazeTarget::Infotainment, self.infotainment),
+            (GazeTarget::Phone, self.phone),
+            (GazeTarget::SceneryLeft, self.scenery_left),
+            (GazeTarget::SceneryRight, self.scenery_right),
+            (GazeTarget::LeftMirror, self.left_mirror),
+            (GazeTarget::RightMirror, self.right_mirror),
+        ]
+    }
+}
+
+impl Default for Distraction {
+    fn default() -> Self {
+        Distraction {
+            rate_per_min: 2.0,
+            duration: DurationDist { mean_s: 0.9, sd_s: 0.4, min_s: 0.3, max_s: 2.5 },
+            mix: DistractionMix::default(),
+            yaw_scale: 1.0,
+        }
+    }
+}
+
+/// What the gaze planner reads of a driver profile.
+#[derive(Debug, Clone, Copy)]
+pub struct GazeParams<'p> {
+    pub targets: &'p Targets,
+    pub cues: &'p Cues,
+    pub distraction: &'p Distraction,
+}
