@@ -240,3 +240,16 @@ fn a_record_longer_than_its_uncompressed_chunk_is_refused_not_an_overflow() {
     let e = anticipator::episode_mcap::read_episode_from_bytes(&mcap_with(&[(0x06, chunk)])).expect_err("refused");
     assert!(e.to_string().contains("the chunk at byte 25: the record at byte 0 of its records runs past their 9 bytes"), "{e}");
 }
+
+#[test]
+fn a_chunk_whose_records_end_inside_a_record_header_is_refused_not_an_overflow() {
+    // Run-file fuzz crasher (fuzz/artifacts/run_file): an uncompressed chunk
+    // declaring 2 bytes of records; mcap's linear reader read a 9-byte
+    // record header from past the chunk and subtracted it from the 2 left.
+    let mut chunk = vec![0u8; 28];
+    chunk.extend(0u32.to_le_bytes());
+    chunk.extend(2u64.to_le_bytes());
+    chunk.extend([0u8, 0]);
+    let e = anticipator::episode_mcap::read_episode_from_bytes(&mcap_with(&[(0x06, chunk)])).expect_err("refused");
+    assert!(e.to_string().contains("the records end 2 bytes into a record's 9-byte header at byte 0"), "{e}");
+}

@@ -74,6 +74,12 @@ fn chunk(body: &[u8]) -> Result<(), String> {
     let records = &rest[8..];
     let mut at = 0u64;
     while at < records_len {
+        // Fewer bytes left than a record's opcode and length: the reader
+        // would take its 9 from past the chunk and subtract them from the
+        // 1-8 it has left (the run-file fuzzer's overflow).
+        if records_len - at < 9 {
+            return Err(format!("the records end {} bytes into a record's 9-byte header at byte {at}", records_len - at));
+        }
         let Some((_, len)) = usize::try_from(at).ok().and_then(|i| tag(records, i)) else { break };
         let end = at.checked_add(9).and_then(|e| e.checked_add(len as u64));
         if end.is_none_or(|e| e > records_len) {
