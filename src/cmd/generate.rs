@@ -208,7 +208,7 @@ pub fn prepare(req: &Request) -> Result<Prepared> {
             bail!("{} is not empty and holds no dataset.json: not a b4c data set, refusing to write into it", dir.display());
         }
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    crate::out_dir::create(dir)?;
     let coordinator = dataset::lock_file(dir, dataset::COORDINATOR_LOCK)?;
     if coordinator.try_lock().is_err() {
         bail!("another b4c generate is running in {}", dir.display());
@@ -445,10 +445,12 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
     drop(tx);
     let mut next = todo.iter().copied();
     let mut busy = vec![false; jobs];
+    let mut on_shard: Vec<Option<usize>> = vec![None; jobs];
     for (w, worker) in workers.iter_mut().enumerate() {
         if let Some(k) = next.next() {
             worker.send(&k.to_string())?;
             busy[w] = true;
+            on_shard[w] = Some(k);
         }
     }
     let mut made = 0;
@@ -478,6 +480,7 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
                     Some(k) => {
                         workers[w].send(&k.to_string())?;
                         busy[w] = true;
+                        on_shard[w] = Some(k);
                     }
                     None => quit(&mut workers[w]),
                 }
@@ -494,7 +497,11 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
             FromWorker::Exited(w) => {
                 alive -= 1;
                 if busy[w] {
-                    failure.get_or_insert(format!("worker {w} exited in the middle of a shard"));
+                    // Its stdout closed: the process is gone or going, so
+                    // the wait is short and says how it ended.
+                    let how = workers[w].child.wait().map_or_else(|e| format!("(its status is unknown: {e})"), |s| exit_status_text(&s));
+                    let shard = on_shard[w].map_or_else(String::new, |k| format!(" {k}"));
+                    failure.get_or_insert(format!("worker {w} (pid {}) {how} in the middle of shard{shard}", workers[w].child.id()));
                     for worker in workers.iter_mut() {
                         quit(worker);
                     }
@@ -509,4 +516,27 @@ fn run_workers(req: &Request, todo: &[usize], jobs: usize, pb: &indicatif::Progr
         bail!("{f} (the episodes written so far are kept: run the same command again to resume)");
     }
     Ok((made, check))
+}
+
+/// How a worker ended, as a user reads it: "exited with status 3" or
+/// "was killed by signal 9 (SIGKILL)".
+fn exit_status_text(status: &std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exited with status {code}"),
+        (None, Some(sig)) => format!("was killed by signal {sig}{}", signal_name(sig).map_or_else(String::new, |n| format!(" ({n})"))),
+        (None, None) => "ended for an unknown reason".into(),
+    }
+}
+
+fn signal_name(sig: i32) -> Option<&'static str> {
+    Some(match sig {
+        1 => "SIGHUP",
+        2 => "SIGINT",
+        6 => "SIGABRT",
+        9 => "SIGKILL",
+        11 => "SIGSEGV",
+        15 => "SIGTERM",
+        _ => return None,
+    })
 }
