@@ -4,6 +4,7 @@ mod child;
 mod cmd;
 mod data_dir;
 mod model_arg;
+mod out_dir;
 mod paper_plots;
 mod parallel;
 mod progress;

@@ -8,7 +8,7 @@ use anticipator::episode_mcap::write_episode;
 use anticipator::import::params_mat::{list_params_files, read_params_file};
 use anticipator::import::ImportError;
 use anticipator::Maneuver;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, Subcommand};
 
 use crate::data_dir;
@@ -43,7 +43,7 @@ fn brain4cars(a: Brain4carsArgs) -> Result<ExitCode> {
     let params = data_dir::or_default(a.params, "params")?;
     data_dir::require_dir(&params, "--params")?;
     let (files, mut failures) = list_params_files(&params)?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    crate::out_dir::create(&a.out)?;
     let pb = progress::bar(files.len() as u64, "importing");
     let results = parallel::map(&files, |file| {
         let class_dir = a.out.join(file.maneuver.name());

@@ -98,6 +98,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         None => None,
     };
+    if let Some(out) = &a.out {
+        crate::out_dir::create_parent(out)?;
+    }
     let env = crate::python_env::find()?;
     let mut opts = RunOptions::new(work_dir(a.work_dir));
     opts.out = a.out;

@@ -135,7 +135,7 @@ pub fn run(a: StressArgs) -> Result<ExitCode> {
     let anticipator = a.model.load()?;
     let model = anticipator.model.as_ref();
     let threshold = a.threshold.unwrap_or(anticipator.threshold);
-    std::fs::create_dir_all(a.out.join("points")).with_context(|| format!("cannot create {}", a.out.display()))?;
+    crate::out_dir::create(&a.out.join("points"))?;
     let grid = points(&a.sweeps);
     let bar = crate::progress::bar(grid.len() as u64, "points");
     let mut scored = Vec::with_capacity(grid.len());

@@ -144,6 +144,7 @@ pub fn run(a: TrainArgs) -> Result<ExitCode> {
     if !(0.0..1.0).contains(&a.validation_fraction) {
         bail!("--validation-fraction must be in [0, 1)");
     }
+    crate::out_dir::create_parent(&a.out)?;
     let fold = read_published_fold(&dir, a.setting, a.fold)?;
     let test = fold.test;
     let (train_set, validation) = carve_validation(&fold.train, a.setting, a.validation_fraction, a.seed);
