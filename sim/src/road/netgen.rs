@@ -307,6 +307,13 @@ pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> R
             crate::sumo::one_line(&String::from_utf8_lossy(&out.stderr))
         )));
     }
+    // netconvert exits 0 when its writes fail (a full disk, a write
+    // limit): read the file back before it enters the cache, where a cut
+    // network would fail every later run.
+    if let Err(e) = fs::read_to_string(&tmp).map_err(|e| e.to_string()).and_then(|text| super::network::RoadNet::parse(&text).map(|_| ())) {
+        let _ = fs::remove_file(&tmp);
+        return Err(RoadError::Network(format!("netconvert wrote an unreadable network (is the disk full?): {}: {e}", tmp.display())));
+    }
     fs::rename(&tmp, &net).map_err(|e| RoadError::io(format!("cannot rename into {}", net.display()), e))?;
     Ok(net)
 }
