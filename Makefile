@@ -6,7 +6,7 @@ TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 B4C := $(TARGET_DIR)/release/b4c
 OUT ?= out
 
-.PHONY: setup setup-ray build demo test bench clean-out
+.PHONY: setup setup-ray build demo test bench soak clean-out
 
 setup:
 	@bash scripts/setup-venv.sh
@@ -43,6 +43,13 @@ bench: build
 	$(B4C) bench train
 	$(B4C) bench infer
 	$(B4C) bench generate
+
+# Long checks, not in CI: 108 drives over every network kind and many
+# seeds against the ground-truth and safety bounds, then resident memory
+# over a 1-hour drive and a 7,000-episode generate (`b4c bench memory`).
+soak: build
+	$(B4C) suite run scenarios/suites/soak.toml --jobs 2
+	$(B4C) bench memory --scratch $(OUT)
 
 clean-out:
 	rm -rf $(OUT)

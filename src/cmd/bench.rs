@@ -2,6 +2,7 @@
 //! - `train`: milliseconds per full-batch epoch of F-RNN-EL on `all` fold 1
 //!   (1888 sequences of 7 steps), and the process's peak memory.
 //! - `infer`: microseconds per incremental 0.8 s update of one stream.
+//! - `generate`, `memory`: their own modules (bench_generate, bench_memory).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,6 +28,8 @@ pub enum BenchCommand {
     Baselines(BaselinesBench),
     /// Synthetic data generation: episodes/s with 1 and 2 worker processes, and the time for 700 episodes
     Generate(super::bench_generate::GenerateBench),
+    /// Resident memory over a long drive (default 1 h simulated) and a large generate (default 7000 episodes): peak, at each tenth, growth
+    Memory(super::bench_memory::MemoryBench),
 }
 
 #[derive(Args)]
@@ -56,6 +59,7 @@ pub fn run(c: BenchCommand) -> Result<ExitCode> {
         BenchCommand::Infer(a) => bench_infer(a),
         BenchCommand::Baselines(a) => bench_baselines(a),
         BenchCommand::Generate(a) => super::bench_generate::run(a),
+        BenchCommand::Memory(a) => super::bench_memory::run(a),
     }
 }
 

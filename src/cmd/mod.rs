@@ -14,3 +14,4 @@ pub mod generate;
 pub mod dataset;
 pub mod train_data;
 pub mod bench_generate;
+pub mod bench_memory;
