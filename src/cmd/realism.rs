@@ -1,29 +1,40 @@
 //! `b4c realism`: how close synthetic episodes are to the real ones:
-//! per-feature distances per class, the cross-validated AUC of a
-//! real-vs-synthetic classifier, TSTR (F-RNN-EL trained on synthetic only,
-//! scored on the real events) and TRTS (the real-trained anticipator scored
-//! on synthetic episodes). Writes realism.json and realism.md.
+//! per-feature distances per class, real-vs-synthetic classifiers
+//! (logistic and random forest) and each summary feature alone, TSTR
+//! (F-RNN-EL trained on synthetic only, scored on the real events) and TRTS
+//! (the real-trained anticipator scored on synthetic episodes, beside its
+//! score on the real events it was not trained on), each against the
+//! targets of issue 18. Writes realism.json and realism.md.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
 
 use anticipator::atomic_file::write_atomically;
 use anticipator::episode_eval::evaluate_episodes;
 use anticipator::features::{extract_f32, FeatureLayout};
-use anticipator::model::{load, ModelKind};
+use anticipator::import::fold_pickle::read_fold;
+use anticipator::model::{load, Model, ModelKind};
+use anticipator::paper::folds::events_from_split;
 use anticipator::paper::report::PaperRow;
 use anticipator::paper::rnn_fitter::RnnFitter;
 use anticipator::paper::{evaluate, FoldData, Protocol};
-use anticipator::realism::{domain_auc, feature_distances, DomainAuc, FeatureDistance};
+use anticipator::realism::{
+    feature_distances, forest_auc, logistic_auc, real_fold, single_feature_aucs, top_separating, DomainAuc, FeatureDistance, ForestAuc,
+    ForestConfig, RealFold, Sequences, SingleFeatureAuc,
+};
+use anticipator::scoring::score;
+use anticipator::sequence_model::SequenceModel;
 use anticipator::setting::Setting;
 use anticipator::train::data::{augmented_training_set, Event};
 use anticipator::Episode;
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use serde::Serialize;
 
 use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
-use crate::data_dir::default_model_path;
+use crate::data_dir::{self, default_model_path};
 use crate::progress;
 
 #[derive(Args)]
@@ -46,9 +57,22 @@ pub struct RealismArgs {
     /// Epochs of the TSTR training run
     #[arg(long, default_value_t = 300)]
     pub epochs: usize,
-    /// Folds of the domain classifier's cross-validation
+    /// Folds of the domain classifiers' cross-validation
     #[arg(long, default_value_t = 5)]
     pub folds: usize,
+    /// Trees of the random-forest domain classifier
+    #[arg(long, default_value_t = 100)]
+    pub trees: u16,
+    /// Compare against the real events of this drive-grouped fold only
+    /// (1-based, 1 to --real-folds): the split `b4c split --folds N` makes
+    /// and prints (fold K there is `"fold": K-1` in its JSON), over the real
+    /// events with at least one window, as `b4c calibrate --holdout-fold K`
+    /// holds it out. [default: every real event]
+    #[arg(long)]
+    pub real_fold: Option<usize>,
+    /// Number of drive-grouped folds --real-fold picks from
+    #[arg(long, default_value_t = 5, requires = "real_fold")]
+    pub real_folds: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     #[arg(long, default_value_t = 2)]
@@ -79,6 +103,19 @@ fn load_synthetic(a: &RealismArgs) -> Result<Vec<Episode>> {
         bail!("no synthetic episodes: give --synthetic DIR (from `b4c generate`) or --run FILE (from `b4c run --out`)");
     }
     Ok(episodes)
+}
+
+/// Every real event, or the ones of `--real-fold`.
+fn load_real(a: &RealismArgs) -> Result<(Vec<Episode>, Option<RealFold>)> {
+    let (real, failures) = load_episodes(&SourceArgs { params: a.params.clone(), episodes: None })?;
+    report_failures(&failures);
+    match a.real_fold {
+        None => Ok((real, None)),
+        Some(k) => {
+            let (kept, info) = real_fold(real, a.real_folds, k)?;
+            Ok((kept, Some(info)))
+        }
+    }
 }
 
 /// TSTR: one training run on every synthetic episode (checkpoint and
@@ -117,6 +154,191 @@ fn tstr(a: &RealismArgs, real: &[Episode], synthetic: &[Episode]) -> Result<Pape
     Ok(row)
 }
 
+/// The anticipator on real events it was not trained on, the yardstick of
+/// TRTS: the test side of the published fold its card names (the shipped
+/// model: `folds/all_new_features/fold_1`, the issue's "real test fold 1"),
+/// at its own threshold, as `b4c eval` scores it.
+#[derive(Debug, Clone, Serialize)]
+struct RealReference {
+    source: String,
+    events: u64,
+    pr: f64,
+    re: f64,
+    f1: f64,
+    ttm_s: f64,
+    fpp: f64,
+}
+
+/// `<setting>/fold_<k>` from a card's `brain4cars folds/<setting>/fold_<k>`.
+fn published_fold_of(data: &str) -> Option<&str> {
+    let rest = data.strip_prefix("brain4cars folds/")?;
+    let (setting, fold) = rest.split_once('/')?;
+    let is_name = !setting.is_empty() && setting.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_');
+    (is_name && fold.strip_prefix("fold_").is_some_and(|k| k.parse::<usize>().is_ok())).then_some(rest)
+}
+
+fn real_reference(model: &Model) -> Result<Option<RealReference>> {
+    let card = model.card();
+    let Some(rel) = published_fold_of(&card.provenance.data) else {
+        // Not trained on a published fold: its card's own test figures, if any.
+        let m = &card.metrics;
+        let get = |k: &str| m.get(&format!("test.{k}")).copied();
+        return Ok(match (get("f1"), get("fpp")) {
+            (Some(f1), Some(fpp)) => Some(RealReference {
+                source: format!("model card test.* ({})", card.provenance.data),
+                events: get("events").unwrap_or(0.0) as u64,
+                pr: get("pr").unwrap_or(f64::NAN),
+                re: get("re").unwrap_or(f64::NAN),
+                f1,
+                ttm_s: get("ttm_s").unwrap_or(f64::NAN),
+                fpp,
+            }),
+            _ => None,
+        });
+    };
+    let dir = data_dir::or_default(None, "folds")?.join(rel);
+    data_dir::require_dir(&dir, "the model's published fold")?;
+    let fold = read_fold(&dir)?;
+    let events = events_from_split(&fold.test, card.setting).map_err(anyhow::Error::msg)?;
+    let probs = events
+        .iter()
+        .enumerate()
+        .map(|(i, e)| model.sequence(&e.features).map(|p| (p, e.actual)).with_context(|| format!("{}: test event {i}", dir.display())))
+        .collect::<Result<Vec<_>>>()?;
+    let r = score(&probs, card.setting.classes(), model.threshold())?;
+    Ok(Some(RealReference { source: format!("folds/{rel} test side"), events: r.events, pr: r.pr_macro, re: r.re_macro, f1: r.f1_macro, ttm_s: r.ttm_s, fpp: r.fpp }))
+}
+
+/// The domain classifiers and single-feature figures.
+struct Domain {
+    logistic: [DomainAuc; 2],
+    forest: [ForestAuc; 2],
+    single: Vec<SingleFeatureAuc>,
+    forest_s: f64,
+}
+
+const LAYOUTS: [FeatureLayout; 2] = [FeatureLayout::Face13, FeatureLayout::HeadPose16];
+
+fn domain(a: &RealismArgs, real: &[Episode], synthetic: &[Episode]) -> Result<Domain> {
+    let seqs = [Sequences::new(real, synthetic, LAYOUTS[0])?, Sequences::new(real, synthetic, LAYOUTS[1])?];
+    let logistic = [logistic_auc(&seqs[0], a.folds, a.seed)?, logistic_auc(&seqs[1], a.folds, a.seed)?];
+    let cfg = ForestConfig { trees: a.trees, max_depth: None, seed: a.seed };
+    let t = Instant::now();
+    let forest = [forest_auc(&seqs[0], a.folds, a.seed, &cfg)?, forest_auc(&seqs[1], a.folds, a.seed, &cfg)?];
+    let forest_s = t.elapsed().as_secs_f64();
+    // head_pose16's summaries hold every feature of face13 too.
+    let single = single_feature_aucs(&seqs[1]);
+    Ok(Domain { logistic, forest, single, forest_s })
+}
+
+/// One row of the summary table: a measure, its figure and the issue's target.
+#[derive(Debug, Clone, Serialize)]
+struct Target {
+    measure: String,
+    value: Option<f64>,
+    target: String,
+    /// `None`: not measured (TSTR skipped, no real reference).
+    pass: Option<bool>,
+}
+
+fn at_most(measure: String, value: Option<f64>, limit: f64) -> Target {
+    Target { measure, value, target: format!("≤ {limit:.2}"), pass: value.map(|v| v <= limit) }
+}
+
+fn at_least(measure: String, value: Option<f64>, limit: f64) -> Target {
+    Target { measure, value, target: format!("≥ {limit:.2}"), pass: value.map(|v| v >= limit) }
+}
+
+/// Issue 18's targets, keyed as realism.json's `targets`.
+fn targets(d: &Domain, tstr: Option<&PaperRow>, trts: &anticipator::scoring::Report, real: Option<&RealReference>) -> Vec<(&'static str, Target)> {
+    let top = top_separating(&d.single, 1);
+    let single_name = top.first().map_or("none".to_string(), |s| s.feature.clone());
+    vec![
+        ("logistic_auc_face13", at_most("real-vs-synthetic AUC, logistic, face13".into(), Some(d.logistic[0].auc_mean), 0.70)),
+        ("logistic_auc_head_pose16", at_most("real-vs-synthetic AUC, logistic, head_pose16".into(), Some(d.logistic[1].auc_mean), 0.70)),
+        ("forest_auc_face13", at_most("real-vs-synthetic AUC, random forest, face13".into(), Some(d.forest[0].auc.auc_mean), 0.80)),
+        ("forest_auc_head_pose16", at_most("real-vs-synthetic AUC, random forest, head_pose16".into(), Some(d.forest[1].auc.auc_mean), 0.80)),
+        ("max_single_feature_auc", at_most(format!("largest single-feature AUC, max(AUC, 1-AUC) (`{single_name}`)"), top.first().map(|s| s.separation), 0.65)),
+        ("tstr_f1", at_least(format!("TSTR F1 (F-RNN-EL trained on synthetic, `{}`, real events)", SETTING.name()), tstr.map(|r| r.f1.mean), 0.70)),
+        ("trts_f1", at_least("TRTS F1 (the real-trained model on synthetic)".into(), Some(trts.f1_macro), 0.78)),
+        (
+            "trts_fpp_gap",
+            at_most(
+                format!("TRTS fpp {:.3} against the model's real fpp {}: absolute difference", trts.fpp, real.map_or("(none)".to_string(), |r| format!("{:.3}", r.fpp))),
+                real.map(|r| (trts.fpp - r.fpp).abs()),
+                0.05,
+            ),
+        ),
+    ]
+}
+
+fn verdict(p: Option<bool>) -> &'static str {
+    match p {
+        Some(true) => "pass",
+        Some(false) => "**fail**",
+        None => "not measured",
+    }
+}
+
+fn summary_md(md: &mut String, targets: &[(&str, Target)]) {
+    md.push_str("## Summary (issue 18's targets)\n\n| measure | value | target | verdict |\n|---|---|---|---|\n");
+    for (_, t) in targets {
+        let v = t.value.map_or("-".to_string(), |v| format!("{v:.3}"));
+        let _ = writeln!(md, "| {} | {v} | {} | {} |", t.measure, t.target, verdict(t.pass));
+    }
+}
+
+fn anticipator_md(md: &mut String, tstr: Option<&PaperRow>, trts: &anticipator::scoring::Report, real: Option<&RealReference>, model: &Model) {
+    md.push_str("\n## The anticipator, real against synthetic\n\n| run | events | F1 | Pr | Re | TTM (s) | fpp |\n|---|---|---|---|---|---|---|\n");
+    let row = |md: &mut String, name: &str, n: u64, f1: f64, pr: f64, re: f64, ttm: f64, fpp: f64| {
+        let _ = writeln!(md, "| {name} | {n} | {f1:.3} | {pr:.3} | {re:.3} | {ttm:.2} | {fpp:.3} |");
+    };
+    if let Some(r) = real {
+        row(md, &format!("model on real events it was not trained on ({})", r.source), r.events, r.f1, r.pr, r.re, r.ttm_s, r.fpp);
+    }
+    let name = format!("TRTS: the `{}` model on synthetic, threshold {}", model.card().setting.name(), model.threshold());
+    row(md, &name, trts.events, trts.f1_macro, trts.pr_macro, trts.re_macro, trts.ttm_s, trts.fpp);
+    if let Some(r) = tstr {
+        let n = r.per_fold.first().map_or(0, |f| f.test_events as u64);
+        row(md, "TSTR: F-RNN-EL trained on synthetic, on the real events", n, r.f1.mean, r.pr.mean, r.re.mean, r.ttm_s.mean, r.fpp.mean);
+    }
+}
+
+fn auc_line(name: &str, a: &DomainAuc) -> String {
+    format!("| {name} | {:.3} ± {:.3} | {} | {} | {} |\n", a.auc_mean, a.auc_se, a.folds, a.real_sequences, a.synthetic_sequences)
+}
+
+fn classifiers_md(md: &mut String, d: &Domain) {
+    let s = &d.logistic[0];
+    let _ = writeln!(
+        md,
+        "\n## Domain classifiers\n\nSynthetic is the positive class; {}-fold stratified cross-validation, the same folds for both; each sequence summarised as the mean, sd and last window of each feature and its number of windows.\n",
+        s.folds
+    );
+    md.push_str("| classifier, layout | AUC ± se | folds | real | synthetic |\n|---|---|---|---|---|\n");
+    for (k, layout) in LAYOUTS.iter().enumerate() {
+        md.push_str(&auc_line(&format!("logistic, {}", layout.name()), &d.logistic[k]));
+        md.push_str(&auc_line(&format!("random forest, {}", layout.name()), &d.forest[k].auc));
+    }
+    let _ = writeln!(md, "\nLogistic: {}. Forest: {}.", d.logistic[0].classifier, d.forest[0].auc.classifier);
+}
+
+fn separating_md(md: &mut String, d: &Domain) {
+    md.push_str("\n## The five features that separate best\n\nBy single-feature AUC (each summary entry alone as the score, over every sequence; AUC > 0.5: synthetic higher), head_pose16 summaries:\n\n");
+    md.push_str("| summary feature | AUC | max(AUC, 1-AUC) | real mean ± sd | synthetic mean ± sd |\n|---|---|---|---|---|\n");
+    for s in top_separating(&d.single, 5) {
+        let _ = writeln!(md, "| {} | {:.3} | {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} |", s.feature, s.auc, s.separation, s.real_mean, s.real_sd, s.synthetic_mean, s.synthetic_sd);
+    }
+    md.push_str("\nBy the random forest's permutation importance (fall of its held-out AUC when the entry is shuffled among the held-out sequences, mean over folds), head_pose16:\n\n| summary feature | AUC drop |\n|---|---|\n");
+    for i in d.forest[1].permutation_importance.iter().take(5) {
+        let _ = writeln!(md, "| {} | {:.4} |", i.feature, i.auc_drop);
+    }
+    md.push_str("\nEvery summary feature alone (head_pose16), in order:\n\n| summary feature | AUC | max(AUC, 1-AUC) |\n|---|---|---|\n");
+    for s in &d.single {
+        let _ = writeln!(md, "| {} | {:.3} | {:.3} |", s.feature, s.auc, s.separation);
+    }
+}
+
 fn distances_md(md: &mut String, distances: &[FeatureDistance]) {
     md.push_str("\n## Per-feature distances (real vs synthetic, per class)\n\n");
     md.push_str("W1/sd: Wasserstein-1 distance over windows divided by the real standard deviation; KS: Kolmogorov-Smirnov statistic.\n\n");
@@ -137,42 +359,51 @@ fn distances_md(md: &mut String, distances: &[FeatureDistance]) {
     }
 }
 
-fn auc_line(name: &str, a: &DomainAuc) -> String {
-    format!(
-        "| {name} | {:.3} ± {:.3} | {} | {} | {} |\n",
-        a.auc_mean, a.auc_se, a.folds, a.real_sequences, a.synthetic_sequences
-    )
+fn count(eps: &[Episode]) -> std::collections::BTreeMap<&str, usize> {
+    let mut by = std::collections::BTreeMap::new();
+    for e in eps {
+        *by.entry(e.maneuver.name()).or_default() += 1;
+    }
+    by
+}
+
+fn real_scope(fold: Option<&RealFold>) -> String {
+    match fold {
+        None => "every real event".into(),
+        Some(f) => format!("the real events of drive-grouped fold {} of {} ({} events, {} drives; as `b4c split --folds {}` prints it)", f.fold, f.folds, f.events, f.drives, f.folds),
+    }
 }
 
 pub fn run(a: RealismArgs) -> Result<ExitCode> {
     anyhow::ensure!(a.epochs >= 1, "--epochs must be at least 1");
+    anyhow::ensure!(a.trees >= 1, "--trees must be at least 1");
     let synthetic = load_synthetic(&a)?;
-    let (real, failures) = load_episodes(&SourceArgs { params: a.params.clone(), episodes: None })?;
-    report_failures(&failures);
+    let (real, fold) = load_real(&a)?;
     let model_path = a.model.clone().unwrap_or_else(default_model_path);
     let model = load(&model_path).with_context(|| format!("cannot load the model {}", model_path.display()))?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
 
     // Distances over the widest layout (head pose and the face-13 dims).
     let distances = feature_distances(&real, &synthetic, FeatureLayout::HeadPose16)?;
-    let auc_face13 = domain_auc(&real, &synthetic, FeatureLayout::Face13, a.folds, a.seed)?;
-    let auc_head16 = domain_auc(&real, &synthetic, FeatureLayout::HeadPose16, a.folds, a.seed)?;
+    let d = domain(&a, &real, &synthetic)?;
+    eprintln!("random forests: {:.1} s", d.forest_s);
     let trts = evaluate_episodes(&model, &synthetic, model.threshold())?;
+    let real_ref = real_reference(&model)?;
     let tstr_row = if a.no_tstr { None } else { Some(tstr(&a, &real, &synthetic)?) };
+    let targets = targets(&d, tstr_row.as_ref(), &trts.report, real_ref.as_ref());
 
-    let count = |eps: &[Episode]| {
-        let mut by: std::collections::BTreeMap<&str, usize> = Default::default();
-        for e in eps {
-            *by.entry(e.maneuver.name()).or_default() += 1;
-        }
-        by
-    };
     let json = serde_json::json!({
         "command": super::train::command_line(),
         "setting": SETTING.name(),
+        "real_fold": fold,
         "real_episodes": count(&real),
         "synthetic_episodes": count(&synthetic),
-        "auc": {"face13": auc_face13, "head_pose16": auc_head16},
+        "targets": targets.iter().map(|(k, t)| (k.to_string(), serde_json::to_value(t).unwrap_or_default())).collect::<serde_json::Map<_, _>>(),
+        "auc": {"face13": d.logistic[0], "head_pose16": d.logistic[1]},
+        "forest_auc": {"face13": d.forest[0], "head_pose16": d.forest[1]},
+        "single_feature_auc": d.single,
+        "top_separating": top_separating(&d.single, 5),
+        "real_reference": real_ref,
         "tstr": tstr_row.as_ref().map(|r| serde_json::json!({
             "model": "f-rnn-el", "protocol": "validation (selection on held-out synthetic events)",
             "pr": r.pr.mean, "re": r.re.mean, "f1": r.f1.mean, "ttm_s": r.ttm_s.mean, "fpp": r.fpp.mean,
@@ -191,30 +422,44 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
 
     let mut md = String::from("# b4c realism: synthetic against real episodes\n\n");
     let _ = writeln!(md, "Command: `{}`.\n", super::train::command_line());
-    let _ = writeln!(md, "Real episodes: {:?}. Synthetic episodes: {:?}.\n", count(&real), count(&synthetic));
-    md.push_str("## Summary\n\n| measure | value | target |\n|---|---|---|\n");
-    if let Some(r) = &tstr_row {
-        let _ = writeln!(md, "| TSTR F1 (F-RNN-EL trained on synthetic, `{}`, real events) | {:.3} (Pr {:.3}, Re {:.3}, TTM {:.2} s, fpp {:.3}) | ≥ 0.55 |", SETTING.name(), r.f1.mean, r.pr.mean, r.re.mean, r.ttm_s.mean, r.fpp.mean);
-    }
-    let t = &trts.report;
-    let _ = writeln!(md, "| TRTS F1 (shipped `{}` model on synthetic) | {:.3} (Pr {:.3}, Re {:.3}, TTM {:.2} s, fpp {:.3}) | ≥ 0.60 |", model.card().setting.name(), t.f1_macro, t.pr_macro, t.re_macro, t.ttm_s, t.fpp);
-    let _ = writeln!(md, "| real-vs-synthetic AUC, face13 | {:.3} ± {:.3} | ≤ 0.75 |", auc_face13.auc_mean, auc_face13.auc_se);
-    let _ = writeln!(md, "| real-vs-synthetic AUC, head_pose16 | {:.3} ± {:.3} | ≤ 0.75 |", auc_head16.auc_mean, auc_head16.auc_se);
-    let _ = writeln!(md, "\n## Domain classifier\n\n{}; {}-fold stratified cross-validation, synthetic as the positive class.\n", auc_face13.classifier, auc_face13.folds);
-    md.push_str("| layout | AUC | folds | real | synthetic |\n|---|---|---|---|---|\n");
-    md.push_str(&auc_line("face13", &auc_face13));
-    md.push_str(&auc_line("head_pose16", &auc_head16));
+    let _ = writeln!(md, "Real: {}: {:?}. Synthetic episodes: {:?}.\n", real_scope(fold.as_ref()), count(&real), count(&synthetic));
+    summary_md(&mut md, &targets);
+    anticipator_md(&mut md, tstr_row.as_ref(), &trts.report, real_ref.as_ref(), &model);
+    classifiers_md(&mut md, &d);
+    separating_md(&mut md, &d);
     distances_md(&mut md, &distances);
 
     write_atomically(&a.out.join("realism.json"), (serde_json::to_string_pretty(&json)? + "\n").as_bytes())?;
     write_atomically(&a.out.join("realism.md"), md.as_bytes())?;
+    let passed = targets.iter().filter(|(_, t)| t.pass == Some(true)).count();
     let summary = serde_json::json!({
         "tstr_f1": tstr_row.as_ref().map(|r| r.f1.mean),
         "trts_f1": trts.report.f1_macro,
-        "auc_face13": auc_face13.auc_mean,
-        "auc_head_pose16": auc_head16.auc_mean,
+        "trts_fpp": trts.report.fpp,
+        "real_fpp": real_ref.as_ref().map(|r| r.fpp),
+        "auc_face13": d.logistic[0].auc_mean,
+        "auc_head_pose16": d.logistic[1].auc_mean,
+        "forest_auc_face13": d.forest[0].auc.auc_mean,
+        "forest_auc_head_pose16": d.forest[1].auc.auc_mean,
+        "max_single_feature_auc": top_separating(&d.single, 1).first().map(|s| s.separation),
+        "targets_passed": passed,
+        "targets": targets.len(),
         "out": a.out.display().to_string(),
     });
     println!("{summary}");
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::published_fold_of;
+
+    #[test]
+    fn the_published_fold_a_card_names() {
+        assert_eq!(published_fold_of("brain4cars folds/all_new_features/fold_1"), Some("all_new_features/fold_1"));
+        assert_eq!(published_fold_of("brain4cars params, drive-grouped"), None);
+        assert_eq!(published_fold_of("brain4cars folds/all/fold_x"), None);
+        assert_eq!(published_fold_of("brain4cars folds//fold_1"), None);
+        assert_eq!(published_fold_of("brain4cars folds/../fold_1"), None);
+    }
 }
