@@ -308,6 +308,94 @@ fn synthetic_episodes_through_eval_and_realism() {
     assert_eq!(f64_of(&line, "tstr_f1"), f64_of(&r["tstr"], "f1"));
     let md = std::fs::read_to_string(out.join("realism.md")).unwrap();
     assert!(md.contains("## Summary") && md.contains("## Domain classifier") && md.contains("| end_action | euler_x |"), "{md}");
+    check_realism_targets(&r, &line);
+    check_real_fold(&data, &ds, tmp.path());
+}
+
+fn shipped_card() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("anticipator/models/f-rnn-el.json")
+}
+
+/// realism.json's stricter half: the forest beside the logistic model,
+/// each summary feature alone, and the eight targets, each verdict the one
+/// its figure and bound give.
+fn check_realism_targets(r: &Value, line: &Value) {
+    for layout in ["face13", "head_pose16"] {
+        let rf = &r["forest_auc"][layout];
+        assert_eq!(rf["per_fold"].as_array().expect("per_fold").len(), 2, "{rf}");
+        assert!((0.0..=1.0).contains(&f64_of(rf, "auc_mean")), "{rf}");
+        assert_eq!(f64_of(line, &format!("forest_auc_{layout}")), f64_of(rf, "auc_mean"));
+        // One importance per summary entry: 3 per feature and the length.
+        let dims = if layout == "face13" { 13 } else { 16 };
+        assert_eq!(rf["permutation_importance"].as_array().expect("importances").len(), 3 * dims + 1, "{rf}");
+    }
+    let single = r["single_feature_auc"].as_array().expect("single_feature_auc");
+    assert_eq!(single.len(), 3 * 16 + 1);
+    assert_eq!(single.last().unwrap()["feature"], "windows");
+    for s in single {
+        let a = f64_of(s, "auc");
+        assert!(close(f64_of(s, "separation"), a.max(1.0 - a)), "{s}");
+    }
+    let best = single.iter().map(|s| f64_of(s, "separation")).fold(0.0, f64::max);
+    let top = r["top_separating"].as_array().expect("top_separating");
+    assert_eq!(top.len(), 5);
+    assert_eq!(f64_of(&top[0], "separation"), best);
+    assert!(top.windows(2).all(|w| f64_of(&w[0], "separation") >= f64_of(&w[1], "separation")), "{top:?}");
+    // The shipped model's real reference is `b4c eval`'s fold-1 figure, as
+    // its card recorded it.
+    let card: Value = serde_json::from_str(&std::fs::read_to_string(shipped_card()).unwrap()).unwrap();
+    assert!(close(f64_of(&r["real_reference"], "f1"), f64_of(&card["metrics"], "test.f1")), "{}", r["real_reference"]);
+    assert!(close(f64_of(&r["real_reference"], "fpp"), f64_of(&card["metrics"], "test.fpp")), "{}", r["real_reference"]);
+    let t = &r["targets"];
+    let keys: Vec<&str> = t.as_object().expect("targets").keys().map(String::as_str).collect();
+    assert_eq!(keys.len(), 8, "{t}");
+    let check = |key: &str, value: f64, at_most: Option<f64>, at_least: Option<f64>| {
+        assert!(close(f64_of(&t[key], "value"), value), "{key}: {}", t[key]);
+        let pass = at_most.is_none_or(|b| value <= b) && at_least.is_none_or(|b| value >= b);
+        assert_eq!(t[key]["pass"].as_bool(), Some(pass), "{key}: {}", t[key]);
+    };
+    check("logistic_auc_face13", f64_of(&r["auc"]["face13"], "auc_mean"), Some(0.70), None);
+    check("logistic_auc_head_pose16", f64_of(&r["auc"]["head_pose16"], "auc_mean"), Some(0.70), None);
+    check("forest_auc_face13", f64_of(&r["forest_auc"]["face13"], "auc_mean"), Some(0.80), None);
+    check("forest_auc_head_pose16", f64_of(&r["forest_auc"]["head_pose16"], "auc_mean"), Some(0.80), None);
+    check("max_single_feature_auc", best, Some(0.65), None);
+    check("tstr_f1", f64_of(&r["tstr"], "f1"), None, Some(0.70));
+    check("trts_f1", f64_of(&r["trts"], "f1"), None, Some(0.78));
+    check("trts_fpp_gap", (f64_of(&r["trts"], "fpp") - f64_of(&r["real_reference"], "fpp")).abs(), Some(0.05), None);
+    assert_eq!(u64_of(line, "targets_passed"), t.as_object().unwrap().values().filter(|v| v["pass"] == true).count() as u64);
+}
+
+/// `--real-fold K` keeps exactly the events `b4c split` puts in its fold K
+/// (printed 1-based), and the same command writes the same bytes twice.
+fn check_real_fold(data: &Path, ds: &Path, tmp: &Path) {
+    let params = data.join("params");
+    let split_file = tmp.join("split.json");
+    let o = run(&["split", "--params", params.to_str().unwrap(), "--folds", "3", "--out", split_file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let split: Value = serde_json::from_str(&std::fs::read_to_string(&split_file).unwrap()).unwrap();
+    let mut want: std::collections::BTreeMap<String, u64> = Default::default();
+    for a in split["assignments"].as_array().expect("assignments").iter().filter(|a| a["fold"] == 1) {
+        *want.entry(a["maneuver"].as_str().expect("maneuver").to_string()).or_default() += 1;
+    }
+    let out = tmp.join("realism-fold");
+    let args = [
+        "realism", "--synthetic", ds.to_str().unwrap(), "--params", params.to_str().unwrap(), "--out", out.to_str().unwrap(),
+        "--folds", "2", "--trees", "10", "--no-tstr", "--real-fold", "2", "--real-folds", "3",
+    ];
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let first = std::fs::read(out.join("realism.json")).unwrap();
+    let r: Value = serde_json::from_slice(&first).unwrap();
+    let got: std::collections::BTreeMap<String, u64> =
+        r["real_episodes"].as_object().expect("counts").iter().map(|(k, n)| (k.clone(), n.as_u64().unwrap())).collect();
+    assert_eq!(got, want, "fold 2 of 3 is the split's \"fold\": 1");
+    assert_eq!((u64_of(&r["real_fold"], "fold"), u64_of(&r["real_fold"], "events")), (2, want.values().sum::<u64>()), "{}", r["real_fold"]);
+    assert_eq!(r["targets"]["tstr_f1"]["pass"], Value::Null, "TSTR skipped: not measured");
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(first == std::fs::read(out.join("realism.json")).unwrap(), "a second run wrote other bytes");
+    let bad = run(&["realism", "--synthetic", ds.to_str().unwrap(), "--out", out.to_str().unwrap(), "--no-tstr", "--real-fold", "4", "--real-folds", "3"]);
+    assert!(!bad.status.success() && stderr(&bad).contains("folds are numbered 1 to 3"), "{}", stderr(&bad));
 }
 
 #[test]

@@ -377,6 +377,10 @@ fn real_scope(fold: Option<&RealFold>) -> String {
 pub fn run(a: RealismArgs) -> Result<ExitCode> {
     anyhow::ensure!(a.epochs >= 1, "--epochs must be at least 1");
     anyhow::ensure!(a.trees >= 1, "--trees must be at least 1");
+    if let Some(k) = a.real_fold {
+        // Before the slow loading: the same check real_fold makes.
+        anyhow::ensure!((1..=a.real_folds).contains(&k), "--real-fold {k}: folds are numbered 1 to {}", a.real_folds);
+    }
     let synthetic = load_synthetic(&a)?;
     let (real, fold) = load_real(&a)?;
     let model_path = a.model.clone().unwrap_or_else(default_model_path);
