@@ -56,8 +56,9 @@ enum Command {
     Bench(cmd::bench::BenchCommand),
     /// Fit a driver profile (head, cues, camera, tracker) to the real params events.
     Calibrate(cmd::calibrate::CalibrateArgs),
-    /// Compare synthetic episodes with the real ones: feature distances, a
-    /// real-vs-synthetic classifier's AUC, TSTR and TRTS (JSON + Markdown).
+    /// Compare synthetic episodes with the real ones: feature distances,
+    /// logistic and random-forest real-vs-synthetic AUCs, each feature's AUC
+    /// alone, TSTR and TRTS, against issue 18's targets (JSON + Markdown).
     Realism(cmd::realism::RealismArgs),
     /// Regression suites: run scenario cases against metric bounds (table, JUnit XML), or bless the bounds.
     #[command(subcommand)]

@@ -308,7 +308,7 @@ fn synthetic_episodes_through_eval_and_realism() {
     assert_eq!(f64_of(&line, "tstr_f1"), f64_of(&r["tstr"], "f1"));
     let md = std::fs::read_to_string(out.join("realism.md")).unwrap();
     assert!(md.contains("## Summary") && md.contains("## Domain classifier") && md.contains("| end_action | euler_x |"), "{md}");
-    check_realism_targets(&r, &line);
+    check_realism_targets(&r, &line, &data.join("params"));
     check_real_fold(&data, &ds, tmp.path());
 }
 
@@ -319,7 +319,7 @@ fn shipped_card() -> std::path::PathBuf {
 /// realism.json's stricter half: the forest beside the logistic model,
 /// each summary feature alone, and the eight targets, each verdict the one
 /// its figure and bound give.
-fn check_realism_targets(r: &Value, line: &Value) {
+fn check_realism_targets(r: &Value, line: &Value, params: &Path) {
     for layout in ["face13", "head_pose16"] {
         let rf = &r["forest_auc"][layout];
         assert_eq!(rf["per_fold"].as_array().expect("per_fold").len(), 2, "{rf}");
@@ -346,6 +346,14 @@ fn check_realism_targets(r: &Value, line: &Value) {
     let card: Value = serde_json::from_str(&std::fs::read_to_string(shipped_card()).unwrap()).unwrap();
     assert!(close(f64_of(&r["real_reference"], "f1"), f64_of(&card["metrics"], "test.f1")), "{}", r["real_reference"]);
     assert!(close(f64_of(&r["real_reference"], "fpp"), f64_of(&card["metrics"], "test.fpp")), "{}", r["real_reference"]);
+    // The same model through our extractor on the real events is what
+    // `eval --params` prints.
+    let o = run(&["eval", "--params", params.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let on_real = json_line(&o);
+    for key in ["f1", "fpp", "pr", "re"] {
+        assert_eq!(f64_of(&r["real_extractor"], key), f64_of(&on_real, key), "{key}: {}", r["real_extractor"]);
+    }
     let t = &r["targets"];
     let keys: Vec<&str> = t.as_object().expect("targets").keys().map(String::as_str).collect();
     assert_eq!(keys.len(), 8, "{t}");

@@ -288,19 +288,32 @@ fn summary_md(md: &mut String, targets: &[(&str, Target)]) {
     }
 }
 
-fn anticipator_md(md: &mut String, tstr: Option<&PaperRow>, trts: &anticipator::scoring::Report, real: Option<&RealReference>, model: &Model) {
+/// The anticipator's runs the report sets side by side.
+struct Runs<'a> {
+    model: &'a Model,
+    tstr: Option<&'a PaperRow>,
+    trts: &'a anticipator::scoring::Report,
+    real: Option<&'a RealReference>,
+    /// The model on the real events through our extractor, its training
+    /// events among them.
+    real_extractor: &'a anticipator::scoring::Report,
+}
+
+fn anticipator_md(md: &mut String, r: &Runs<'_>) {
     md.push_str("\n## The anticipator, real against synthetic\n\n| run | events | F1 | Pr | Re | TTM (s) | fpp |\n|---|---|---|---|---|---|---|\n");
-    let row = |md: &mut String, name: &str, n: u64, f1: f64, pr: f64, re: f64, ttm: f64, fpp: f64| {
+    let mut row = |name: &str, n: u64, f1: f64, pr: f64, re: f64, ttm: f64, fpp: f64| {
         let _ = writeln!(md, "| {name} | {n} | {f1:.3} | {pr:.3} | {re:.3} | {ttm:.2} | {fpp:.3} |");
     };
-    if let Some(r) = real {
-        row(md, &format!("model on real events it was not trained on ({})", r.source), r.events, r.f1, r.pr, r.re, r.ttm_s, r.fpp);
+    if let Some(x) = r.real {
+        row(&format!("model on real events it was not trained on ({})", x.source), x.events, x.f1, x.pr, x.re, x.ttm_s, x.fpp);
     }
-    let name = format!("TRTS: the `{}` model on synthetic, threshold {}", model.card().setting.name(), model.threshold());
-    row(md, &name, trts.events, trts.f1_macro, trts.pr_macro, trts.re_macro, trts.ttm_s, trts.fpp);
-    if let Some(r) = tstr {
-        let n = r.per_fold.first().map_or(0, |f| f.test_events as u64);
-        row(md, "TSTR: F-RNN-EL trained on synthetic, on the real events", n, r.f1.mean, r.pr.mean, r.re.mean, r.ttm_s.mean, r.fpp.mean);
+    let x = r.real_extractor;
+    row("model on the real events through our extractor (its training events among them: optimistic)", x.events, x.f1_macro, x.pr_macro, x.re_macro, x.ttm_s, x.fpp);
+    let x = r.trts;
+    row(&format!("TRTS: the `{}` model on synthetic, threshold {}", r.model.card().setting.name(), r.model.threshold()), x.events, x.f1_macro, x.pr_macro, x.re_macro, x.ttm_s, x.fpp);
+    if let Some(x) = r.tstr {
+        let n = x.per_fold.first().map_or(0, |f| f.test_events as u64);
+        row("TSTR: F-RNN-EL trained on synthetic, on the real events", n, x.f1.mean, x.pr.mean, x.re.mean, x.ttm_s.mean, x.fpp.mean);
     }
 }
 
@@ -393,6 +406,7 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     eprintln!("random forests: {:.1} s", d.forest_s);
     let trts = evaluate_episodes(&model, &synthetic, model.threshold())?;
     let real_ref = real_reference(&model)?;
+    let real_extractor = evaluate_episodes(&model, &real, model.threshold())?;
     let tstr_row = if a.no_tstr { None } else { Some(tstr(&a, &real, &synthetic)?) };
     let targets = targets(&d, tstr_row.as_ref(), &trts.report, real_ref.as_ref());
 
@@ -408,6 +422,11 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
         "single_feature_auc": d.single,
         "top_separating": top_separating(&d.single, 5),
         "real_reference": real_ref,
+        "real_extractor": {
+            "note": "the model on the real events through our extractor, its training events among them (optimistic)",
+            "pr": real_extractor.report.pr_macro, "re": real_extractor.report.re_macro, "f1": real_extractor.report.f1_macro,
+            "ttm_s": real_extractor.report.ttm_s, "fpp": real_extractor.report.fpp, "events": real_extractor.report.events,
+        },
         "tstr": tstr_row.as_ref().map(|r| serde_json::json!({
             "model": "f-rnn-el", "protocol": "validation (selection on held-out synthetic events)",
             "pr": r.pr.mean, "re": r.re.mean, "f1": r.f1.mean, "ttm_s": r.ttm_s.mean, "fpp": r.fpp.mean,
@@ -428,7 +447,8 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     let _ = writeln!(md, "Command: `{}`.\n", super::train::command_line());
     let _ = writeln!(md, "Real: {}: {:?}. Synthetic episodes: {:?}.\n", real_scope(fold.as_ref()), count(&real), count(&synthetic));
     summary_md(&mut md, &targets);
-    anticipator_md(&mut md, tstr_row.as_ref(), &trts.report, real_ref.as_ref(), &model);
+    let runs = Runs { model: &model, tstr: tstr_row.as_ref(), trts: &trts.report, real: real_ref.as_ref(), real_extractor: &real_extractor.report };
+    anticipator_md(&mut md, &runs);
     classifiers_md(&mut md, &d);
     separating_md(&mut md, &d);
     distances_md(&mut md, &distances);
