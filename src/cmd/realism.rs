@@ -325,7 +325,7 @@ fn classifiers_md(md: &mut String, d: &Domain) {
     let s = &d.logistic[0];
     let _ = writeln!(
         md,
-        "\n## Domain classifiers\n\nSynthetic is the positive class; {}-fold stratified cross-validation, the same folds for both; each sequence summarised as the mean, sd and last window of each feature and its number of windows.\n",
+        "\n## Domain classifiers\n\nSynthetic is the positive class; {}-fold cross-validation, each drive on one side (real: the `<date>_<time>` prefix; generated: seed and scenario), the same folds for both; each sequence summarised as the mean, sd and last window of each feature and its number of windows.\n",
         s.folds
     );
     md.push_str("| classifier, layout | AUC ± se | folds | real | synthetic |\n|---|---|---|---|---|\n");

@@ -1,10 +1,12 @@
 //! Real against synthetic sequences: how well a classifier trained on
 //! summary vectors ([`super::summary`]) tells the domains apart on held-out
-//! ones. Two classifiers on the same stratified folds: an L2 logistic
+//! ones. Two classifiers on the same drive-grouped folds: an L2 logistic
 //! regression (what a linear combination of small differences reaches) and
 //! a random forest (interactions and thresholds a linear model misses).
 //! Synthetic is the positive class; 0.5 means the domains cannot be told
 //! apart.
+
+use std::collections::BTreeMap;
 
 use serde::Serialize;
 use smartcore::ensemble::random_forest_classifier::{RandomForestClassifier, RandomForestClassifierParameters};
@@ -37,27 +39,40 @@ struct CvFold {
     test_real: Vec<Vec<f64>>,
 }
 
-/// Fold of each of `n` items: a seeded shuffle dealt round-robin, so fold
-/// sizes differ by at most one.
-fn deal(n: usize, folds: usize, rng: &mut SplitMix64) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..n).collect();
-    rng.shuffle(&mut idx);
-    let mut fold = vec![0; n];
-    for (pos, &i) in idx.iter().enumerate() {
-        fold[i] = pos % folds;
+/// Fold of each item, whole drives at a time: the drives in a seeded
+/// order, each into the fold holding the fewest items so far (ties to the
+/// lower fold), so folds stay near equal in size.
+fn deal(drives: &[String], folds: usize, rng: &mut SplitMix64) -> Vec<usize> {
+    let mut size: BTreeMap<&str, usize> = BTreeMap::new();
+    for d in drives {
+        *size.entry(d.as_str()).or_default() += 1;
     }
-    fold
+    let mut order: Vec<(&str, usize)> = size.into_iter().collect();
+    rng.shuffle(&mut order);
+    let mut filled = vec![0usize; folds];
+    let mut fold_of: BTreeMap<&str, usize> = BTreeMap::new();
+    for (drive, n) in order {
+        let f = (0..folds).min_by_key(|&f| (filled[f], f)).unwrap_or(0);
+        filled[f] += n;
+        fold_of.insert(drive, f);
+    }
+    drives.iter().map(|d| fold_of.get(d.as_str()).copied().unwrap_or(0)).collect()
 }
 
-/// Stratified folds (each domain dealt on its own); the same seed gives
-/// both classifiers the same folds.
+fn drive_count(drives: &[String]) -> usize {
+    drives.iter().collect::<std::collections::BTreeSet<_>>().len()
+}
+
+/// Folds grouped by drive and dealt per domain (so each fold holds both);
+/// the same seed gives both classifiers the same folds.
 fn cv_folds(seq: &Sequences, folds: usize, seed: u64) -> Result<Vec<CvFold>, RealismError> {
-    if seq.real.len() < folds || seq.synthetic.len() < folds {
-        return Err(RealismError::TooFew { folds, real: seq.real.len(), synthetic: seq.synthetic.len() });
+    let (real_drives, synthetic_drives) = (drive_count(&seq.real_drives), drive_count(&seq.synthetic_drives));
+    if real_drives < folds || synthetic_drives < folds {
+        return Err(RealismError::TooFew { folds, real: real_drives, synthetic: synthetic_drives });
     }
     let mut rng = SplitMix64::new(seed ^ 0x0a0c_5ea1);
-    let real_fold = deal(seq.real.len(), folds, &mut rng);
-    let synth_fold = deal(seq.synthetic.len(), folds, &mut rng);
+    let real_fold = deal(&seq.real_drives, folds, &mut rng);
+    let synth_fold = deal(&seq.synthetic_drives, folds, &mut rng);
     let part = |rows: &[Vec<f64>], of: &[usize], f: usize, held: bool| -> Vec<Vec<f64>> {
         rows.iter().zip(of).filter(|(_, &k)| (k == f) == held).map(|(x, _)| x.clone()).collect()
     };
@@ -264,7 +279,7 @@ mod tests {
         };
         let real = (0..n).map(|_| row(false)).collect();
         let synthetic = (0..n).map(|_| row(true)).collect();
-        Sequences { names: (0..d).map(|k| format!("f{k}")).collect(), real, synthetic }
+        Sequences::ungrouped((0..d).map(|k| format!("f{k}")).collect(), real, synthetic)
     }
 
     #[test]
@@ -301,6 +316,37 @@ mod tests {
         let cfg = ForestConfig { trees: 20, ..Default::default() };
         assert_eq!(forest_auc(&s, 4, 2, &cfg).unwrap(), forest_auc(&s, 4, 2, &cfg).unwrap());
         assert_eq!(logistic_auc(&s, 4, 2).unwrap(), logistic_auc(&s, 4, 2).unwrap());
+    }
+
+    /// `drives` drives per domain of `per_drive` sequences each, a drive
+    /// being a random point in 3 dimensions plus small noise: the domains
+    /// draw their drives alike, so only drive identity tells them apart.
+    fn clustered(drives: usize, per_drive: usize, grouped: bool) -> Sequences {
+        let mut rng = SplitMix64::new(9);
+        let mut domain = |tag: &str| -> (Vec<Vec<f64>>, Vec<String>) {
+            let mut rows = Vec::new();
+            let mut ids = Vec::new();
+            for d in 0..drives {
+                let centre: Vec<f64> = (0..3).map(|_| 2.0 * rng.uniform() - 1.0).collect();
+                for i in 0..per_drive {
+                    rows.push(centre.iter().map(|c| c + 0.02 * (rng.uniform() - 0.5)).collect());
+                    ids.push(if grouped { format!("{tag}{d}") } else { format!("{tag}{d}_{i}") });
+                }
+            }
+            (rows, ids)
+        };
+        let (real, real_drives) = domain("r");
+        let (synthetic, synthetic_drives) = domain("s");
+        Sequences { names: vec!["a".into(), "b".into(), "c".into()], real, synthetic, real_drives, synthetic_drives }
+    }
+
+    #[test]
+    fn grouped_folds_keep_a_classifier_from_winning_by_recognising_drives() {
+        let cfg = ForestConfig { trees: 30, ..Default::default() };
+        let split_drives = forest_auc(&clustered(20, 8, false), 5, 1, &cfg).unwrap().auc.auc_mean;
+        let whole_drives = forest_auc(&clustered(20, 8, true), 5, 1, &cfg).unwrap().auc.auc_mean;
+        assert!(split_drives > 0.9, "drives on both sides: {split_drives}");
+        assert!(whole_drives < 0.7, "whole drives held out: {whole_drives}");
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub enum RealismError {
     NoWindows { domain: &'static str },
     #[error("{domain} episode `{episode}`: summary feature {feature} is not finite")]
     NotFinite { domain: &'static str, episode: String, feature: String },
-    #[error("too few sequences for {folds}-fold cross-validation: {real} real, {synthetic} synthetic (need at least {folds} of each)")]
+    #[error("too few drives for {folds}-fold cross-validation: {real} real, {synthetic} synthetic (need at least {folds} of each)")]
     TooFew { folds: usize, real: usize, synthetic: usize },
     #[error("the domain classifier failed: {0}")]
     Classifier(String),

@@ -48,11 +48,11 @@ mod tests {
 
     #[test]
     fn identical_entries_are_at_chance_disjoint_ones_fully_apart_either_way() {
-        let seq = Sequences {
-            names: vec!["same".into(), "higher".into(), "lower".into()],
-            real: (0..10).map(|i| vec![f64::from(i), f64::from(i), f64::from(i) + 100.0]).collect(),
-            synthetic: (0..10).map(|i| vec![f64::from(i), f64::from(i) + 100.0, f64::from(i)]).collect(),
-        };
+        let seq = Sequences::ungrouped(
+            vec!["same".into(), "higher".into(), "lower".into()],
+            (0..10).map(|i| vec![f64::from(i), f64::from(i), f64::from(i) + 100.0]).collect(),
+            (0..10).map(|i| vec![f64::from(i), f64::from(i) + 100.0, f64::from(i)]).collect(),
+        );
         let a = single_feature_aucs(&seq);
         assert_eq!((a[0].auc, a[0].separation), (0.5, 0.5));
         assert_eq!((a[1].auc, a[1].separation), (1.0, 1.0));

@@ -5,6 +5,7 @@
 
 use super::{feature_names, mean_sd, windows_of, RealismError};
 use crate::features::FeatureLayout;
+use crate::episode::drive_id_of;
 use crate::Episode;
 
 /// Names of the summary vector's entries, in order: `<feature>.mean`,
@@ -32,38 +33,52 @@ fn summary_vector(windows: &[Vec<f32>]) -> Vec<f64> {
     v
 }
 
-/// The summary vectors of both domains in one layout.
+/// The summary vectors of both domains in one layout, with the drive of
+/// each sequence (the `<date>_<time>` prefix of a real event, the seed and
+/// scenario of a generated one): cross-validation keeps a drive on one side
+/// so that a classifier cannot win by recognising a drive it trained on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sequences {
     pub names: Vec<String>,
     pub real: Vec<Vec<f64>>,
     pub synthetic: Vec<Vec<f64>>,
+    pub real_drives: Vec<String>,
+    pub synthetic_drives: Vec<String>,
 }
 
-fn summaries(episodes: &[Episode], layout: FeatureLayout, domain: &'static str, names: &[String]) -> Result<Vec<Vec<f64>>, RealismError> {
-    let rows: Vec<Vec<f64>> = windows_of(episodes, layout)
-        .iter()
-        .map(|(id, _, w)| {
-            let v = summary_vector(w);
-            // A NaN would silently rank last in every AUC: name it instead.
-            match v.iter().position(|x| !x.is_finite()) {
-                Some(k) => Err(RealismError::NotFinite { domain, episode: id.to_string(), feature: names[k].clone() }),
-                None => Ok(v),
-            }
-        })
-        .collect::<Result<_, _>>()?;
+type Rows = (Vec<Vec<f64>>, Vec<String>);
+
+fn summaries(episodes: &[Episode], layout: FeatureLayout, domain: &'static str, names: &[String]) -> Result<Rows, RealismError> {
+    let mut rows = Vec::new();
+    let mut drives = Vec::new();
+    for (id, _, w) in windows_of(episodes, layout) {
+        let v = summary_vector(&w);
+        // A NaN would silently rank last in every AUC: name it instead.
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(RealismError::NotFinite { domain, episode: id.to_string(), feature: names[k].clone() });
+        }
+        rows.push(v);
+        drives.push(drive_id_of(id).to_string());
+    }
     if rows.is_empty() {
         return Err(RealismError::NoWindows { domain });
     }
-    Ok(rows)
+    Ok((rows, drives))
 }
 
 impl Sequences {
     pub fn new(real: &[Episode], synthetic: &[Episode], layout: FeatureLayout) -> Result<Sequences, RealismError> {
         let names = summary_names(layout);
-        let real = summaries(real, layout, "real", &names)?;
-        let synthetic = summaries(synthetic, layout, "synthetic", &names)?;
-        Ok(Sequences { names, real, synthetic })
+        let (real, real_drives) = summaries(real, layout, "real", &names)?;
+        let (synthetic, synthetic_drives) = summaries(synthetic, layout, "synthetic", &names)?;
+        Ok(Sequences { names, real, synthetic, real_drives, synthetic_drives })
+    }
+
+    /// Summaries each of its own drive.
+    pub fn ungrouped(names: Vec<String>, real: Vec<Vec<f64>>, synthetic: Vec<Vec<f64>>) -> Sequences {
+        let own = |rows: &[Vec<f64>], tag: &str| (0..rows.len()).map(|i| format!("{tag}{i}")).collect();
+        let (real_drives, synthetic_drives) = (own(&real, "r"), own(&synthetic, "s"));
+        Sequences { names, real, synthetic, real_drives, synthetic_drives }
     }
 
     /// The value of summary entry `k` over each domain's sequences.
