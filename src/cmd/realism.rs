@@ -177,36 +177,50 @@ fn published_fold_of(data: &str) -> Option<&str> {
     (is_name && fold.strip_prefix("fold_").is_some_and(|k| k.parse::<usize>().is_ok())).then_some(rest)
 }
 
-fn real_reference(model: &Model) -> Result<Option<RealReference>> {
-    let card = model.card();
-    let Some(rel) = published_fold_of(&card.provenance.data) else {
-        // Not trained on a published fold: its card's own test figures, if any.
-        let m = &card.metrics;
-        let get = |k: &str| m.get(&format!("test.{k}")).copied();
-        return Ok(match (get("f1"), get("fpp")) {
-            (Some(f1), Some(fpp)) => Some(RealReference {
-                source: format!("model card test.* ({})", card.provenance.data),
-                events: get("events").unwrap_or(0.0) as u64,
-                pr: get("pr").unwrap_or(f64::NAN),
-                re: get("re").unwrap_or(f64::NAN),
-                f1,
-                ttm_s: get("ttm_s").unwrap_or(f64::NAN),
-                fpp,
-            }),
-            _ => None,
-        });
-    };
+/// The card's own test figures, if it has them; `why` says why these.
+fn card_reference(card: &anticipator::model::ModelCard, why: &str) -> Option<RealReference> {
+    let get = |k: &str| card.metrics.get(&format!("test.{k}")).copied();
+    let (f1, fpp) = (get("f1")?, get("fpp")?);
+    Some(RealReference {
+        source: format!("model card test.* ({why})"),
+        events: get("events").unwrap_or(0.0) as u64,
+        pr: get("pr").unwrap_or(f64::NAN),
+        re: get("re").unwrap_or(f64::NAN),
+        f1,
+        ttm_s: get("ttm_s").unwrap_or(f64::NAN),
+        fpp,
+    })
+}
+
+/// The model scored on the test side of published fold `rel`.
+fn fold_reference(model: &Model, rel: &str) -> Result<RealReference> {
+    let setting = model.card().setting;
     let dir = data_dir::or_default(None, "folds")?.join(rel);
     data_dir::require_dir(&dir, "the model's published fold")?;
     let fold = read_fold(&dir)?;
-    let events = events_from_split(&fold.test, card.setting).map_err(anyhow::Error::msg)?;
+    let events = events_from_split(&fold.test, setting).map_err(anyhow::Error::msg)?;
     let probs = events
         .iter()
         .enumerate()
         .map(|(i, e)| model.sequence(&e.features).map(|p| (p, e.actual)).with_context(|| format!("{}: test event {i}", dir.display())))
         .collect::<Result<Vec<_>>>()?;
-    let r = score(&probs, card.setting.classes(), model.threshold())?;
-    Ok(Some(RealReference { source: format!("folds/{rel} test side"), events: r.events, pr: r.pr_macro, re: r.re_macro, f1: r.f1_macro, ttm_s: r.ttm_s, fpp: r.fpp }))
+    let r = score(&probs, setting.classes(), model.threshold())?;
+    Ok(RealReference { source: format!("folds/{rel} test side"), events: r.events, pr: r.pr_macro, re: r.re_macro, f1: r.f1_macro, ttm_s: r.ttm_s, fpp: r.fpp })
+}
+
+fn real_reference(model: &Model) -> Option<RealReference> {
+    let card = model.card();
+    let Some(rel) = published_fold_of(&card.provenance.data) else {
+        return card_reference(card, &format!("trained on {}", card.provenance.data));
+    };
+    match fold_reference(model, rel) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            // The report is still worth writing; the source says which figure it holds.
+            eprintln!("warning: cannot score the model on folds/{rel}: {e:#}; using its card's test figures");
+            card_reference(card, &format!("folds/{rel} not scored: {e:#}"))
+        }
+    }
 }
 
 /// The domain classifiers and single-feature figures.
@@ -405,7 +419,7 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     let d = domain(&a, &real, &synthetic)?;
     eprintln!("random forests: {:.1} s", d.forest_s);
     let trts = evaluate_episodes(&model, &synthetic, model.threshold())?;
-    let real_ref = real_reference(&model)?;
+    let real_ref = real_reference(&model);
     let real_extractor = evaluate_episodes(&model, &real, model.threshold())?;
     let tstr_row = if a.no_tstr { None } else { Some(tstr(&a, &real, &synthetic)?) };
     let targets = targets(&d, tstr_row.as_ref(), &trts.report, real_ref.as_ref());
