@@ -33,7 +33,7 @@ const COMMANDS: &[(&str, &[&str])] = &[
     ("bench baselines", &["--folds", "--baselines"]),
     ("bench generate", &["--episodes", "--full-episodes", "--jobs", "--work-dir", "--seed"]),
     ("calibrate", &["--params", "--episodes", "--base", "--out", "--report"]),
-    ("realism", &["--params", "--synthetic", "--run", "--out", "--model", "--epochs", "--folds", "--seed", "--no-tstr"]),
+    ("realism", &["--params", "--synthetic", "--run", "--out", "--model", "--epochs", "--folds", "--trees", "--real-fold", "--real-folds", "--seed", "--no-tstr"]),
     ("suite", &[]),
     ("suite run", &["--jobs", "--out", "--model", "--reuse", "--junit"]),
     ("suite bless", &["--from", "--margin", "--dry-run"]),
