@@ -211,6 +211,7 @@ fn outputs_that_cannot_be_written_are_named() {
         vec!["run".into(), "--out".into(), under("run.mcap"), "--duration-s".into(), "5".into()],
         vec!["generate".into(), "--episodes".into(), "4".into(), "--out".into(), under("ds")],
         vec!["train".into(), "--setting".into(), "lane".into(), "--model".into(), "f-rnn-el".into(), "--epochs".into(), "300".into(), "--out".into(), under("m.safetensors")],
+        vec!["realism".into(), "--synthetic".into(), tmp.path().display().to_string(), "--out".into(), under("r")],
         vec!["stress".into(), "--sweep".into(), "cue-lead-s=1,2".into(), "--episodes".into(), "4".into(), "--out".into(), under("s")],
     ];
     for args in cases {

@@ -408,11 +408,11 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
         // Before the slow loading: the same check real_fold makes.
         anyhow::ensure!((1..=a.real_folds).contains(&k), "--real-fold {k}: folds are numbered 1 to {}", a.real_folds);
     }
+    crate::out_dir::create(&a.out)?;
     let synthetic = load_synthetic(&a)?;
     let (real, fold) = load_real(&a)?;
     let model_path = a.model.clone().unwrap_or_else(default_model_path);
     let model = load(&model_path).with_context(|| format!("cannot load the model {}", model_path.display()))?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
 
     // Distances over the widest layout (head pose and the face-13 dims).
     let distances = feature_distances(&real, &synthetic, FeatureLayout::HeadPose16)?;
