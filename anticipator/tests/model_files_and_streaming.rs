@@ -228,3 +228,31 @@ fn the_shipped_anticipator_loads_and_fits_the_simulator_features() {
     let p = model.step(&mut state, &[0.1; 16]).unwrap();
     assert_eq!(p.len(), 6);
 }
+
+/// Fine-tuning (`TrainConfig::init`) starts from the given weights: its
+/// first epoch's loss is the given model's loss on the data (the loss is
+/// taken before the first step), not a fresh seeded net's; a model of
+/// another setting is refused.
+#[test]
+fn fine_tuning_starts_from_the_given_weights() {
+    let data = synthetic(60, 9);
+    let first_loss = |cfg: &TrainConfig| {
+        let mut first = None;
+        train(cfg, &data, &mut |e, l| if e == 1 { first = Some(l) }, &mut |_| Ok(())).unwrap();
+        first.unwrap()
+    };
+    let pretrained = quick(ModelKind::FRnnEl, 1, 7);
+    let mut cfg = TrainConfig::new(ModelKind::FRnnEl, Setting::Lane);
+    cfg.epochs = 2;
+    cfg.threads = 1;
+    let scratch = first_loss(&cfg);
+    cfg.init = Some(pretrained.clone());
+    let tuned = first_loss(&cfg);
+    let (expected, _) = anticipator::train::loss_and_gradient(&pretrained.members()[0], &data, Setting::Lane, true).unwrap();
+    assert!((tuned - expected).abs() <= 1e-9 * expected.abs(), "first fine-tuning loss {tuned} is not the given model's {expected}");
+    assert!((tuned - scratch).abs() > 1e-6, "fine-tuning began where a scratch run does ({scratch})");
+    let mut other = TrainConfig::new(ModelKind::FRnnEl, Setting::Turns);
+    other.init = Some(pretrained);
+    let err = train(&other, &data, &mut |_, _| {}, &mut |_| Ok(())).unwrap_err().to_string();
+    assert!(err.contains("lane setting") && err.contains("turns setting"), "{err}");
+}

@@ -32,6 +32,9 @@ pub enum TrainError {
     Model(#[from] ModelError),
     #[error("{0}")]
     Callback(String),
+    /// Fine-tuning from a model of another network or setting.
+    #[error("cannot start from the given model: {0}")]
+    Init(String),
 }
 
 /// Hyper-parameters of one training run.
@@ -54,6 +57,11 @@ pub struct TrainConfig {
     pub checkpoint_every: usize,
     /// Worker threads (1 or 2 useful; results do not depend on it).
     pub threads: usize,
+    /// Fine-tuning: start from this model's weights and its input
+    /// normalisation (the weights were fitted to that scaling) instead of
+    /// seeded ones; `members` and `normalise` then follow the model. The
+    /// Adam moments start fresh, as in any run of this schedule.
+    pub init: Option<Model>,
 }
 
 impl TrainConfig {
@@ -73,6 +81,7 @@ impl TrainConfig {
             normalise: plus,
             checkpoint_every: 25,
             threads: 2,
+            init: None,
         }
     }
 }
@@ -121,11 +130,11 @@ pub fn train(
     let layout: FeatureLayout = cfg.setting.feature_layout();
     let set = SeqSet::from_sequences(sequences, layout.dims(), cfg.setting.output_count())?;
     let shape = cfg.kind.shape(cfg.setting);
-    let normalisation = cfg.normalise.then(|| set.fit_normalisation());
+    let (nets, normalisation) = initial_weights(cfg, shape, &set)?;
     let chunks = make_chunks(&set, normalisation.as_ref(), cfg.kind.exponential_loss());
-    let mut members: Vec<Member> = (0..cfg.members.max(1))
-        .map(|k| {
-            let net = Net::init(shape, cfg.seed.wrapping_add(k as u64));
+    let mut members: Vec<Member> = nets
+        .into_iter()
+        .map(|net| {
             let n = net.params().len();
             Member { net, m: vec![0.0; n], v: vec![0.0; n], chunks: (0..CHUNKS).map(|_| ChunkBufs::default()).collect() }
         })
@@ -134,6 +143,9 @@ pub fn train(
     let mut card = new_card(cfg.kind, cfg.setting, shape, cfg.seed);
     card.normalisation = normalisation;
     card.training.optimizer = "adam(0.9, 0.999, 1e-8) full batch, decoupled weight decay, grad-norm clip".into();
+    if cfg.init.is_some() {
+        card.training.optimizer.push_str("; fine-tuned from given weights");
+    }
     card.training.learning_rate = cfg.learning_rate;
     card.training.weight_decay = cfg.weight_decay;
     card.training.epochs = cfg.epochs;
@@ -166,6 +178,29 @@ pub fn train(
             Ok(Model::new(card, members.into_iter().map(|m| m.net).collect())?)
         }
     }
+}
+
+/// The members' starting weights and the input normalisation: seeded
+/// ones, or a copy of `cfg.init`'s, which must be of the network this run
+/// trains.
+fn initial_weights(cfg: &TrainConfig, shape: crate::model::Shape, set: &SeqSet) -> Result<(Vec<Net>, Option<Normalisation>), TrainError> {
+    let Some(init) = &cfg.init else {
+        let nets = (0..cfg.members.max(1)).map(|k| Net::init(shape, cfg.seed.wrapping_add(k as u64))).collect();
+        return Ok((nets, cfg.normalise.then(|| set.fit_normalisation())));
+    };
+    let card = init.card();
+    if card.kind != cfg.kind || card.setting != cfg.setting || card.shape != shape {
+        return Err(TrainError::Init(format!(
+            "it is a {} of the {} setting ({} parameters); this run trains a {} of the {} setting ({} parameters)",
+            card.kind,
+            card.setting,
+            card.shape.param_count(),
+            cfg.kind,
+            cfg.setting,
+            shape.param_count()
+        )));
+    }
+    Ok((init.members().to_vec(), card.normalisation.clone()))
 }
 
 /// Which parameters weight decay applies to: the matrices, not biases.
