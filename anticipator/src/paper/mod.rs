@@ -19,6 +19,7 @@
 pub mod figures;
 pub mod folds;
 pub mod report;
+pub mod pretrain;
 pub mod rnn_fitter;
 
 use serde::{Deserialize, Serialize};

@@ -145,3 +145,182 @@ pub fn markdown_table(rows: &[PaperRow], with_paper: bool) -> String {
     }
     out
 }
+
+/// Two-sided 95 % quantile of Student's t with `df` degrees of freedom:
+/// the table for 1..=30, then the Cornish-Fisher expansion around the
+/// normal quantile (error below 1e-3 there).
+pub fn t_quantile_975(df: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120,
+        2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    if (1..=30).contains(&df) {
+        return TABLE[df - 1];
+    }
+    let (z, n) = (1.959_964f64, df.max(1) as f64);
+    z + (z.powi(3) + z) / (4.0 * n) + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * n * n)
+}
+
+/// A mean over folds with its standard error and the 95 % t-interval's
+/// half-width (`None` for fewer than two folds: no spread to go on).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanCi {
+    pub mean: f64,
+    pub se: f64,
+    pub ci95_half: Option<f64>,
+}
+
+impl MeanCi {
+    pub fn of(values: &[f64]) -> MeanCi {
+        let MeanSe { mean, se } = MeanSe::of(values);
+        let ci95_half = (values.len() >= 2).then(|| t_quantile_975(values.len() - 1) * se);
+        MeanCi { mean, se, ci95_half }
+    }
+}
+
+/// One fold's difference `model - baseline`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FoldDiff {
+    pub fold: usize,
+    pub pr: f64,
+    pub re: f64,
+    pub f1: f64,
+    pub ttm_s: f64,
+    pub fpp: f64,
+}
+
+/// Two rows compared fold by fold on the same test folds: the mean of the
+/// per-fold differences `model - baseline` with a t-interval over folds.
+/// Pairing removes the fold-to-fold spread both rows share (some folds are
+/// harder than others), which the two rows' own intervals keep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairedDiff {
+    pub table: String,
+    pub setting: String,
+    pub protocol: Protocol,
+    pub baseline: String,
+    pub model: String,
+    pub folds: usize,
+    pub pr: MeanCi,
+    pub re: MeanCi,
+    pub f1: MeanCi,
+    pub ttm_s: MeanCi,
+    pub fpp: MeanCi,
+    pub per_fold: Vec<FoldDiff>,
+}
+
+impl PairedDiff {
+    /// `model - baseline`; an error unless both rows are of one table,
+    /// setting and protocol and scored the same test folds.
+    pub fn of(baseline: &PaperRow, model: &PaperRow) -> Result<PairedDiff, String> {
+        let same = baseline.table == model.table && baseline.setting == model.setting && baseline.protocol == model.protocol;
+        let folds_of = |r: &PaperRow| r.per_fold.iter().map(|f| (f.fold, f.test_events)).collect::<Vec<_>>();
+        if !same || folds_of(baseline) != folds_of(model) {
+            return Err(format!(
+                "{} and {} are not on the same folds ({} {} {} vs {} {} {})",
+                baseline.model, model.model, baseline.table, baseline.setting, baseline.protocol.name(), model.table, model.setting, model.protocol.name()
+            ));
+        }
+        let per_fold: Vec<FoldDiff> = baseline
+            .per_fold
+            .iter()
+            .zip(&model.per_fold)
+            .map(|(a, b)| FoldDiff { fold: a.fold, pr: b.pr - a.pr, re: b.re - a.re, f1: b.f1 - a.f1, ttm_s: b.ttm_s - a.ttm_s, fpp: b.fpp - a.fpp })
+            .collect();
+        let col = |f: fn(&FoldDiff) -> f64| MeanCi::of(&per_fold.iter().map(f).collect::<Vec<_>>());
+        Ok(PairedDiff {
+            table: model.table.clone(),
+            setting: model.setting.clone(),
+            protocol: model.protocol,
+            baseline: baseline.model.clone(),
+            model: model.model.clone(),
+            folds: per_fold.len(),
+            pr: col(|d| d.pr),
+            re: col(|d| d.re),
+            f1: col(|d| d.f1),
+            ttm_s: col(|d| d.ttm_s),
+            fpp: col(|d| d.fpp),
+            per_fold,
+        })
+    }
+}
+
+/// `+1.2 ± 3.4` in points of percent (the interval's half-width; `n/a`
+/// with one fold).
+fn pct_ci(m: &MeanCi) -> String {
+    match m.ci95_half {
+        Some(h) => format!("{:+.1} ± {:.1}", 100.0 * m.mean, 100.0 * h),
+        None => format!("{:+.1} (one fold)", 100.0 * m.mean),
+    }
+}
+
+/// A markdown table of paired differences, then each one's per-fold F1.
+pub fn paired_markdown(diffs: &[PairedDiff]) -> String {
+    let mut out = String::from(
+        "| setting | model − baseline | ΔPr (pt) | ΔRe (pt) | ΔF1 (pt) | ΔTTM (s) | Δfpp (pt) | folds | ΔF1 per fold (pt) |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    for d in diffs {
+        let ttm = match d.ttm_s.ci95_half {
+            Some(h) => format!("{:+.2} ± {:.2}", d.ttm_s.mean, h),
+            None => format!("{:+.2} (one fold)", d.ttm_s.mean),
+        };
+        let per_fold: Vec<String> = d.per_fold.iter().map(|f| format!("{:+.1}", 100.0 * f.f1)).collect();
+        out.push_str(&format!(
+            "| {} | {} − {} | {} | {} | {} | {ttm} | {} | {} | {} |\n",
+            d.setting,
+            d.model,
+            d.baseline,
+            pct_ci(&d.pr),
+            pct_ci(&d.re),
+            pct_ci(&d.f1),
+            pct_ci(&d.fpp),
+            d.folds,
+            per_fold.join(", ")
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(model: &str, f1: &[f64]) -> PaperRow {
+        let per_fold = f1
+            .iter()
+            .enumerate()
+            .map(|(i, &f)| FoldScore {
+                fold: i + 1,
+                pr: f,
+                re: f,
+                f1: f,
+                ttm_s: 3.0,
+                fpp: 0.1,
+                pr_micro: f,
+                re_micro: f,
+                threshold: 0.5,
+                candidate: "epoch 1".into(),
+                selection_f1: f,
+                test_events: 100,
+                test_curve: vec![],
+                confusion: None,
+            })
+            .collect();
+        PaperRow::from_folds("grouped", "all", model, Protocol::Validation, per_fold)
+    }
+
+    #[test]
+    fn paired_difference_is_the_mean_of_per_fold_differences_with_a_t_interval() {
+        let d = PairedDiff::of(&row("a", &[0.70, 0.80, 0.60]), &row("b", &[0.72, 0.81, 0.63])).unwrap();
+        assert_eq!(d.per_fold.iter().map(|f| (f.f1 * 100.0).round() as i64).collect::<Vec<_>>(), [2, 1, 3]);
+        assert!((d.f1.mean - 0.02).abs() < 1e-12);
+        // sd of (2, 1, 3) points is 1, so se = 1/sqrt(3) points; t(2) = 4.303.
+        let half = d.f1.ci95_half.unwrap();
+        assert!((half - 4.303 * 0.01 / 3f64.sqrt()).abs() < 1e-9, "{half}");
+        assert_eq!(d.ttm_s.ci95_half, Some(0.0));
+        assert!(PairedDiff::of(&row("a", &[0.7]), &row("b", &[0.7, 0.8])).is_err(), "different folds cannot be paired");
+        assert_eq!(MeanCi::of(&[0.5]).ci95_half, None);
+        assert!((t_quantile_975(40) - 2.021).abs() < 1e-3 && (t_quantile_975(120) - 1.980).abs() < 1e-3);
+    }
+}
