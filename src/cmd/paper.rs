@@ -14,7 +14,8 @@ use anticipator::features::episode_windows;
 use anticipator::import::params_mat::{list_params_files, read_params_file};
 use anticipator::model::ModelKind;
 use anticipator::paper::folds::{grouped_folds, published_folds};
-use anticipator::paper::report::{markdown_table, PaperRow};
+use anticipator::paper::pretrain::{pretrain, pretrained_name, FineTuneFitter, PretrainInfo, PRETRAINED_SUFFIX};
+use anticipator::paper::report::{markdown_table, paired_markdown, PairedDiff, PaperRow};
 use anticipator::paper::rnn_fitter::RnnFitter;
 use anticipator::paper::{evaluate, FoldData, Fitter, Protocol};
 use anticipator::setting::Setting;
@@ -23,6 +24,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
+use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
 use crate::data_dir;
 
 #[derive(Args)]
@@ -92,6 +94,18 @@ pub struct PaperArgs {
     /// (same seed and epochs) and train only the missing ones
     #[arg(long)]
     pub resume: bool,
+    // --- synthetic pre-training (issue 18) ---
+    /// Synthetic episodes (`b4c generate --out DIR`; .mcap searched
+    /// recursively): pre-train each deep model on them once per grouped
+    /// setting (checkpoint picked on held-out synthetic drives), fine-tune
+    /// from those weights on every grouped fold with the usual schedule, and
+    /// add the row "<model> (synthetic pre-trained)" and its paired
+    /// per-fold difference from the real-only row
+    #[arg(long, value_name = "DIR")]
+    pub pretrain_synthetic: Option<PathBuf>,
+    /// Epochs of the synthetic pre-training [default: --epochs, else each model's]
+    #[arg(long, requires = "pretrain_synthetic")]
+    pub pretrain_epochs: Option<usize>,
 }
 
 /// Rows saved by an earlier run of the same report, when resuming.
@@ -105,7 +119,50 @@ fn saved_rows(a: &PaperArgs, out: &std::path::Path, epochs: usize) -> Result<Vec
     if v["meta"]["seed"] != serde_json::json!(a.seed) || v["meta"]["epochs"] != serde_json::json!(epochs) {
         bail!("{}: saved with seed {} and {} epochs; this run has seed {} and {epochs} epochs, so it cannot resume it", path.display(), v["meta"]["seed"], v["meta"]["epochs"], a.seed);
     }
-    serde_json::from_value(v["rows"].clone()).with_context(|| format!("{}: `rows` is not a list of paper rows", path.display()))
+    let rows: Vec<PaperRow> =
+        serde_json::from_value(v["rows"].clone()).with_context(|| format!("{}: `rows` is not a list of paper rows", path.display()))?;
+    if a.pretrain_synthetic.is_some() && rows.iter().any(|r| r.model.ends_with(PRETRAINED_SUFFIX)) {
+        let (saved, want) = (&v["meta"]["pretrain"], pretrain_key(a, epochs));
+        if saved["synthetic"] != want["synthetic"] || saved["epochs"] != want["epochs"] {
+            bail!("{}: its pre-trained rows come from {} ({} epochs); this run pre-trains on {} ({} epochs), so it cannot resume it", path.display(), saved["synthetic"], saved["epochs"], want["synthetic"], want["epochs"]);
+        }
+    }
+    Ok(rows)
+}
+
+/// What identifies a pre-training run: the synthetic folder and epochs.
+fn pretrain_key(a: &PaperArgs, epochs: usize) -> serde_json::Value {
+    let dir = a.pretrain_synthetic.as_ref().map(|d| d.display().to_string());
+    serde_json::json!({"synthetic": dir, "epochs": a.pretrain_epochs.unwrap_or(epochs)})
+}
+
+/// The synthetic episodes of `--pretrain-synthetic`, read as `b4c realism`
+/// reads them; none may share an id with a real event, so the
+/// pre-training cannot see real data under another folder's name.
+fn synthetic_episodes(dir: &std::path::Path, real: &[anticipator::Episode]) -> Result<Vec<anticipator::Episode>> {
+    let (episodes, failures) = load_episodes(&SourceArgs { params: None, episodes: Some(dir.to_path_buf()) })?;
+    report_failures(&failures);
+    if !failures.is_empty() {
+        bail!("{} synthetic episode file(s) under {} could not be read", failures.len(), dir.display());
+    }
+    let real_ids: std::collections::BTreeSet<&str> = real.iter().map(|e| e.id.as_str()).collect();
+    if let Some(ep) = episodes.iter().find(|e| real_ids.contains(e.id.as_str())) {
+        bail!("{}: episode {} is a real event's id; the synthetic set must hold generated episodes only", dir.display(), ep.id);
+    }
+    Ok(episodes)
+}
+
+/// Each fine-tuned row beside its real-only row: the paired difference.
+fn paired_differences(rows: &[PaperRow]) -> Result<Vec<PairedDiff>> {
+    let mut out = Vec::new();
+    for r in rows {
+        let Some(base) = r.model.strip_suffix(PRETRAINED_SUFFIX) else { continue };
+        let baseline = rows.iter().find(|b| b.model == base && b.table == r.table && b.setting == r.setting && b.protocol == r.protocol);
+        if let Some(b) = baseline {
+            out.push(PairedDiff::of(b, r).map_err(anyhow::Error::msg)?);
+        }
+    }
+    Ok(out)
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -203,7 +260,11 @@ fn save_text(dir: &std::path::Path, name: &str, text: &str) -> Result<()> {
 /// every finished row and never leaves a half-written file.
 fn save_report(out: &std::path::Path, rows: &[PaperRow], meta: &serde_json::Value) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let json = serde_json::json!({"meta": meta, "rows": rows});
+    let mut json = serde_json::json!({"meta": meta, "rows": rows});
+    let paired = paired_differences(rows)?;
+    if !paired.is_empty() {
+        json["paired"] = serde_json::to_value(&paired)?;
+    }
     save_text(out, "paper.json", &(serde_json::to_string_pretty(&json)? + "\n"))?;
     save_text(out, "paper.md", &render(rows, meta))
 }
@@ -234,18 +295,23 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let epoch_bar = multi.add(ProgressBar::new(0));
     epoch_bar.set_style(style);
     epoch_bar.set_prefix("epochs");
+    // Fold 0 is the synthetic pre-training.
     let on_epoch = |fold: usize, epoch: usize, loss: f64| {
         if epoch == 1 {
             epoch_bar.reset();
         }
         epoch_bar.set_position(epoch as u64);
-        epoch_bar.set_message(format!("fold {fold} loss {loss:.4}"));
+        match fold {
+            0 => epoch_bar.set_message(format!("synthetic pre-training loss {loss:.4}")),
+            _ => epoch_bar.set_message(format!("fold {fold} loss {loss:.4}")),
+        }
     };
     let epochs_per_run = a.epochs.unwrap_or(TrainConfigDefaults::epochs());
     epoch_bar.set_length(epochs_per_run as u64);
     let fitters = fitters(&a, &on_epoch);
-    let meta = |split_note: &str, complete: bool| {
-        serde_json::json!({
+    let mut pretrain_runs: Vec<PretrainInfo> = Vec::new();
+    let meta = |split_note: &str, complete: bool, runs: &[PretrainInfo]| {
+        let mut m = serde_json::json!({
             "command": super::train::command_line(),
             "data": root.display().to_string(),
             "seed": a.seed,
@@ -256,7 +322,13 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             "b4c_version": env!("CARGO_PKG_VERSION"),
             "grouped_split": split_note,
             "complete": complete,
-        })
+        });
+        if a.pretrain_synthetic.is_some() {
+            let mut p = pretrain_key(&a, epochs_per_run);
+            p["runs"] = serde_json::to_value(runs).unwrap_or_default();
+            m["pretrain"] = p;
+        }
+        m
     };
     let protocols: Vec<Protocol> = a.protocols.iter().map(|&p| p.into()).collect();
     let grouped_settings: Vec<Setting> = if a.no_grouped { Vec::new() } else { a.settings.clone() };
@@ -268,9 +340,16 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             let grouped = grouped_settings.iter().filter(|&&s| f.runs_on(&a, "grouped", s)).count();
             published * protocols.len() + grouped
         })
-        .sum();
+        .sum::<usize>()
+        + if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.len() } else { 0 };
     rows_bar.set_length(row_count as u64);
     let saved = saved_rows(&a, &out, epochs_per_run)?;
+    if a.resume && a.pretrain_synthetic.is_some() {
+        // The pre-training behind resumed rows stays on record.
+        let text = std::fs::read_to_string(out.join("paper.json")).unwrap_or_default();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        pretrain_runs = serde_json::from_value(v["meta"]["pretrain"]["runs"].clone()).unwrap_or_default();
+    }
     let saved_row = |table: &str, setting: Setting, model: &str, protocol: Protocol| {
         saved.iter().find(|r| r.table == table && r.setting == setting.name() && r.model == model && r.protocol == protocol).cloned()
     };
@@ -287,7 +366,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 };
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
-                save_report(&out, &rows, &meta("", false))?;
+                save_report(&out, &rows, &meta("", false, &[]))?;
                 rows_bar.inc(1);
             }
         }
@@ -296,6 +375,10 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     if !grouped_settings.is_empty() {
         let (episodes, split, note) = grouped_inputs(&root, a.split.as_deref())?;
         split_note = note;
+        let synthetic = match &a.pretrain_synthetic {
+            Some(dir) if !a.no_deep => Some(synthetic_episodes(dir, &episodes)?),
+            _ => None,
+        };
         for &setting in &grouped_settings {
             let folds: Vec<FoldData> = grouped_folds(&episodes, setting, &split).into_iter().take(max_folds).collect();
             for family in fitters.iter().filter(|f| f.runs_on(&a, "grouped", setting)) {
@@ -307,14 +390,40 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 };
                 rows_bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
-                save_report(&out, &rows, &meta(&split_note, false))?;
+                save_report(&out, &rows, &meta(&split_note, false, &pretrain_runs))?;
+                rows_bar.inc(1);
+            }
+            for &kind in synthetic.as_ref().map_or(&[][..], |_| &a.models[..]) {
+                let name = pretrained_name(kind.name());
+                rows_bar.set_message(format!("grouped {setting} {name}"));
+                let row = match saved_row("grouped", setting, &name, Protocol::Validation) {
+                    Some(row) => row,
+                    None => {
+                        let episodes = synthetic.as_deref().unwrap_or_default();
+                        let pretrain_epochs = a.pretrain_epochs.or(a.epochs);
+                        let cfg = super::train::config(kind, setting, pretrain_epochs, None, a.seed, a.threads);
+                        epoch_bar.set_length(cfg.epochs as u64);
+                        let p = pretrain(&cfg, episodes, a.validation_fraction, &mut |e, l| on_epoch(0, e, l))?;
+                        epoch_bar.set_length(epochs_per_run as u64);
+                        rows_bar.suspend(|| eprintln!("pre-trained {kind} on {} synthetic {setting} events: epoch {} picked, F1 {:.1} on held-out synthetic drives", p.info.events, p.info.selected_epoch, 100.0 * p.info.validation_f1));
+                        pretrain_runs.retain(|r| !(r.setting == setting.name() && r.model == kind.name()));
+                        pretrain_runs.push(p.info);
+                        let mut cfg = super::train::config(kind, setting, a.epochs, None, a.seed, a.threads);
+                        cfg.init = Some(p.model);
+                        let fitter = FineTuneFitter { rnn: RnnFitter { cfg, on_epoch: &on_epoch } };
+                        evaluate(&fitter, setting, "grouped", &folds, Protocol::Validation, a.validation_fraction, a.seed)?
+                    }
+                };
+                rows_bar.suspend(|| eprintln!("{}", summary(&row)));
+                rows.push(row);
+                save_report(&out, &rows, &meta(&split_note, false, &pretrain_runs))?;
                 rows_bar.inc(1);
             }
         }
     }
     epoch_bar.finish_and_clear();
     rows_bar.finish_and_clear();
-    write_report(&out, &rows, &meta(&split_note, true))
+    write_report(&out, &rows, &meta(&split_note, true, &pretrain_runs))
 }
 
 /// `--plots-from DIR`: the figures and paper.md again from DIR/paper.json.
@@ -411,6 +520,37 @@ fn render(rows: &[PaperRow], meta: &serde_json::Value) -> String {
             meta["grouped_split"].as_str().unwrap_or("")
         ));
         md.push_str(&markdown_table(&grouped, false));
+    }
+    let paired = paired_differences(rows).unwrap_or_default();
+    if !paired.is_empty() {
+        let p = &meta["pretrain"];
+        md.push_str(&format!(
+            "\n## Does synthetic pre-training help?\n\n\
+             `(synthetic pre-trained)` rows: pre-trained once per setting on the synthetic episodes of `{}` \
+             ({} epochs; checkpoint picked by macro F1 on held-out synthetic drives), then fine-tuned on \
+             each grouped fold exactly as the real-only row is trained (same folds, seeds, epochs and \
+             validation protocol). Paired differences over folds, pre-trained minus real-only, in points \
+             of percent: mean ± half-width of the 95 % t-interval over folds.\n\n",
+            p["synthetic"].as_str().unwrap_or("?"),
+            p["epochs"]
+        ));
+        md.push_str(&paired_markdown(&paired));
+        if let Some(runs) = p["runs"].as_array() {
+            md.push('\n');
+            for r in runs {
+                md.push_str(&format!(
+                    "- pre-training {} on {}: {} events of {} drives, {} sequences, {} held-out events; epoch {} picked, F1 {:.1} % on them\n",
+                    r["model"].as_str().unwrap_or(""),
+                    r["setting"].as_str().unwrap_or(""),
+                    r["events"],
+                    r["drives"],
+                    r["train_sequences"],
+                    r["validation_events"],
+                    r["selected_epoch"],
+                    100.0 * r["validation_f1"].as_f64().unwrap_or(f64::NAN)
+                ));
+            }
+        }
     }
     md
 }
