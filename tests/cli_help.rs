@@ -24,7 +24,7 @@ const COMMANDS: &[(&str, &[&str])] = &[
         "paper",
         &[
             "--data", "--out", "--plots-from", "--models", "--settings", "--protocols", "--epochs", "--max-folds", "--no-grouped",
-            "--no-published", "--split", "--baselines", "--no-baselines", "--no-deep", "--from",
+            "--no-published", "--split", "--baselines", "--no-baselines", "--no-deep", "--from", "--pretrain-synthetic", "--pretrain-epochs",
         ],
     ),
     ("bench", &[]),

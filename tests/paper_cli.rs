@@ -59,3 +59,55 @@ fn paper_merges_earlier_reports_without_training() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("paper.json"), "{}", stderr(&o));
 }
+
+/// `--pretrain-synthetic`: a small generated set, two epochs each way, one
+/// fold. The fine-tuned row sits beside the real-only one on the same test
+/// fold, the paired difference is theirs, and the pre-training is on
+/// record. (That fine-tuning starts from the pre-trained weights is
+/// `anticipator/tests/model_files_and_streaming.rs`'s to check.)
+#[test]
+fn paper_adds_a_synthetic_pretrained_row_and_its_paired_difference() {
+    let Some(data) = require::real_data() else { return };
+    let Some(_) = require::sumo() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let (syn, work, out) = (tmp.path().join("syn"), tmp.path().join("work"), tmp.path().join("out"));
+    let o = common::b4c()
+        .args(["generate", "--episodes", "30", "--jobs", "2", "--shard-size", "5", "--seed", "11", "--out"])
+        .arg(&syn)
+        .arg("--work-dir")
+        .arg(&work)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let paper = |out: &std::path::Path, synthetic: &std::path::Path| {
+        run(&[
+            "paper", "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--models", "f-rnn-el", "--settings", "all",
+            "--epochs", "2", "--pretrain-epochs", "2", "--max-folds", "1", "--no-published", "--no-baselines",
+            "--pretrain-synthetic", synthetic.to_str().unwrap(),
+        ])
+    };
+    let o = paper(&out, &syn);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("paper.json")).unwrap()).unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    let models: Vec<&str> = rows.iter().map(|r| r["model"].as_str().unwrap()).collect();
+    assert_eq!(models, ["f-rnn-el", "f-rnn-el (synthetic pre-trained)"]);
+    let (real, tuned) = (&rows[0]["per_fold"][0], &rows[1]["per_fold"][0]);
+    assert_eq!((&real["fold"], &real["test_events"]), (&tuned["fold"], &tuned["test_events"]), "not the same test fold");
+    assert_ne!(real["test_curve"], tuned["test_curve"], "the pre-training changed nothing");
+    let d = &json["paired"][0];
+    assert_eq!((d["baseline"].as_str(), d["model"].as_str(), d["folds"].as_u64()), (Some("f-rnn-el"), Some(models[1]), Some(1)));
+    let f1_diff = tuned["f1"].as_f64().unwrap() - real["f1"].as_f64().unwrap();
+    assert!((d["f1"]["mean"].as_f64().unwrap() - f1_diff).abs() < 1e-12, "{d}");
+    let run0 = &json["meta"]["pretrain"]["runs"][0];
+    assert_eq!((run0["setting"].as_str(), run0["epochs"].as_u64()), (Some("all"), Some(2)), "{run0}");
+    assert!(run0["validation_events"].as_u64().is_some_and(|n| n > 0) && run0["events"].as_u64().is_some_and(|n| n <= 30), "{run0}");
+    let md = std::fs::read_to_string(out.join("paper.md")).unwrap();
+    assert!(md.contains("## Does synthetic pre-training help?") && md.contains("| all | f-rnn-el (synthetic pre-trained) − f-rnn-el |"), "{md}");
+    // A folder without episodes is an error naming it.
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = paper(&tmp.path().join("out2"), &empty);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no .mcap episodes") && stderr(&o).contains("empty"), "{}", stderr(&o));
+}
