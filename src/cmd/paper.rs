@@ -101,7 +101,7 @@ pub struct PaperArgs {
     /// from those weights on every grouped fold with the usual schedule, and
     /// add the row "<model> (synthetic pre-trained)" and its paired
     /// per-fold difference from the real-only row
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["no_grouped", "no_deep"])]
     pub pretrain_synthetic: Option<PathBuf>,
     /// Epochs of the synthetic pre-training [default: --epochs, else each model's]
     #[arg(long, requires = "pretrain_synthetic")]
