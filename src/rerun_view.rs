@@ -103,7 +103,7 @@ pub fn check_target(path: &Path) -> Result<()> {
 pub fn write_rrd(path: &Path, run: &RunOutput, inputs: &RerunInputs<'_>) -> Result<RrdSummary> {
     let drive = &run.drive;
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    crate::out_dir::create(dir)?;
     let summary = write_atomically_at(path, |tmp| -> Result<RrdSummary> {
         let rec = RecordingStreamBuilder::new("b4c")
             .recording_name(drive.id.clone())

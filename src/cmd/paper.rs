@@ -259,7 +259,7 @@ fn save_text(dir: &std::path::Path, name: &str, text: &str) -> Result<()> {
 /// over the old one: called after every row, so an interrupted run keeps
 /// every finished row and never leaves a half-written file.
 fn save_report(out: &std::path::Path, rows: &[PaperRow], meta: &serde_json::Value) -> Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    crate::out_dir::create(out)?;
     let mut json = serde_json::json!({"meta": meta, "rows": rows});
     let paired = paired_differences(rows)?;
     if !paired.is_empty() {
@@ -282,7 +282,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
         None => data_dir::brain4cars_root()?,
     };
     data_dir::require_dir(&root, "--data")?;
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    crate::out_dir::create(&out)?;
     let started = Instant::now();
     let max_folds = a.max_folds.unwrap_or(usize::MAX);
     let multi = MultiProgress::new();

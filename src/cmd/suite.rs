@@ -82,7 +82,7 @@ pub fn run(c: SuiteCommand) -> Result<ExitCode> {
 fn out_dir(arg: &Option<PathBuf>) -> Result<(PathBuf, Option<tempfile::TempDir>)> {
     match arg {
         Some(d) => {
-            std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+            crate::out_dir::create(d)?;
             Ok((d.clone(), None))
         }
         None => {
