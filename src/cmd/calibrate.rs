@@ -1,13 +1,21 @@
 //! `b4c calibrate`: fit a driver profile to the real `params` events and
-//! write it as TOML (the committed `scenarios/drivers/default.toml` is one).
+//! write it as TOML (the committed `scenarios/drivers/default.toml` is one),
+//! and the population of drivers around it (the committed
+//! `scenarios/drivers/default.population.toml`). `--holdout-fold K` fits on
+//! the events outside fold K of the drive-grouped 5-fold split, so realism
+//! can be measured on drives the fit never saw.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use anticipator::features::episode_windows;
+use anticipator::splits::{grouped_stratified_split, SplitEvent};
+use anticipator::Episode;
 use sim::driver::calibrate::fit_profile;
-use sim::driver::DriverProfile;
+use sim::driver::spread::fit_population;
+use sim::driver::{DriverPopulation, DriverProfile};
 
 use super::features::SourceArgs;
 
@@ -25,6 +33,35 @@ pub struct CalibrateArgs {
     /// Also write the numbers behind the fit (JSON)
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Also fit the population of drivers around the profile and write it
+    /// (TOML; scenarios name it by `driver_population`)
+    #[arg(long)]
+    population_out: Option<PathBuf>,
+    /// Fit on the events outside fold K (0-based, as
+    /// `anticipator::splits` numbers them) of the 5-fold drive-grouped split
+    /// of the events with a window (the split `b4c split --folds 5` makes)
+    #[arg(long, value_parser = clap::value_parser!(u8).range(0..5))]
+    holdout_fold: Option<u8>,
+}
+
+/// Folds of `--holdout-fold`.
+const FOLDS: usize = 5;
+
+/// The episodes outside fold `k` of the drive-grouped split; events too
+/// short for a window are in no fold and kept (they carry only the track
+/// start, and the split's own skipping is the extractor's).
+fn outside_fold(episodes: Vec<Episode>, k: usize) -> Result<Vec<Episode>> {
+    let usable: Vec<SplitEvent> =
+        episodes.iter().filter(|ep| !episode_windows(ep).is_empty()).map(|ep| SplitEvent::new(&ep.id, ep.maneuver)).collect();
+    let split = grouped_stratified_split(&usable, FOLDS)?;
+    let (held, _) = split.partition(k);
+    let held: std::collections::BTreeSet<&str> = held.iter().map(|e| e.event.as_str()).collect();
+    // Drives of the held-out fold lose their window-less events too.
+    let held_drives: std::collections::BTreeSet<&str> = split.partition(k).0.iter().map(|e| e.drive.as_str()).collect();
+    Ok(episodes
+        .into_iter()
+        .filter(|ep| !held.contains(ep.id.as_str()) && !held_drives.contains(anticipator::episode::drive_id_of(&ep.id)))
+        .collect())
 }
 
 pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
@@ -33,6 +70,14 @@ pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
         None => DriverProfile::default(),
     };
     let (episodes, failures) = super::features::load_episodes(&a.source)?;
+    let all = episodes.len();
+    let episodes = match a.holdout_fold {
+        Some(k) => outside_fold(episodes, usize::from(k))?,
+        None => episodes,
+    };
+    if let Some(k) = a.holdout_fold {
+        println!("fold {k} held out: fitting on {} of {all} events", episodes.len());
+    }
     let (profile, report) = fit_profile(&episodes, &base)?;
     let command: Vec<String> = std::env::args().skip(1).collect();
     let header = format!(
@@ -74,6 +119,25 @@ pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
         report.loss_turned_per_min
     );
     println!("written to {}", a.out.display());
+    if let Some(path) = &a.population_out {
+        let (population, pop_report) = fit_population(&episodes, "fitted");
+        let header = format!(
+            "# Driver population fitted to {} real Brain4Cars events of {} drives by\n#   b4c {}\n# Centred on the scenario's driver_profile; each spread is a normal random\n# effect per driver with the between-drive sd of the one-way random-effects\n# (ANOVA) estimator over the drives (sim/src/driver/spread.rs).\n\n",
+            pop_report.events,
+            pop_report.drives,
+            command.join(" ")
+        );
+        let text = header + &population.to_toml()?;
+        DriverPopulation::from_toml_str(&text, &path.display().to_string())?;
+        std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+        for t in &pop_report.traits {
+            println!("  {:<72} between drives {:.4}, within {:.4} ({} events, {} drives)", t.what, t.between_sd, t.within_sd, t.events, t.drives);
+        }
+        for (class, c) in &pop_report.window_counts {
+            println!("  {class:<10} events by window count 0..7: {c:?}");
+        }
+        println!("population written to {}", path.display());
+    }
     for f in &failures {
         eprintln!("could not read {f}");
     }

@@ -33,8 +33,8 @@ pub const GLANCE_THRESHOLD_RAD: f64 = 0.15;
 const MIN_GLANCE_FRAMES: usize = 5;
 /// Frames whose mean horizontal landmark motion stays below this on both
 /// sides count as a still head (for jitter).
-const STILL_MOTION_PX: f64 = 0.3;
-const FPS: f64 = 25.0;
+pub(super) const STILL_MOTION_PX: f64 = 0.3;
+pub(super) const FPS: f64 = 25.0;
 /// The last 0.4 s before a maneuver: where the driver looks as it starts.
 const END_LOOK_FRAMES: usize = 10;
 /// Frames whose estimated yaw changes by less than this to the next one
@@ -42,7 +42,7 @@ const END_LOOK_FRAMES: usize = 10;
 /// 2.5 sd of the estimate's own step noise, well below a glance's rate,
 /// and chosen on the pose, not on the motion, so the motion's spread is
 /// not truncated by the selection.
-const STEADY_YAW_STEP_RAD: f64 = 0.01;
+pub(super) const STEADY_YAW_STEP_RAD: f64 = 0.01;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrateError {
@@ -148,15 +148,15 @@ pub struct CalibrationReport {
 
 /// A glance: a run of frames with |yaw deviation| above the threshold.
 #[derive(Debug, Clone, Copy)]
-struct Glance {
-    start: usize,
-    end: usize,
-    peak_rad: f64,
+pub(super) struct Glance {
+    pub start: usize,
+    pub end: usize,
+    pub peak_rad: f64,
 }
 
 /// Driver-frame yaw deviations (left positive) of an episode's tracked
 /// frames from its median, `None` where lost.
-fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
+pub(super) fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
     frame_yaw_deviation(&ep.inside[ep.first_tracked_frame..=ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1))])
 }
 
@@ -171,7 +171,7 @@ fn frame_yaw_deviation(frames: &[InsideFrame]) -> Vec<Option<f64>> {
     frames.iter().map(|f| f.head_euler_rad.map(|e| -(e[1] - median))).collect()
 }
 
-fn glances(dev: &[Option<f64>]) -> Vec<Glance> {
+pub(super) fn glances(dev: &[Option<f64>]) -> Vec<Glance> {
     let mut out = Vec::new();
     let mut k = 0;
     while k < dev.len() {
@@ -301,7 +301,7 @@ fn motion_per_yaw(turns: &[(f64, f64)]) -> f64 {
 
 /// Per-frame mean horizontal motion of the matched points from frame i to
 /// i+1 (the extractor's m_i), where both frames have matches.
-fn mean_dx(frames: &[InsideFrame], i: usize) -> Option<f64> {
+pub(super) fn mean_dx(frames: &[InsideFrame], i: usize) -> Option<f64> {
     let (a, b) = (&frames.get(i)?.match_next_px, &frames.get(i + 1)?.match_prev_px);
     if a.is_empty() || a.len() != b.len() {
         return None;
@@ -372,7 +372,7 @@ fn pose_spreads(eps: &[&Episode]) -> ([f64; 3], [f64; 3]) {
     (event, window)
 }
 
-fn population_sd(xs: &[f64]) -> f64 {
+pub(super) fn population_sd(xs: &[f64]) -> f64 {
     let n = xs.len().max(1) as f64;
     let m = xs.iter().sum::<f64>() / n;
     (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt()
@@ -423,7 +423,7 @@ fn normal_quantile(p: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-fn robust_sd(xs: &mut [f64]) -> f64 {
+pub(super) fn robust_sd(xs: &mut [f64]) -> f64 {
     if xs.is_empty() {
         return 0.0;
     }

@@ -1,13 +1,17 @@
 //! The simulated driver as a whole: the driver profile (every parameter of
 //! the head model and of the cabin camera and tracker, one TOML file), the
-//! inside stream of a drive (the head model seen by the cabin camera,
-//! through the tracker) and the calibration of the profile to the real
-//! data. Above [`crate::head`] and [`crate::cabin`], which know nothing of
-//! each other's parameters.
+//! population of drivers a drive draws its profile from, the inside stream
+//! of a drive (the head model seen by the cabin camera, through the
+//! tracker) and the calibration of the profile and the population to the
+//! real data. Above [`crate::head`] and [`crate::cabin`], which know nothing
+//! of each other's parameters.
 
 pub mod calibrate;
 pub mod inside;
+pub mod population;
 pub mod profile;
+pub mod spread;
 
 pub use inside::{inside_stream, simulate_inside, InsideTrace};
+pub use population::DriverPopulation;
 pub use profile::{DriverProfile, ProfileError};

@@ -131,6 +131,19 @@ impl DriverProfile {
         })
     }
 
+    /// The profile as a TOML value, for reading and writing numbers by key
+    /// ([`number_at`]).
+    pub fn to_value(&self) -> Result<toml::Value, String> {
+        toml::Value::try_from(self).map_err(|e| e.to_string())
+    }
+
+    /// The profile a TOML value holds, checked.
+    pub fn from_value(value: toml::Value) -> Result<DriverProfile, String> {
+        let p: DriverProfile = value.try_into().map_err(|e: toml::de::Error| one_line(e.message()))?;
+        p.validate().map_err(|(k, m)| format!("`{k}`: {m}"))?;
+        Ok(p)
+    }
+
     pub fn to_toml(&self) -> Result<String, ProfileError> {
         toml::to_string(self).map_err(|e| ProfileError { origin: "profile".into(), line: 0, column: 0, message: e.to_string() })
     }
@@ -232,12 +245,30 @@ impl DriverProfile {
     }
 }
 
-fn one_line(text: &str) -> String {
+/// The number at a dotted key of a profile's TOML value; a part that is
+/// a whole number indexes an array (`tracker.euler_drift_sd_rad.2`).
+pub fn number_at<'v>(value: &'v mut toml::Value, key: &str) -> Result<&'v mut f64, String> {
+    let mut slot = value;
+    for part in key.split('.') {
+        slot = match slot {
+            toml::Value::Table(t) => t.get_mut(part),
+            toml::Value::Array(a) => part.parse::<usize>().ok().and_then(|i| a.get_mut(i)),
+            _ => None,
+        }
+        .ok_or_else(|| format!("no key `{part}` in the profile"))?;
+    }
+    match slot {
+        toml::Value::Float(x) => Ok(x),
+        _ => Err(format!("`{key}` is not a number")),
+    }
+}
+
+pub(crate) fn one_line(text: &str) -> String {
     text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 /// 1-based line and column of a byte offset.
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
+pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;

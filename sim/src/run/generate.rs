@@ -429,6 +429,8 @@ fn run_options(work_dir: &Path, plan: &Plan) -> RunOptions {
 /// drives. Runs SUMO: one drive, or more while a class quota is unmet.
 pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Path) -> Result<(Vec<Episode>, Check), GenerateError> {
     let quotas = plan.quotas();
+    // The population's track starts make the real mix of sequence lengths.
+    let population = run::resolve_population(&plan.scenario)?;
     let mut kept: Vec<Episode> = Vec::new();
     let mut check = Check::default();
     for attempt in 0..MAX_DRIVES_PER_SHARD {
@@ -451,6 +453,9 @@ pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Pat
                 let mut ep = ep;
                 if plan.mix == Mix::Brain4cars {
                     drop_speed(&mut ep, sc.seed);
+                }
+                if let Some(p) = &population {
+                    p.start_track_late(&mut ep, sc.seed);
                 }
                 kept.push(ep);
             }

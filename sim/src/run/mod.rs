@@ -57,7 +57,7 @@ use crate::sumo::{Sumo, SumoError, SumoTools};
 use crate::truth::detect::Detected;
 use crate::truth::labels::GroundTruth;
 
-pub use options::{as_run, resolve_profile, PreflightPolicy, RunOptions};
+pub use options::{as_run, resolve_population, resolve_profile, PreflightPolicy, RunOptions};
 use prepare::{prepare, Prepared};
 pub use stage::Stage;
 pub use summary::{ManeuverCounts, Summary};

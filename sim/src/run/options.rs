@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use crate::error::SimError;
-use crate::driver::DriverProfile;
+use crate::driver::{DriverPopulation, DriverProfile};
 use crate::scenario::knobs::{self, KnobSetting};
 use crate::scenario::Scenario;
 use crate::sumo::Preflight;
@@ -93,28 +93,55 @@ pub(super) fn vetted(policy: PreflightPolicy, net_file: &Path) {
     }
 }
 
-/// The scenario's driver profile: `drivers/<name>.toml` beside the scenario
-/// file, else `scenarios/drivers/<name>.toml` under the working directory;
-/// `default` falls back to the committed fitted profile (the embedded
-/// scenario has no file). Then the scenario's `[driver]` overrides.
-pub fn resolve_profile(sc: &Scenario) -> Result<DriverProfile, SimError> {
-    let name = &sc.driver_profile;
-    let file = format!("{name}.toml");
+/// `drivers/<file>` beside the scenario file, else
+/// `scenarios/drivers/<file>` under the working directory: the first that
+/// exists, and the places tried.
+fn driver_file(sc: &Scenario, file: &str) -> (Option<PathBuf>, Vec<PathBuf>) {
     let candidates: Vec<PathBuf> = sc
         .dir
         .iter()
-        .map(|d| d.join("drivers").join(&file))
-        .chain(std::iter::once(Path::new("scenarios").join("drivers").join(&file)))
+        .map(|d| d.join("drivers").join(file))
+        .chain(std::iter::once(Path::new("scenarios").join("drivers").join(file)))
         .collect();
-    let base = match candidates.iter().find(|p| p.is_file()) {
-        Some(path) => DriverProfile::load(path).map_err(|e| SimError::Profile(e.to_string()))?,
+    (candidates.iter().find(|p| p.is_file()).cloned(), candidates)
+}
+
+fn tried(candidates: &[PathBuf]) -> String {
+    candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+}
+
+/// The scenario's driver profile ([`driver_file`] `<name>.toml`; `default`
+/// falls back to the committed fitted profile, as the embedded scenario
+/// has no file); with a `driver_population`, the driver drawn from it
+/// around that profile for the scenario's seed. Then the scenario's
+/// `[driver]` overrides.
+pub fn resolve_profile(sc: &Scenario) -> Result<DriverProfile, SimError> {
+    let name = &sc.driver_profile;
+    let (found, candidates) = driver_file(sc, &format!("{name}.toml"));
+    let base = match found {
+        Some(path) => DriverProfile::load(&path).map_err(|e| SimError::Profile(e.to_string()))?,
         None if name == "default" => DriverProfile::fitted_default().map_err(|e| SimError::Profile(e.to_string()))?,
-        None => {
-            let tried: Vec<String> = candidates.iter().map(|p| p.display().to_string()).collect();
-            return Err(SimError::Profile(format!("no profile {name:?} (looked for {})", tried.join(", "))));
-        }
+        None => return Err(SimError::Profile(format!("no profile {name:?} (looked for {})", tried(&candidates)))),
     };
-    base.with_overrides(&sc.driver_overrides()).map_err(|e| SimError::Profile(e.to_string()))
+    let driver = match resolve_population(sc)? {
+        Some(population) => population.draw(&base, sc.seed).map_err(SimError::Profile)?,
+        None => base,
+    };
+    driver.with_overrides(&sc.driver_overrides()).map_err(|e| SimError::Profile(e.to_string()))
+}
+
+/// The scenario's driver population ([`driver_file`]
+/// `<name>.population.toml`; `default` falls back to the committed one),
+/// `None` when the scenario pins its profile.
+pub fn resolve_population(sc: &Scenario) -> Result<Option<DriverPopulation>, SimError> {
+    let Some(name) = &sc.driver_population else { return Ok(None) };
+    let (found, candidates) = driver_file(sc, &format!("{name}.population.toml"));
+    let population = match found {
+        Some(path) => DriverPopulation::load(&path),
+        None if name == "default" => DriverPopulation::fitted_default(),
+        None => return Err(SimError::Profile(format!("no population {name:?} (looked for {})", tried(&candidates)))),
+    };
+    population.map(Some).map_err(|e| SimError::Profile(e.to_string()))
 }
 
 /// The scenario and driver profile as `opts` make them: the profile

@@ -45,9 +45,16 @@ pub struct Scenario {
     /// Must be 0.04 (25 Hz, the data's frame rate); present so a file says it.
     #[serde(deserialize_with = "de_step")]
     pub step_s: f64,
-    /// Driver profile for the head model (later issue); recorded as is.
+    /// Driver profile of the head model (`drivers/<name>.toml`): the one
+    /// driver of every drive, or with `driver_population` the centre of the
+    /// population each drive draws its driver from.
     #[serde(deserialize_with = "de_name")]
     pub driver_profile: String,
+    /// Population of drivers (`drivers/<name>.population.toml`) each drive
+    /// draws one driver from, seeded by `seed`; absent: every drive has the
+    /// profile as it is (pinned).
+    #[serde(deserialize_with = "de_opt_name", skip_serializing_if = "Option::is_none")]
+    pub driver_population: Option<String>,
     pub network: NetworkSpec,
     pub traffic: TrafficSpec,
     pub ego: EgoSpec,
@@ -70,6 +77,7 @@ impl Default for Scenario {
             duration_s: 120.0,
             step_s: STEP_S,
             driver_profile: "default".into(),
+            driver_population: None,
             network: NetworkSpec::default(),
             traffic: TrafficSpec::default(),
             ego: EgoSpec::default(),
@@ -523,6 +531,10 @@ fn de_name<'de, D: Deserializer<'de>>(d: D) -> Result<String, D::Error> {
         )));
     }
     Ok(s)
+}
+
+fn de_opt_name<'de, D: Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+    de_name(d).map(Some)
 }
 
 impl fmt::Display for NetworkKind {

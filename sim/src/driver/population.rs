@@ -1,0 +1,254 @@
+//! A population of drivers (`scenarios/drivers/<name>.population.toml`):
+//! how real drivers differ from the fitted profile, and how late the
+//! tracker finds the face in a real event. A drive draws one driver from it
+//! ([`DriverPopulation::draw`]), seeded by the drive's seed, around the
+//! scenario's `driver_profile`.
+//!
+//! The model is hierarchical: the profile is the population's centre (the
+//! pooled fit), and each [`Spread`] is a normal random effect per driver on
+//! the scale its [`SpreadKind`] names, with the between-drive sd that
+//! `b4c calibrate` estimates by the one-way random-effects (ANOVA)
+//! estimator over the real drives, which removes the event-to-event noise
+//! within a drive ([`crate::driver::spread`]). A driver's keys under one
+//! spread share one draw (a driver who looks further looks further at every
+//! mirror).
+
+use std::path::Path;
+
+use anticipator::rng::SplitMix64;
+use anticipator::{Episode, Maneuver};
+use serde::{Deserialize, Serialize};
+
+use crate::driver::profile::{line_column, number_at, one_line, DriverProfile, ProfileError};
+use crate::head::sample::normal;
+
+/// Draws beyond this many sd are redrawn: a population tail that far out
+/// (a face half the size, a glance twice as wide) is more likely the
+/// estimator's error than a driver.
+pub const TRUNCATE_SD: f64 = 2.5;
+
+/// Mixes a drive's seed into the population draw's stream, so the driver
+/// is independent of the drive's other draws from the same seed.
+const DRAW_SALT: u64 = 0xD21E_E5ED_0F0B_5EED;
+const TRACK_START_SALT: u64 = 0x7AC4_57A2_7000_0001;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverPopulation {
+    pub name: String,
+    /// Real drives and events the spreads were estimated from.
+    #[serde(default)]
+    pub drives: usize,
+    #[serde(default)]
+    pub events: usize,
+    #[serde(default, rename = "spread")]
+    pub spreads: Vec<Spread>,
+    pub track_start: TrackStart,
+}
+
+/// One random effect: every key in `keys` moves by the same standard
+/// normal draw z (truncated at [`TRUNCATE_SD`]), scaled by `sd`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spread {
+    /// What the data measured, for a reader.
+    pub what: String,
+    pub kind: SpreadKind,
+    pub sd: f64,
+    /// Dotted profile keys of numbers (a whole-number part indexes an array).
+    pub keys: Vec<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpreadKind {
+    /// value * exp(sd z): a positive scale (sizes, noise levels, rates).
+    Factor,
+    /// value + sd z, in the key's own unit.
+    Shift,
+    /// logit(value) + sd z: a probability.
+    Odds,
+}
+
+/// How many windows the tracked frames of an event allow, per class: the
+/// share of events with 1, 2, ..., 7 windows (a later first tracked frame
+/// gives fewer). Events with none are left out: the extractor skips them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackStart {
+    pub end_action: Vec<f64>,
+    pub lchange: Vec<f64>,
+    pub rchange: Vec<f64>,
+    pub lturn: Vec<f64>,
+    pub rturn: Vec<f64>,
+}
+
+/// Windows of a full 6 s event (151 frames, the maneuver at frame 150).
+pub const FULL_WINDOWS: usize = 7;
+
+impl TrackStart {
+    pub fn shares(&self, m: Maneuver) -> &[f64] {
+        match m {
+            Maneuver::EndAction => &self.end_action,
+            Maneuver::LChange => &self.lchange,
+            Maneuver::RChange => &self.rchange,
+            Maneuver::LTurn => &self.lturn,
+            Maneuver::RTurn => &self.rturn,
+        }
+    }
+
+    fn problem(&self) -> Option<(&'static str, String)> {
+        for (name, m) in [("end_action", Maneuver::EndAction), ("lchange", Maneuver::LChange), ("rchange", Maneuver::RChange), ("lturn", Maneuver::LTurn), ("rturn", Maneuver::RTurn)] {
+            let s = self.shares(m);
+            if s.len() != FULL_WINDOWS {
+                return Some((name, format!("needs {FULL_WINDOWS} shares (1 to {FULL_WINDOWS} windows), got {}", s.len())));
+            }
+            if s.iter().any(|x| !(x.is_finite() && *x >= 0.0)) || s.iter().sum::<f64>() <= 0.0 {
+                return Some((name, "shares must be finite, not negative, and not all zero".into()));
+            }
+        }
+        None
+    }
+}
+
+/// The embedded `scenarios/drivers/default.population.toml`.
+pub const DEFAULT_POPULATION_TOML: &str = include_str!("../../../scenarios/drivers/default.population.toml");
+
+impl DriverPopulation {
+    pub fn fitted_default() -> Result<DriverPopulation, ProfileError> {
+        DriverPopulation::from_toml_str(DEFAULT_POPULATION_TOML, "scenarios/drivers/default.population.toml")
+    }
+
+    pub fn load(path: &Path) -> Result<DriverPopulation, ProfileError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ProfileError { origin: origin.clone(), line: 0, column: 0, message: format!("cannot read: {e}") })?;
+        DriverPopulation::from_toml_str(&text, &origin)
+    }
+
+    /// Parses and checks (every key must be a number of every profile);
+    /// errors name `origin`, the line and the column.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<DriverPopulation, ProfileError> {
+        let pop: DriverPopulation = toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map_or((0, 0), |s| line_column(text, s.start));
+            ProfileError { origin: origin.into(), line, column, message: one_line(e.message()) }
+        })?;
+        let at = |needle: &str, message: String| {
+            let (line, column) = text.find(needle).map_or((0, 0), |o| line_column(text, o));
+            ProfileError { origin: origin.into(), line, column, message }
+        };
+        let schema = DriverProfile::default().to_value().map_err(|m| at("", m))?;
+        for s in &pop.spreads {
+            // On a log or log-odds scale, 3 is a factor of 20 per sd.
+            let most = if s.kind == SpreadKind::Shift { f64::MAX } else { 3.0 };
+            if !(s.sd.is_finite() && (0.0..=most).contains(&s.sd)) {
+                return Err(at(&format!("what = {:?}", s.what), format!("spread {:?}: sd must be finite, not negative, and at most 3 for a factor or odds, got {}", s.what, s.sd)));
+            }
+            if s.keys.is_empty() {
+                return Err(at(&format!("what = {:?}", s.what), format!("spread {:?}: no keys", s.what)));
+            }
+            for key in &s.keys {
+                number_at(&mut schema.clone(), key).map_err(|m| at(&format!("\"{key}\""), format!("spread {:?}: {m}", s.what)))?;
+            }
+        }
+        if let Some((class, message)) = pop.track_start.problem() {
+            return Err(at(&format!("{class} ="), format!("track_start.{class}: {message}")));
+        }
+        Ok(pop)
+    }
+
+    pub fn to_toml(&self) -> Result<String, ProfileError> {
+        toml::to_string(self).map_err(|e| ProfileError { origin: "population".into(), line: 0, column: 0, message: e.to_string() })
+    }
+
+    /// The driver of the drive with `seed`: `centre` with every spread's
+    /// draw applied. Same seed, same driver.
+    pub fn draw(&self, centre: &DriverProfile, seed: u64) -> Result<DriverProfile, String> {
+        let mut rng = SplitMix64::new(seed ^ DRAW_SALT);
+        let mut value = centre.to_value()?;
+        for s in &self.spreads {
+            let z = truncated_normal(&mut rng);
+            for key in &s.keys {
+                let x = number_at(&mut value, key)?;
+                *x = match s.kind {
+                    SpreadKind::Factor => *x * (s.sd * z).exp(),
+                    SpreadKind::Shift => *x + s.sd * z,
+                    SpreadKind::Odds => {
+                        let p = x.clamp(1e-4, 1.0 - 1e-4);
+                        1.0 / (1.0 + (-((p / (1.0 - p)).ln() + s.sd * z)).exp())
+                    }
+                };
+            }
+        }
+        let mut driver = DriverProfile::from_value(value).map_err(|m| format!("population {:?}, seed {seed}: {m}", self.name))?;
+        driver.name = format!("{}/{}#{seed}", centre.name, self.name);
+        Ok(driver)
+    }
+
+    /// Starts the tracker late in a cut episode as the real clips do: the
+    /// window count is drawn from the class's [`TrackStart`] shares
+    /// (seeded by the drive's seed and the episode's id), and the frames
+    /// before the drawn first tracked frame become lost frames. An episode
+    /// whose face is found later already is left so.
+    pub fn start_track_late(&self, ep: &mut Episode, drive_seed: u64) {
+        let key = ep.id.bytes().fold(0u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01B3));
+        let mut rng = SplitMix64::new(drive_seed ^ TRACK_START_SALT ^ key);
+        let windows = rng.categorical(self.track_start.shares(ep.maneuver)) + 1;
+        let first = first_tracked_for(windows, ep.maneuver_start_frame, &mut rng);
+        if first <= ep.first_tracked_frame {
+            return;
+        }
+        for f in &mut ep.inside[..first] {
+            f.landmarks_px.clear();
+            f.match_prev_px.clear();
+            f.match_next_px.clear();
+            f.head_euler_rad = None;
+        }
+        // The first tracked frame has no match before it.
+        if let Some(f) = ep.inside.get_mut(first) {
+            f.match_prev_px.clear();
+        }
+        ep.first_tracked_frame = first;
+    }
+}
+
+/// A first tracked frame, uniform among those that leave `windows`
+/// windows before `last_frame` (the extractor's placement: k = e, e-20,
+/// ... while k - 20 > s).
+fn first_tracked_for(windows: usize, last_frame: usize, rng: &mut SplitMix64) -> usize {
+    use anticipator::features::WINDOW_FRAMES;
+    // n windows need s < e - 20 n, and n + 1 would need s < e - 20 (n + 1).
+    let hi = last_frame.saturating_sub(WINDOW_FRAMES * windows); // exclusive
+    let lo = last_frame.saturating_sub(WINDOW_FRAMES * (windows + 1));
+    if windows >= FULL_WINDOWS || hi <= lo {
+        return 0;
+    }
+    lo + rng.below(hi - lo)
+}
+
+fn truncated_normal(rng: &mut SplitMix64) -> f64 {
+    for _ in 0..32 {
+        let z = normal(rng);
+        if z.abs() <= TRUNCATE_SD {
+            return z;
+        }
+    }
+    0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anticipator::features::window_placement;
+
+    #[test]
+    fn a_first_tracked_frame_leaves_the_drawn_window_count() {
+        let mut rng = SplitMix64::new(3);
+        for windows in 1..=FULL_WINDOWS {
+            for _ in 0..50 {
+                let s = first_tracked_for(windows, 150, &mut rng);
+                assert_eq!(window_placement(s, 150).len(), windows, "s {s}");
+            }
+        }
+    }
+}
