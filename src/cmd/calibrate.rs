@@ -104,11 +104,27 @@ pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
         report.rest_euler_rad[1],
         report.landmark_jitter_px
     );
-    for (name, f) in [("lchange", &report.lchange), ("rchange", &report.rchange), ("lturn", &report.lturn), ("rturn", &report.rturn)] {
+    use anticipator::Maneuver;
+    for (name, m, f) in [
+        ("lchange", &Maneuver::LChange, &report.lchange),
+        ("rchange", &Maneuver::RChange, &report.rchange),
+        ("lturn", &Maneuver::LTurn, &report.lturn),
+        ("rturn", &Maneuver::RTurn, &report.rturn),
+    ] {
         println!(
             "  {name:<8} {:>3}/{:<3} with a glance, lead {:.2} s (sd {:.2}), fixation {:.2} s, peak yaw {:+.3} rad",
             f.with_glance, f.events, f.lead_time_s.mean, f.lead_time_s.sd, f.fixation_s.median, f.peak_yaw_rad.median
         );
+        if let Some(spec) = profile.cues.for_maneuver(*m) {
+            let course: Vec<String> = f.yaw_course_rad.iter().map(|x| format!("{x:+.2}")).collect();
+            println!(
+                "           mean yaw by window {} rad; sweep {:+.3} -> {:+.3} rad over {} s",
+                course.join(" "),
+                spec.sweep.from_yaw_rad,
+                spec.sweep.to_yaw_rad,
+                spec.sweep.duration_s
+            );
+        }
     }
     println!(
         "  distraction {:.2}/min of road time, {:.2} s, {:.0}% left; track loss {:.2}/min frontal, {:.2}/min turned",

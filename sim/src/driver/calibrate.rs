@@ -67,6 +67,9 @@ pub struct ClassFit {
     /// [`END_LOOK_FRAMES`] before the maneuver starts.
     pub ends_left: usize,
     pub ends_right: usize,
+    /// Mean yaw less the rest yaw (driver frame, left positive) of each of
+    /// the 7 windows of the class's full-length events, in time order.
+    pub yaw_course_rad: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -259,6 +262,7 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
         peak_right_rad: Summary::of(&peak_r),
         ends_left,
         ends_right,
+        yaw_course_rad: Vec::new(),
     }
 }
 
@@ -458,6 +462,18 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
     let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
     r.pivot_behind_m = profile.face.pivot_behind_m;
+    // Last: the sweeps are what the fitted cues leave of the real course.
+    let (profile, courses) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
+    for (m, c) in courses {
+        let fit = match m {
+            Maneuver::LChange => &mut r.lchange,
+            Maneuver::RChange => &mut r.rchange,
+            Maneuver::LTurn => &mut r.lturn,
+            Maneuver::RTurn => &mut r.rturn,
+            Maneuver::EndAction => continue,
+        };
+        fit.yaw_course_rad = c.iter().map(|x| round(*x, 3)).collect();
+    }
     Ok((profile, r))
 }
 
@@ -748,6 +764,7 @@ fn step_rise_s(head: &crate::head::params::HeadDynamics, w: f64, size_rad: f64) 
             direction: Direction { yaw_rad: size_rad, pitch_rad: 0.0 },
             cause: FixationCause::Distraction,
         }],
+        sweeps: Vec::new(),
     };
     let mut state = crate::head::HeadState::default();
     let mut rng = anticipator::rng::SplitMix64::new(1);

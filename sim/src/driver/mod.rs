@@ -11,6 +11,7 @@ pub mod inside;
 pub mod population;
 pub mod profile;
 pub mod spread;
+pub mod sweep_fit;
 
 pub use inside::{inside_stream, simulate_inside, InsideTrace};
 pub use population::DriverPopulation;

@@ -187,6 +187,10 @@ impl DriverProfile {
             if !(0.0..=1.0).contains(&c.hold_probability) {
                 return bad(&format!("cues.{name}.hold_probability"), "must be in [0, 1]");
             }
+            let w = c.sweep;
+            if !(w.from_yaw_rad.abs() <= 1.5 && w.to_yaw_rad.abs() <= 1.5 && (0.0..=30.0).contains(&w.duration_s)) {
+                return bad(&format!("cues.{name}.sweep"), "yaws must be within 1.5 rad and duration_s in [0, 30]");
+            }
         }
         let d = &self.distraction;
         if !(d.rate_per_min.is_finite() && (0.0..=120.0).contains(&d.rate_per_min)) {

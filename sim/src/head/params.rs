@@ -134,6 +134,33 @@ pub struct CueSpec {
     /// Probability that the last cue given is held until the maneuver
     /// starts (the driver keeps looking into a turn as it begins).
     pub hold_probability: f64,
+    /// The road direction's slow turn into the maneuver, under the cues.
+    pub sweep: Sweep,
+}
+
+/// A slow turn of the head's road direction before a maneuver: yaw
+/// offsets (driver frame, left positive) ramping linearly from `from_yaw_rad`
+/// `duration_s` before the maneuver start to `to_yaw_rad` at it, then back
+/// to the road. The real turns show it (the mean yaw into a left turn moves
+/// 0.35 rad left over the last 6 s, more than its glances explain).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    pub from_yaw_rad: f64,
+    pub to_yaw_rad: f64,
+    pub duration_s: f64,
+}
+
+impl Default for Sweep {
+    fn default() -> Self {
+        Sweep { from_yaw_rad: 0.0, to_yaw_rad: 0.0, duration_s: 6.0 }
+    }
+}
+
+impl Sweep {
+    pub fn is_none(&self) -> bool {
+        self.from_yaw_rad == 0.0 && self.to_yaw_rad == 0.0
+    }
 }
 
 /// Cue specs as written: every key optional, filled from the kind's default.
@@ -146,6 +173,7 @@ struct CueSpecFile {
     fixation: Option<DurationDist>,
     gap: Option<DurationDist>,
     hold_probability: Option<f64>,
+    sweep: Option<Sweep>,
 }
 
 impl CueSpecFile {
@@ -157,6 +185,7 @@ impl CueSpecFile {
             fixation: self.fixation.unwrap_or(d.fixation),
             gap: self.gap.unwrap_or(d.gap),
             hold_probability: self.hold_probability.unwrap_or(d.hold_probability),
+            sweep: self.sweep.unwrap_or(d.sweep),
         }
     }
 }
@@ -205,6 +234,7 @@ impl Default for Cues {
             fixation: DurationDist { mean_s: 0.8, sd_s: 0.3, min_s: 0.3, max_s: 2.0 },
             gap: DurationDist { mean_s: 0.5, sd_s: 0.2, min_s: 0.2, max_s: 1.2 },
             hold_probability: 0.0,
+            sweep: Sweep::default(),
         };
         Cues {
             lchange: spec(vec![LeftMirror, LeftShoulder], 3.5),

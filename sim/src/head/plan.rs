@@ -43,20 +43,49 @@ pub struct Fixation {
 }
 
 /// Glances in time order, not overlapping; between them the driver looks
-/// at the road.
+/// at the road; the sweeps into maneuvers turn both.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct GazePlan {
     pub road: Option<Direction>,
     pub fixations: Vec<Fixation>,
+    /// In time order, not overlapping.
+    #[serde(default)]
+    pub sweeps: Vec<RoadSweep>,
+}
+
+/// The road direction's yaw offset from `start_s` to `end_s`, linear from
+/// `from_yaw_rad` to `to_yaw_rad` (a [`crate::head::params::Sweep`] placed
+/// before one maneuver).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RoadSweep {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub from_yaw_rad: f64,
+    pub to_yaw_rad: f64,
 }
 
 impl GazePlan {
     /// Where the driver looks at time `t_s`.
     pub fn direction_at(&self, t_s: f64) -> Direction {
         let i = self.fixations.partition_point(|f| f.start_s <= t_s);
-        match i.checked_sub(1).map(|k| &self.fixations[k]) {
+        let look = match i.checked_sub(1).map(|k| &self.fixations[k]) {
             Some(f) if t_s < f.end_s => f.direction,
             _ => self.road.unwrap_or(Direction { yaw_rad: 0.0, pitch_rad: 0.0 }),
+        };
+        // The sweep turns the whole gaze, glances too: fitted as the mean
+        // course the cues leave over, it moves the course one for one
+        // (moving the road look alone, the left turns' three glances hid
+        // most of it, and the fit ran to 1.5 rad without the real shape).
+        Direction { yaw_rad: look.yaw_rad + self.sweep_at(t_s), ..look }
+    }
+
+    fn sweep_at(&self, t_s: f64) -> f64 {
+        let i = self.sweeps.partition_point(|s| s.start_s <= t_s);
+        match i.checked_sub(1).map(|k| &self.sweeps[k]) {
+            Some(s) if t_s < s.end_s && s.end_s > s.start_s => {
+                s.from_yaw_rad + (s.to_yaw_rad - s.from_yaw_rad) * (t_s - s.start_s) / (s.end_s - s.start_s)
+            }
+            _ => 0.0,
         }
     }
 
@@ -231,5 +260,35 @@ pub fn plan_drive(
     let distraction = DistractionProcess { profile }.plan(duration_s, &blocked, rng);
     let mut fixations: Vec<Fixation> = cues.into_iter().chain(distraction).collect();
     fixations.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
-    (GazePlan { road: Some(profile.targets.road), fixations }, onsets)
+    let sweeps = road_sweeps(profile, intentions);
+    (GazePlan { road: Some(profile.targets.road), fixations, sweeps }, onsets)
+}
+
+/// The sweep of every intention's class, ending at its maneuver start; one
+/// that would begin before the intention or the previous sweep's end starts
+/// there, part way along its ramp (the head's dynamics smooth the step).
+fn road_sweeps(profile: GazeParams<'_>, intentions: &[CueIntention]) -> Vec<RoadSweep> {
+    let mut order: Vec<&CueIntention> = intentions.iter().collect();
+    order.sort_by(|a, b| a.maneuver_start_s.total_cmp(&b.maneuver_start_s));
+    let mut out: Vec<RoadSweep> = Vec::new();
+    for it in order {
+        let Some(spec) = profile.cues.for_maneuver(it.maneuver) else { continue };
+        let w = spec.sweep;
+        if w.is_none() || w.duration_s <= 0.0 {
+            continue;
+        }
+        let full_start_s = it.maneuver_start_s - w.duration_s;
+        let start_s = full_start_s.max(it.intention_time_s).max(out.last().map_or(f64::NEG_INFINITY, |s| s.end_s));
+        if start_s >= it.maneuver_start_s {
+            continue;
+        }
+        let along = (start_s - full_start_s) / w.duration_s;
+        out.push(RoadSweep {
+            start_s,
+            end_s: it.maneuver_start_s,
+            from_yaw_rad: w.from_yaw_rad + (w.to_yaw_rad - w.from_yaw_rad) * along,
+            to_yaw_rad: w.to_yaw_rad,
+        });
+    }
+    out
 }
