@@ -69,6 +69,16 @@ pub struct TrackerSpec {
     /// Extra common shift per radian of yaw away from the rest pose: fits
     /// of a turned face, half of it hidden, wobble more.
     pub shape_jitter_per_rad_px: f64,
+    /// With a value: the common horizontal shift moves with a velocity
+    /// that is an AR(1) process of this frame-to-frame correlation (the
+    /// real steady motion's is about 0.8: the face drifts, it does not
+    /// shake), of sd sqrt(2) times the shape jitter, as the white shift's
+    /// motion has, and the shift is pulled back to the face over
+    /// [`crate::cabin::tracker::SHIFT_RETURN_S`]. Without: a white shift
+    /// per frame (its motion anti-correlated, -0.5). The vertical shift is
+    /// white either way.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shift_velocity_corr: Option<f64>,
     /// Track losses per minute with the face frontal.
     pub loss_rate_per_min: f64,
     /// Beyond this yaw away from the camera the tracker loses the face
@@ -104,6 +114,7 @@ impl Default for TrackerSpec {
             landmark_jitter_px: 0.4,
             shape_jitter_px: 0.2,
             shape_jitter_per_rad_px: 0.0,
+            shift_velocity_corr: None,
             loss_rate_per_min: 0.5,
             loss_yaw_rad: 0.9,
             loss_rate_turned_per_min: 30.0,

@@ -21,7 +21,15 @@ pub struct TrackerState {
     /// roll), drawn at the first frame.
     pub euler_bias_rad: Option<[f64; 3]>,
     pub euler_drift_rad: [f64; 3],
+    /// The common shift of the landmarks and its velocity (px, px a
+    /// frame), for [`TrackerSpec::shift_velocity_corr`].
+    pub shift_px: [f64; 2],
+    pub shift_velocity_px: [f64; 2],
 }
+
+/// Time over which a drifting common shift returns to the face: the real
+/// face box wanders within an event by tens of pixels, not without bound.
+pub const SHIFT_RETURN_S: f64 = 2.0;
 
 pub struct Tracker<'p> {
     pub spec: &'p TrackerSpec,
@@ -78,7 +86,23 @@ impl Tracker<'_> {
             });
         }
         let shape_sd_px = s.shape_jitter_px + s.shape_jitter_per_rad_px * (euler_true_rad[1] - self.rest_yaw_rad).abs();
-        let shift = [shape_sd_px * normal(rng), shape_sd_px * normal(rng)];
+        let shift = match s.shift_velocity_corr {
+            None => [shape_sd_px * normal(rng), shape_sd_px * normal(rng)],
+            Some(rho) => {
+                let sd_v = shape_sd_px * std::f64::consts::SQRT_2;
+                let k = (1.0 - rho * rho).max(0.0).sqrt();
+                let keep = 1.0 - dt_s / SHIFT_RETURN_S;
+                // Horizontal only: the vertical shift stays white. Smooth
+                // in both, every landmark's motion pointed one way for a
+                // whole window, and the motion-angle histograms (the
+                // quadrant of each point's motion) told synthetic from
+                // real at AUC 0.87 per feature, against 0.6 with white.
+                state.shift_velocity_px[0] = rho * state.shift_velocity_px[0] + k * sd_v * normal(rng);
+                state.shift_px[0] = keep * state.shift_px[0] + state.shift_velocity_px[0];
+                state.shift_px[1] = shape_sd_px * normal(rng);
+                state.shift_px
+            }
+        };
         let points: Vec<[f64; 2]> = landmarks_px
             .iter()
             .map(|p| {

@@ -116,6 +116,9 @@ pub struct CalibrationReport {
     /// growth per radian of yaw away from the rest pose (px/rad).
     pub steady_dx_sd_px: f64,
     pub steady_dx_sd_per_rad_px: f64,
+    /// Correlation of the motion of consecutive frame pairs, both with the
+    /// head steady: -0.5 for a white position jitter, 0 for white motion.
+    pub steady_dx_lag1_corr: f64,
     /// Spread over straight-driving events of each event's median pose.
     pub euler_event_sd_rad: [f64; 3],
     /// Mean over straight-driving events of the spread of the 0.8 s
@@ -376,6 +379,18 @@ fn pose_spreads(eps: &[&Episode]) -> ([f64; 3], [f64; 3]) {
     (event, window)
 }
 
+fn correlation(pairs: &[(f64, f64)]) -> f64 {
+    let n = pairs.len() as f64;
+    if pairs.len() < 10 {
+        return 0.0;
+    }
+    let (ma, mb) = (pairs.iter().map(|p| p.0).sum::<f64>() / n, pairs.iter().map(|p| p.1).sum::<f64>() / n);
+    let cov: f64 = pairs.iter().map(|p| (p.0 - ma) * (p.1 - mb)).sum();
+    let va: f64 = pairs.iter().map(|p| (p.0 - ma).powi(2)).sum();
+    let vb: f64 = pairs.iter().map(|p| (p.1 - mb).powi(2)).sum();
+    if va > 0.0 && vb > 0.0 { cov / (va * vb).sqrt() } else { 0.0 }
+}
+
 pub(super) fn population_sd(xs: &[f64]) -> f64 {
     let n = xs.len().max(1) as f64;
     let m = xs.iter().sum::<f64>() / n;
@@ -487,6 +502,7 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
     let mut turns = Vec::new();
     let (mut lk, mut lk_lost, mut lk_yaw) = (Vec::new(), Vec::new(), Vec::new());
     let mut yaw_rates = Vec::new();
+    let mut lag_pairs: Vec<(f64, f64)> = Vec::new();
     for ep in episodes {
         let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
         for i in ep.first_tracked_frame..=last {
@@ -533,6 +549,15 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
             }
         }
         turns.extend(window_turns(&ep.inside[ep.first_tracked_frame..=last]));
+        for i in ep.first_tracked_frame..last.saturating_sub(1) {
+            let steady = |k: usize| match (ep.inside[k].head_euler_rad, ep.inside.get(k + 1).and_then(|n| n.head_euler_rad)) {
+                (Some(a), Some(b)) => (b[1] - a[1]).abs() < STEADY_YAW_STEP_RAD,
+                _ => false,
+            };
+            if let (true, true, Some(a), Some(b)) = (steady(i), steady(i + 1), mean_dx(&ep.inside, i), mean_dx(&ep.inside, i + 1)) {
+                lag_pairs.push((a, b));
+            }
+        }
     }
     if w.len() < 100 {
         return Err(CalibrateError::TooLittle { what: "the face box", got: w.len(), need: 100 });
@@ -557,6 +582,7 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
     r.steady_dx_sd_px = sd0;
     r.steady_dx_sd_per_rad_px = per_rad;
     r.shape_jitter_px = sd0 / 2f64.sqrt();
+    r.steady_dx_lag1_corr = correlation(&lag_pairs);
     let (event_sd, window_sd) = pose_spreads(straight);
     r.euler_event_sd_rad = event_sd;
     r.euler_window_sd_rad = window_sd;
@@ -821,6 +847,12 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.tracker.landmark_jitter_px = round(r.landmark_jitter_px, 3);
     p.tracker.shape_jitter_px = round(r.shape_jitter_px, 3);
     p.tracker.shape_jitter_per_rad_px = round(r.steady_dx_sd_per_rad_px / 2f64.sqrt(), 3);
+    // The real steady motion is smooth (lag-1 correlation about 0.8): a
+    // white shift made it -0.5, so windows split their frames between the
+    // two inner motion bins where the real ones keep to one side.
+    if r.steady_dx_lag1_corr > 0.0 {
+        p.tracker.shift_velocity_corr = Some(round(r.steady_dx_lag1_corr.min(0.95), 3));
+    }
     p.tracker.euler_sd_rad = r.euler_step_sd_rad.map(|x| round(x, 4));
     // A bias per drive: the spread of straight events' median pose (the
     // median ignores glances, which the model makes on top).

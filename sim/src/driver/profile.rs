@@ -236,6 +236,9 @@ impl DriverProfile {
         {
             return bad("tracker", "noise levels and loss rates must not be negative");
         }
+        if r.shift_velocity_corr.is_some_and(|c| !(0.0..1.0).contains(&c)) {
+            return bad("tracker.shift_velocity_corr", "must be in [0, 1)");
+        }
         if r.loss_yaw_rad <= 0.0 {
             return bad("tracker.loss_yaw_rad", "must be positive");
         }
