@@ -242,6 +242,65 @@ mod tests {
     use anticipator::features::window_placement;
 
     #[test]
+    fn drives_draw_their_own_driver_and_a_seed_its_same_one() {
+        let pop = DriverPopulation::fitted_default().unwrap();
+        let centre = DriverProfile::fitted_default().unwrap();
+        let (a, b) = (pop.draw(&centre, 1).unwrap(), pop.draw(&centre, 2).unwrap());
+        assert_ne!(a.camera.focal_px, b.camera.focal_px, "two drives, two faces");
+        assert_ne!(a.tracker.shape_jitter_px, b.tracker.shape_jitter_px);
+        assert_eq!(pop.draw(&centre, 1).unwrap(), a, "same seed, same driver");
+        // A factor moves its keys together, from the centre.
+        let k = a.tracker.shape_jitter_px / centre.tracker.shape_jitter_px;
+        assert!((a.tracker.shape_jitter_per_rad_px / centre.tracker.shape_jitter_per_rad_px - k).abs() < 1e-9);
+        // The face sizes spread as fitted (log sd), truncated.
+        let logs: Vec<f64> = (0..400).map(|s| (pop.draw(&centre, s).unwrap().camera.focal_px / centre.camera.focal_px).ln()).collect();
+        let sd = (logs.iter().map(|x| x * x).sum::<f64>() / logs.len() as f64).sqrt();
+        let want = pop.spreads.iter().find(|s| s.keys == ["camera.focal_px"]).unwrap().sd;
+        assert!((sd - want).abs() < 0.15 * want, "{sd} vs {want}");
+    }
+
+    #[test]
+    fn a_bad_population_file_names_its_line() {
+        let good = DEFAULT_POPULATION_TOML;
+        let e = DriverPopulation::from_toml_str(&good.replacen("keys = [\"camera.focal_px\"]", "keys = [\"camera.focal_mm\"]", 1), "p.toml").unwrap_err();
+        let line = good.lines().position(|l| l.contains("\"camera.focal_px\"")).unwrap() + 1;
+        assert_eq!((e.origin.as_str(), e.line), ("p.toml", line), "{e}");
+        assert!(e.message.contains("focal_mm"), "{e}");
+        let e = DriverPopulation::from_toml_str(&good.replacen("kind = \"factor\"", "kind = \"double\"", 1), "p.toml").unwrap_err();
+        assert!(e.line > 0 && e.to_string().starts_with("p.toml:"), "{e}");
+        let e = DriverPopulation::from_toml_str(&format!("{good}\nextra = 1\n"), "p.toml").unwrap_err();
+        assert!(e.line > 0 && e.message.contains("extra"), "{e}");
+    }
+
+    #[test]
+    fn late_track_starts_follow_the_class_shares() {
+        let mut pop = DriverPopulation::fitted_default().unwrap();
+        // Every right change keeps 3 windows.
+        pop.track_start.rchange = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        let frame = anticipator::InsideFrame {
+            landmarks_px: vec![[1.0, 2.0]; 68],
+            match_prev_px: vec![[1.0, 2.0]; 68],
+            match_next_px: vec![[1.0, 2.0]; 68],
+            head_euler_rad: Some([0.0; 3]),
+            ..Default::default()
+        };
+        let mut ep = Episode {
+            id: "sim1_x_0_150".into(),
+            source: anticipator::Source::Synthetic { scenario: "x".into(), seed: 1 },
+            maneuver: Maneuver::RChange,
+            frame_rate_hz: 25.0,
+            first_tracked_frame: 0,
+            maneuver_start_frame: 150,
+            inside: vec![frame; 151],
+            outside: vec![anticipator::OutsideFrame::default(); 151],
+        };
+        pop.start_track_late(&mut ep, 7);
+        assert_eq!(anticipator::features::episode_windows(&ep).len(), 3);
+        assert!(ep.inside[..ep.first_tracked_frame].iter().all(|f| f.landmarks_px.is_empty() && f.head_euler_rad.is_none()));
+        assert!(ep.validate().is_ok());
+    }
+
+    #[test]
     fn a_first_tracked_frame_leaves_the_drawn_window_count() {
         let mut rng = SplitMix64::new(3);
         for windows in 1..=FULL_WINDOWS {

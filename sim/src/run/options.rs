@@ -156,3 +156,24 @@ pub fn as_run(sc: &Scenario, opts: &RunOptions) -> Result<(Scenario, DriverProfi
     let profile = knobs::apply(&opts.knobs, &mut sc, &profile)?;
     Ok((sc, profile))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_population_draws_per_seed_and_a_pinned_profile_is_kept() {
+        let pinned = Scenario::parse("seed = 5\ndriver_profile = \"default\"\n", "p.toml").unwrap();
+        let fitted = DriverProfile::fitted_default().unwrap();
+        assert_eq!(resolve_profile(&pinned).unwrap(), fitted, "no population: the profile as it is");
+        let text = "seed = 5\ndriver_profile = \"default\"\ndriver_population = \"default\"\n";
+        let drawn = Scenario::parse(text, "q.toml").unwrap();
+        let a = resolve_profile(&drawn).unwrap();
+        assert_ne!(a, fitted);
+        assert_eq!(resolve_profile(&drawn).unwrap(), a, "same seed, same driver");
+        let other = Scenario { seed: 6, ..drawn.clone() };
+        assert_ne!(resolve_profile(&other).unwrap().camera.focal_px, a.camera.focal_px);
+        let missing = Scenario { driver_population: Some("nobody".into()), ..drawn };
+        assert!(resolve_profile(&missing).unwrap_err().to_string().contains("nobody"));
+    }
+}
