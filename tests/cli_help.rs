@@ -32,7 +32,7 @@ const COMMANDS: &[(&str, &[&str])] = &[
     ("bench infer", &["--model", "--updates"]),
     ("bench baselines", &["--folds", "--baselines"]),
     ("bench generate", &["--episodes", "--full-episodes", "--jobs", "--work-dir", "--seed"]),
-    ("calibrate", &["--params", "--episodes", "--base", "--out", "--report"]),
+    ("calibrate", &["--params", "--episodes", "--base", "--out", "--report", "--population-out", "--holdout-fold"]),
     ("realism", &["--params", "--synthetic", "--run", "--out", "--model", "--epochs", "--folds", "--seed", "--no-tstr"]),
     ("suite", &[]),
     ("suite run", &["--jobs", "--out", "--model", "--reuse", "--junit"]),

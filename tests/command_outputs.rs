@@ -133,8 +133,10 @@ fn calibrate_reproduces_the_committed_profile_and_reports_its_numbers() {
     let Some(data) = require::real_data() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let (profile, report) = (tmp.path().join("profile.toml"), tmp.path().join("report.json"));
+    let population = tmp.path().join("population.toml");
     let o = run(&[
         "calibrate", "--params", data.join("params").to_str().unwrap(), "--out", profile.to_str().unwrap(), "--report", report.to_str().unwrap(),
+        "--population-out", population.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // The committed default is this command's output: only the line naming
@@ -144,7 +146,14 @@ fn calibrate_reproduces_the_committed_profile_and_reports_its_numbers() {
     let differing: Vec<(&str, &str)> = written.lines().zip(committed.lines()).filter(|(a, b)| a != b).collect();
     assert_eq!(written.lines().count(), committed.lines().count());
     assert_eq!(differing.len(), 1, "{differing:?}");
-    let command = format!("--out {} --report {}", profile.display(), report.display());
+    let command = format!("--out {} --report {} --population-out {}", profile.display(), report.display(), population.display());
+    assert!(differing[0].0.starts_with("#   b4c calibrate --params ") && differing[0].0.ends_with(&command), "{differing:?}");
+    // So is the committed population.
+    let committed = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/drivers/default.population.toml")).unwrap();
+    let written = std::fs::read_to_string(&population).unwrap();
+    let differing: Vec<(&str, &str)> = written.lines().zip(committed.lines()).filter(|(a, b)| a != b).collect();
+    assert_eq!(written.lines().count(), committed.lines().count());
+    assert_eq!(differing.len(), 1, "{differing:?}");
     assert!(differing[0].0.starts_with("#   b4c calibrate --params ") && differing[0].0.ends_with(&command), "{differing:?}");
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).expect("the report is JSON");
     assert_eq!((u64_of(&r, "episodes"), u64_of(&r, "tracked_frames")), (594, 77862), "{r}");
