@@ -20,7 +20,7 @@ mod summary;
 
 pub use distance::{feature_distances, FeatureDistance};
 pub use domain::{forest_auc, logistic_auc, DomainAuc, ForestAuc, ForestConfig, Importance};
-pub use real_fold::{real_fold, RealFold};
+pub use real_fold::{fold_members, real_fold, RealFold};
 pub use single::{single_feature_aucs, top_separating, SingleFeatureAuc};
 pub use summary::{summary_names, Sequences};
 

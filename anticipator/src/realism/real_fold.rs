@@ -4,6 +4,8 @@
 //! driver population fitted on the other folds can be measured against
 //! drives it never saw.
 
+use std::collections::BTreeSet;
+
 use serde::Serialize;
 
 use super::RealismError;
@@ -22,9 +24,10 @@ pub struct RealFold {
     pub drives: usize,
 }
 
-/// The episodes of fold `fold` (1-based) of `folds`; episodes without a
-/// window are in no fold and are dropped.
-pub fn real_fold(real: Vec<Episode>, folds: usize, fold: usize) -> Result<(Vec<Episode>, RealFold), RealismError> {
+/// The event and drive ids of fold `fold` (1-based) of `folds`, over the
+/// episodes with a window: what [`real_fold`] keeps, and what a fit on
+/// the other folds (`b4c calibrate --holdout-fold`) leaves out.
+pub fn fold_members(real: &[Episode], folds: usize, fold: usize) -> Result<(BTreeSet<String>, BTreeSet<String>), RealismError> {
     if fold == 0 || fold > folds {
         return Err(RealismError::NoSuchFold { fold, folds });
     }
@@ -32,8 +35,13 @@ pub fn real_fold(real: Vec<Episode>, folds: usize, fold: usize) -> Result<(Vec<E
         real.iter().filter(|ep| !episode_windows(ep).is_empty()).map(|ep| SplitEvent::new(&ep.id, ep.maneuver)).collect();
     let split = grouped_stratified_split(&usable, folds)?;
     let (test, _) = split.partition(fold - 1);
-    let keep: std::collections::BTreeSet<&str> = test.iter().map(|e| e.event.as_str()).collect();
-    let drives: std::collections::BTreeSet<&str> = test.iter().map(|e| e.drive.as_str()).collect();
+    Ok((test.iter().map(|e| e.event.clone()).collect(), test.iter().map(|e| e.drive.clone()).collect()))
+}
+
+/// The episodes of fold `fold` (1-based) of `folds`; episodes without a
+/// window are in no fold and are dropped.
+pub fn real_fold(real: Vec<Episode>, folds: usize, fold: usize) -> Result<(Vec<Episode>, RealFold), RealismError> {
+    let (keep, drives) = fold_members(&real, folds, fold)?;
     let info = RealFold { fold, folds, events: keep.len(), drives: drives.len() };
     let kept: Vec<Episode> = real.into_iter().filter(|ep| keep.contains(ep.id.as_str())).collect();
     Ok((kept, info))

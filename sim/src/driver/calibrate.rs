@@ -33,8 +33,8 @@ pub const GLANCE_THRESHOLD_RAD: f64 = 0.15;
 const MIN_GLANCE_FRAMES: usize = 5;
 /// Frames whose mean horizontal landmark motion stays below this on both
 /// sides count as a still head (for jitter).
-const STILL_MOTION_PX: f64 = 0.3;
-const FPS: f64 = 25.0;
+pub(super) const STILL_MOTION_PX: f64 = 0.3;
+pub(super) const FPS: f64 = 25.0;
 /// The last 0.4 s before a maneuver: where the driver looks as it starts.
 const END_LOOK_FRAMES: usize = 10;
 /// Frames whose estimated yaw changes by less than this to the next one
@@ -42,7 +42,7 @@ const END_LOOK_FRAMES: usize = 10;
 /// 2.5 sd of the estimate's own step noise, well below a glance's rate,
 /// and chosen on the pose, not on the motion, so the motion's spread is
 /// not truncated by the selection.
-const STEADY_YAW_STEP_RAD: f64 = 0.01;
+pub(super) const STEADY_YAW_STEP_RAD: f64 = 0.01;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrateError {
@@ -67,6 +67,9 @@ pub struct ClassFit {
     /// [`END_LOOK_FRAMES`] before the maneuver starts.
     pub ends_left: usize,
     pub ends_right: usize,
+    /// Mean yaw less the rest yaw (driver frame, left positive) of each of
+    /// the 7 windows of the class's full-length events, in time order.
+    pub yaw_course_rad: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -113,6 +116,9 @@ pub struct CalibrationReport {
     /// growth per radian of yaw away from the rest pose (px/rad).
     pub steady_dx_sd_px: f64,
     pub steady_dx_sd_per_rad_px: f64,
+    /// Correlation of the motion of consecutive frame pairs, both with the
+    /// head steady: -0.5 for a white position jitter, 0 for white motion.
+    pub steady_dx_lag1_corr: f64,
     /// Spread over straight-driving events of each event's median pose.
     pub euler_event_sd_rad: [f64; 3],
     /// Mean over straight-driving events of the spread of the 0.8 s
@@ -148,15 +154,15 @@ pub struct CalibrationReport {
 
 /// A glance: a run of frames with |yaw deviation| above the threshold.
 #[derive(Debug, Clone, Copy)]
-struct Glance {
-    start: usize,
-    end: usize,
-    peak_rad: f64,
+pub(super) struct Glance {
+    pub start: usize,
+    pub end: usize,
+    pub peak_rad: f64,
 }
 
 /// Driver-frame yaw deviations (left positive) of an episode's tracked
 /// frames from its median, `None` where lost.
-fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
+pub(super) fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
     frame_yaw_deviation(&ep.inside[ep.first_tracked_frame..=ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1))])
 }
 
@@ -171,7 +177,7 @@ fn frame_yaw_deviation(frames: &[InsideFrame]) -> Vec<Option<f64>> {
     frames.iter().map(|f| f.head_euler_rad.map(|e| -(e[1] - median))).collect()
 }
 
-fn glances(dev: &[Option<f64>]) -> Vec<Glance> {
+pub(super) fn glances(dev: &[Option<f64>]) -> Vec<Glance> {
     let mut out = Vec::new();
     let mut k = 0;
     while k < dev.len() {
@@ -259,6 +265,7 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
         peak_right_rad: Summary::of(&peak_r),
         ends_left,
         ends_right,
+        yaw_course_rad: Vec::new(),
     }
 }
 
@@ -301,7 +308,7 @@ fn motion_per_yaw(turns: &[(f64, f64)]) -> f64 {
 
 /// Per-frame mean horizontal motion of the matched points from frame i to
 /// i+1 (the extractor's m_i), where both frames have matches.
-fn mean_dx(frames: &[InsideFrame], i: usize) -> Option<f64> {
+pub(super) fn mean_dx(frames: &[InsideFrame], i: usize) -> Option<f64> {
     let (a, b) = (&frames.get(i)?.match_next_px, &frames.get(i + 1)?.match_prev_px);
     if a.is_empty() || a.len() != b.len() {
         return None;
@@ -372,7 +379,19 @@ fn pose_spreads(eps: &[&Episode]) -> ([f64; 3], [f64; 3]) {
     (event, window)
 }
 
-fn population_sd(xs: &[f64]) -> f64 {
+fn correlation(pairs: &[(f64, f64)]) -> f64 {
+    let n = pairs.len() as f64;
+    if pairs.len() < 10 {
+        return 0.0;
+    }
+    let (ma, mb) = (pairs.iter().map(|p| p.0).sum::<f64>() / n, pairs.iter().map(|p| p.1).sum::<f64>() / n);
+    let cov: f64 = pairs.iter().map(|p| (p.0 - ma) * (p.1 - mb)).sum();
+    let va: f64 = pairs.iter().map(|p| (p.0 - ma).powi(2)).sum();
+    let vb: f64 = pairs.iter().map(|p| (p.1 - mb).powi(2)).sum();
+    if va > 0.0 && vb > 0.0 { cov / (va * vb).sqrt() } else { 0.0 }
+}
+
+pub(super) fn population_sd(xs: &[f64]) -> f64 {
     let n = xs.len().max(1) as f64;
     let m = xs.iter().sum::<f64>() / n;
     (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt()
@@ -423,7 +442,7 @@ fn normal_quantile(p: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-fn robust_sd(xs: &mut [f64]) -> f64 {
+pub(super) fn robust_sd(xs: &mut [f64]) -> f64 {
     if xs.is_empty() {
         return 0.0;
     }
@@ -458,6 +477,18 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
     let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
     r.pivot_behind_m = profile.face.pivot_behind_m;
+    // Last: the sweeps are what the fitted cues leave of the real course.
+    let (profile, courses) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
+    for (m, c) in courses {
+        let fit = match m {
+            Maneuver::LChange => &mut r.lchange,
+            Maneuver::RChange => &mut r.rchange,
+            Maneuver::LTurn => &mut r.lturn,
+            Maneuver::RTurn => &mut r.rturn,
+            Maneuver::EndAction => continue,
+        };
+        fit.yaw_course_rad = c.iter().map(|x| round(*x, 3)).collect();
+    }
     Ok((profile, r))
 }
 
@@ -471,6 +502,7 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
     let mut turns = Vec::new();
     let (mut lk, mut lk_lost, mut lk_yaw) = (Vec::new(), Vec::new(), Vec::new());
     let mut yaw_rates = Vec::new();
+    let mut lag_pairs: Vec<(f64, f64)> = Vec::new();
     for ep in episodes {
         let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
         for i in ep.first_tracked_frame..=last {
@@ -517,6 +549,15 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
             }
         }
         turns.extend(window_turns(&ep.inside[ep.first_tracked_frame..=last]));
+        for i in ep.first_tracked_frame..last.saturating_sub(1) {
+            let steady = |k: usize| match (ep.inside[k].head_euler_rad, ep.inside.get(k + 1).and_then(|n| n.head_euler_rad)) {
+                (Some(a), Some(b)) => (b[1] - a[1]).abs() < STEADY_YAW_STEP_RAD,
+                _ => false,
+            };
+            if let (true, true, Some(a), Some(b)) = (steady(i), steady(i + 1), mean_dx(&ep.inside, i), mean_dx(&ep.inside, i + 1)) {
+                lag_pairs.push((a, b));
+            }
+        }
     }
     if w.len() < 100 {
         return Err(CalibrateError::TooLittle { what: "the face box", got: w.len(), need: 100 });
@@ -541,6 +582,7 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
     r.steady_dx_sd_px = sd0;
     r.steady_dx_sd_per_rad_px = per_rad;
     r.shape_jitter_px = sd0 / 2f64.sqrt();
+    r.steady_dx_lag1_corr = correlation(&lag_pairs);
     let (event_sd, window_sd) = pose_spreads(straight);
     r.euler_event_sd_rad = event_sd;
     r.euler_window_sd_rad = window_sd;
@@ -748,6 +790,7 @@ fn step_rise_s(head: &crate::head::params::HeadDynamics, w: f64, size_rad: f64) 
             direction: Direction { yaw_rad: size_rad, pitch_rad: 0.0 },
             cause: FixationCause::Distraction,
         }],
+        sweeps: Vec::new(),
     };
     let mut state = crate::head::HeadState::default();
     let mut rng = anticipator::rng::SplitMix64::new(1);
@@ -804,6 +847,12 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.tracker.landmark_jitter_px = round(r.landmark_jitter_px, 3);
     p.tracker.shape_jitter_px = round(r.shape_jitter_px, 3);
     p.tracker.shape_jitter_per_rad_px = round(r.steady_dx_sd_per_rad_px / 2f64.sqrt(), 3);
+    // The real steady motion is smooth (lag-1 correlation about 0.8): a
+    // white shift made it -0.5, so windows split their frames between the
+    // two inner motion bins where the real ones keep to one side.
+    if r.steady_dx_lag1_corr > 0.0 {
+        p.tracker.shift_velocity_corr = Some(round(r.steady_dx_lag1_corr.min(0.95), 3));
+    }
     p.tracker.euler_sd_rad = r.euler_step_sd_rad.map(|x| round(x, 4));
     // A bias per drive: the spread of straight events' median pose (the
     // median ignores glances, which the model makes on top).
