@@ -111,7 +111,7 @@ impl fmt::Display for EnvError {
             f,
             "no Python environment with libsumo found (looked in {}): run `make setup`",
             if self.looked.is_empty() {
-                "nothing".to_string()
+                "no place".to_string()
             } else {
                 self.looked.join("; ")
             }
@@ -169,6 +169,14 @@ pub fn find(lookup: &Lookup) -> Result<PythonEnv, EnvError> {
     }
     if lookup.start_dirs.is_empty() {
         looked.push("no current or executable directory to search from".into());
+    } else if looked.is_empty() {
+        // Run from outside the checkout with the binary installed elsewhere:
+        // say where the search went, and how to point at the venv.
+        let dirs: Vec<String> = lookup.start_dirs.iter().map(|d| d.display().to_string()).collect();
+        looked.push(format!(
+            "no b4c checkout (a directory with Cargo.toml or requirements.txt) at or above {}; set B4C_PYTHON_ENV to the checkout's .venv",
+            dirs.join(" or ")
+        ));
     }
     Err(EnvError { looked })
 }
@@ -365,5 +373,14 @@ mod tests {
             "{msg}"
         );
         assert!(!msg.contains('\n'));
+    }
+
+    #[test]
+    fn outside_any_checkout_the_error_says_where_it_searched_and_what_to_set() {
+        let tmp = tempfile::tempdir().unwrap();
+        let err = find(&Lookup { b4c_python_env: None, virtual_env: None, start_dirs: vec![tmp.path().to_path_buf()] }).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains(&format!("no b4c checkout (a directory with Cargo.toml or requirements.txt) at or above {}", tmp.path().display())), "{msg}");
+        assert!(msg.contains("B4C_PYTHON_ENV") && msg.contains("make setup"), "{msg}");
     }
 }
