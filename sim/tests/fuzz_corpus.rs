@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use sim::driver::DriverProfile;
+use sim::driver::{DriverPopulation, DriverProfile};
 use sim::scenario::Scenario;
 
 fn inputs(target: &str) -> Vec<(PathBuf, Vec<u8>)> {
@@ -73,6 +73,22 @@ fn scenario_corpus_never_panics_and_the_seeds_parse() {
     // Valid seeds, so the fuzzer starts from inputs that reach past parsing.
     for (path, text) in seeds("scenario_toml") {
         Scenario::parse(&text, "seed.toml").unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+}
+
+#[test]
+fn population_corpus_never_panics_and_the_seed_parses() {
+    replay("population_toml", 1, |data| {
+        if let Ok(text) = std::str::from_utf8(data) {
+            if let Ok(p) = DriverPopulation::from_toml_str(text, "fuzz.population.toml") {
+                let _ = p.to_toml();
+                let _ = p.draw(&DriverProfile::default(), 7);
+            }
+        }
+    });
+    for (path, text) in seeds("population_toml") {
+        let p = DriverPopulation::from_toml_str(&text, "seed.population.toml").unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        p.draw(&DriverProfile::default(), 7).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     }
 }
 

@@ -60,6 +60,8 @@ fn main() {
             let path = entry.expect("entry").path();
             if path.extension().is_some_and(|e| e == "toml") {
                 let name = path.file_name().expect("name").to_string_lossy().into_owned();
+                // Populations sit beside the profiles but are their own format.
+                let target = if name.ends_with(".population.toml") { "population_toml" } else { target };
                 put(target, &name, &std::fs::read(&path).expect("toml"));
             }
         }
