@@ -23,7 +23,18 @@ use crate::scenario::{NetworkKind, NetworkSpec};
 use crate::sumo::{SumoTools, LIBSUMO_VERSION};
 
 /// Bump when the generated layout changes, so caches are not reused.
-const GENERATOR_VERSION: u32 = 4;
+const GENERATOR_VERSION: u32 = 5;
+
+/// Average lateral acceleration (m/s^2) netconvert allows through a
+/// junction's turns (its default is 5.5). The real Brain4Cars turns are
+/// slow: the speed feature of the window at a turn's start has a median of
+/// 14 km/h over the known-speed turn events (10th-90th percentile 1-69),
+/// against 25-40 km/h for turns through netconvert's default limit; 2.5
+/// gives about 17 km/h through the grid's 9 m corners.
+const TURN_LATERAL_ACCEL_MS2: f64 = 2.5;
+/// Signal cycle (s): urban fixed-time plans run 60-90 s; the shorter end
+/// keeps a red light's wait within a scripted drive's slots.
+const TLS_CYCLE_S: u32 = 60;
 
 /// Geographic origin of generated networks (network point 0, 0): they have
 /// no projection of their own (the eclipse-sumo wheel ships no proj.db), so
@@ -89,6 +100,27 @@ impl Plain {
     }
     fn node_xy(&self, id: &str) -> Option<[f64; 2]> {
         self.nodes.iter().find(|n| n.id == id).map(|n| [n.x, n.y])
+    }
+
+    /// The signalised nodes to shift by a quarter and by a half of the
+    /// cycle (both: three quarters), by a hash of their id. With every
+    /// signal in phase a scripted drive, whose turns and blocks keep a
+    /// rhythm, met green at nearly every junction; real drives stop at a
+    /// red light about every other one.
+    fn tls_offsets(&self) -> (Vec<String>, Vec<String>) {
+        let mut quarter = Vec::new();
+        let mut half = Vec::new();
+        for n in self.nodes.iter().filter(|n| n.tls) {
+            let h = n.id.bytes().fold(0x5EED_u64, |h, b| h.wrapping_mul(31).wrapping_add(u64::from(b)));
+            let k = anticipator::rng::SplitMix64::new(h).next_u64() % 4;
+            if k & 1 == 1 {
+                quarter.push(n.id.clone());
+            }
+            if k & 2 == 2 {
+                half.push(n.id.clone());
+            }
+        }
+        (quarter, half)
     }
 
     fn nodes_xml(&self) -> String {
@@ -276,8 +308,17 @@ pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> R
     let tmp = stem.with_extension("net.xml");
     fs::write(&nod, plain.nodes_xml()).map_err(|e| RoadError::io(format!("cannot write {}", nod.display()), e))?;
     fs::write(&edg, plain.edges_xml()).map_err(|e| RoadError::io(format!("cannot write {}", edg.display()), e))?;
+    let (quarter, half) = plain.tls_offsets();
+    let mut shifts: Vec<String> = Vec::new();
+    for (flag, ids) in [("--tls.quarter-offset", quarter), ("--tls.half-offset", half)] {
+        if !ids.is_empty() {
+            shifts.push(flag.into());
+            shifts.push(ids.join(","));
+        }
+    }
     let out = tools
         .command(tools.netconvert())
+        .args(&shifts)
         .arg("--node-files")
         .arg(&nod)
         .arg("--edge-files")
@@ -291,6 +332,12 @@ pub fn network_file(tools: &SumoTools, spec: &NetworkSpec, work_dir: &Path) -> R
             "static",
             "--junctions.corner-detail",
             "8",
+            "--junctions.limit-turn-speed",
+        ])
+        .arg(TURN_LATERAL_ACCEL_MS2.to_string())
+        .arg("--tls.cycle.time")
+        .arg(TLS_CYCLE_S.to_string())
+        .args([
             "--no-warnings",
             "true",
             "-o",
