@@ -79,6 +79,13 @@ pub struct TrackerSpec {
     /// white either way.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shift_velocity_corr: Option<f64>,
+    /// With a drifting shift: the share of the frame-to-frame motion's
+    /// variance that drifts; the rest is a white horizontal shift, so the
+    /// frame motion keeps its spread while windows of 20 frames average
+    /// the white part away. Real straight windows' mean motion varies less
+    /// within an event than an all-drifting shift makes it. Without: 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shift_drift_share: Option<f64>,
     /// Track losses per minute with the face frontal.
     pub loss_rate_per_min: f64,
     /// Beyond this yaw away from the camera the tracker loses the face
@@ -115,6 +122,7 @@ impl Default for TrackerSpec {
             shape_jitter_px: 0.2,
             shape_jitter_per_rad_px: 0.0,
             shift_velocity_corr: None,
+            shift_drift_share: None,
             loss_rate_per_min: 0.5,
             loss_yaw_rad: 0.9,
             loss_rate_turned_per_min: 30.0,

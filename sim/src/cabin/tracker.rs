@@ -89,7 +89,8 @@ impl Tracker<'_> {
         let shift = match s.shift_velocity_corr {
             None => [shape_sd_px * normal(rng), shape_sd_px * normal(rng)],
             Some(rho) => {
-                let sd_v = shape_sd_px * std::f64::consts::SQRT_2;
+                let share = s.shift_drift_share.unwrap_or(1.0);
+                let sd_v = shape_sd_px * (2.0 * share).sqrt();
                 let k = (1.0 - rho * rho).max(0.0).sqrt();
                 let keep = 1.0 - dt_s / SHIFT_RETURN_S;
                 // Horizontal only: the vertical shift stays white. Smooth
@@ -100,7 +101,14 @@ impl Tracker<'_> {
                 state.shift_velocity_px[0] = rho * state.shift_velocity_px[0] + k * sd_v * normal(rng);
                 state.shift_px[0] = keep * state.shift_px[0] + state.shift_velocity_px[0];
                 state.shift_px[1] = shape_sd_px * normal(rng);
-                state.shift_px
+                // The white part (its motion has 2 (1 - share) of the
+                // shape variance), drawn only when there is one so that a
+                // profile without the share keeps its stream.
+                let white_px = match s.shift_drift_share {
+                    Some(share) => shape_sd_px * (1.0 - share).sqrt() * normal(rng),
+                    None => 0.0,
+                };
+                [state.shift_px[0] + white_px, state.shift_px[1]]
             }
         };
         let points: Vec<[f64; 2]> = landmarks_px

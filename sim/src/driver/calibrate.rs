@@ -119,6 +119,13 @@ pub struct CalibrationReport {
     /// Correlation of the motion of consecutive frame pairs, both with the
     /// head steady: -0.5 for a white position jitter, 0 for white motion.
     pub steady_dx_lag1_corr: f64,
+    /// Spread of the steady 20-frame windows' mean horizontal motion on
+    /// straight events (px a frame, [`window_motion_sd`]): the extractor's
+    /// `mean_motion_px` with the head still.
+    pub window_motion_sd_px: f64,
+    /// The tracker's drifting share of the frame motion's variance at which
+    /// the fitted profile's simulated straight drive has that spread.
+    pub shift_drift_share: f64,
     /// Spread over straight-driving events of each event's median pose.
     pub euler_event_sd_rad: [f64; 3],
     /// Mean over straight-driving events of the spread of the 0.8 s
@@ -477,6 +484,12 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
     let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
     r.pivot_behind_m = profile.face.pivot_behind_m;
+    r.window_motion_sd_px = window_motion_sd(straight.iter().map(|ep| {
+        let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
+        &ep.inside[ep.first_tracked_frame.min(last)..=last]
+    }));
+    let profile = fit_shift_drift(profile, r.window_motion_sd_px);
+    r.shift_drift_share = profile.tracker.shift_drift_share.unwrap_or(1.0);
     // Last: the sweeps are what the fitted cues leave of the real course.
     let (profile, courses) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
     for (m, c) in courses {
@@ -774,6 +787,66 @@ fn fit_pivot(mut profile: DriverProfile, target: f64) -> DriverProfile {
     profile
 }
 
+/// A window counts as steady for [`window_motion_sd`] when its estimated
+/// yaw stays within this range: sway and the estimate's noise pass, a
+/// glance (the detector's threshold is 0.15 rad) does not.
+const STEADY_WINDOW_YAW_RANGE_RAD: f64 = 0.05;
+
+/// Population sd of the steady windows' mean motion over the pieces: the
+/// consecutive 20-frame windows of each piece whose frames are all tracked
+/// with motion and whose yaw stays within [`STEADY_WINDOW_YAW_RANGE_RAD`],
+/// each the mean of its per-frame mean horizontal motion (px a frame, the
+/// extractor's `mean_motion_px`). Steady windows leave out the glances,
+/// which the distraction fit sets, so this is the tracker's own drift.
+/// 0 with fewer than 10 windows.
+fn window_motion_sd<'a>(pieces: impl Iterator<Item = &'a [InsideFrame]>) -> f64 {
+    let mut means = Vec::new();
+    for frames in pieces {
+        for b in 0..frames.len() / WINDOW_FRAMES {
+            let range = b * WINDOW_FRAMES..(b + 1) * WINDOW_FRAMES;
+            let yaws: Option<Vec<f64>> = frames[range.clone()].iter().map(|f| f.head_euler_rad.map(|e| e[1])).collect();
+            let dx: Option<Vec<f64>> = range.map(|i| mean_dx(frames, i)).collect();
+            let (Some(yaws), Some(dx)) = (yaws, dx) else { continue };
+            let lo = yaws.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = yaws.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            if hi - lo < STEADY_WINDOW_YAW_RANGE_RAD {
+                means.push(dx.iter().sum::<f64>() / dx.len() as f64);
+            }
+        }
+    }
+    if means.len() < 10 { 0.0 } else { population_sd(&means) }
+}
+
+/// [`window_motion_sd`] of `profile`'s simulated straight drive (no
+/// maneuvers) cut into event-long pieces.
+fn simulated_window_motion_sd(profile: &DriverProfile) -> f64 {
+    let trace = simulate_inside(FIT_SIM_FRAMES, &[], profile, 0x5D1F);
+    window_motion_sd(trace.frames.chunks(STRAIGHT_EVENT_FRAMES))
+}
+
+/// The tracker's drifting share ([`crate::cabin::spec::TrackerSpec::shift_drift_share`])
+/// at which the simulated straight drive's steady windows vary as much as
+/// the real ones (`target`): an all-drifting shift, of the real frame
+/// motion's spread and lag-1 correlation, moves whole windows more than
+/// the real face does (the real motion is smooth from frame to frame but
+/// does not keep one way over a window as an AR(1) velocity does). The
+/// white rest keeps the frame motion's spread. The spread rises with the
+/// share, so a bisection, ending at 1 or 0 when the target is beyond
+/// either. Unchanged without a drifting shift or a usable target.
+fn fit_shift_drift(mut profile: DriverProfile, target: f64) -> DriverProfile {
+    if profile.tracker.shift_velocity_corr.is_none() || !(target.is_finite() && target > 0.0) {
+        return profile;
+    }
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..6 {
+        let mid = (lo + hi) / 2.0;
+        profile.tracker.shift_drift_share = Some(mid);
+        if simulated_window_motion_sd(&profile) > target { hi = mid } else { lo = mid }
+    }
+    profile.tracker.shift_drift_share = Some(round((lo + hi) / 2.0, 3));
+    profile
+}
+
 /// Rise time of the head model with natural frequency `w` for a glance of
 /// `size_rad`, measured as [`fit_profile`] measures the real glances.
 fn step_rise_s(head: &crate::head::params::HeadDynamics, w: f64, size_rad: f64) -> f64 {
@@ -1002,6 +1075,21 @@ mod tests {
         let fitted = fit_distraction(p, rate, peak).distraction;
         // One seed's detected rate wanders by several per cent.
         assert!((fitted.rate_per_min - 6.0).abs() < 1.0 && (fitted.yaw_scale - 0.6).abs() < 0.06, "{fitted:?}");
+    }
+
+    #[test]
+    fn fit_shift_drift_finds_the_share_that_made_a_window_spread() {
+        let mut p = DriverProfile::fitted_default().unwrap();
+        p.tracker.shift_velocity_corr = Some(0.8);
+        p.tracker.shift_drift_share = Some(0.4);
+        let target = simulated_window_motion_sd(&p);
+        p.tracker.shift_drift_share = Some(1.0);
+        let all = simulated_window_motion_sd(&p);
+        assert!(all > target * 1.2, "more drift, more window spread: {all} {target}");
+        let fitted = fit_shift_drift(p.clone(), target).tracker.shift_drift_share.unwrap_or(1.0);
+        assert!((fitted - 0.4).abs() < 0.05, "{fitted}");
+        p.tracker.shift_velocity_corr = None;
+        assert_eq!(fit_shift_drift(p, target).tracker.shift_drift_share, Some(1.0), "a white shift has no share to fit");
     }
 
     #[test]

@@ -239,6 +239,9 @@ impl DriverProfile {
         if r.shift_velocity_corr.is_some_and(|c| !(0.0..1.0).contains(&c)) {
             return bad("tracker.shift_velocity_corr", "must be in [0, 1)");
         }
+        if r.shift_drift_share.is_some_and(|f| !(0.0..=1.0).contains(&f)) {
+            return bad("tracker.shift_drift_share", "must be in [0, 1]");
+        }
         if r.loss_yaw_rad <= 0.0 {
             return bad("tracker.loss_yaw_rad", "must be positive");
         }
