@@ -32,6 +32,7 @@ const COMMANDS: &[(&str, &[&str])] = &[
     ("bench infer", &["--model", "--updates"]),
     ("bench baselines", &["--folds", "--baselines"]),
     ("bench generate", &["--episodes", "--full-episodes", "--jobs", "--work-dir", "--seed"]),
+    ("bench memory", &["--drive-s", "--episodes", "--jobs", "--scratch"]),
     ("calibrate", &["--params", "--episodes", "--base", "--out", "--report", "--population-out", "--holdout-fold"]),
     ("realism", &["--params", "--synthetic", "--run", "--out", "--model", "--epochs", "--folds", "--trees", "--real-fold", "--real-folds", "--seed", "--no-tstr"]),
     ("suite", &[]),
