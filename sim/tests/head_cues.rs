@@ -106,10 +106,22 @@ fn omitted_cues_leave_the_yaw_on_the_road() {
             let it = CueIntention { maneuver: kind, intention_time_s: 1.0, maneuver_start_s: 10.0 };
             let trace = simulate_inside(300, &[it], &profile, seed);
             assert!(trace.plan.fixations.is_empty() && trace.cue_onsets.is_empty(), "{kind} seed {seed}");
-            let rest = trace.head_poses[0].yaw_rad;
-            // Only the sway is left (sd 0.015 rad).
-            let max_dev = trace.head_poses.iter().map(|p| (p.yaw_rad - rest).abs()).fold(0.0, f64::max);
-            assert!(max_dev < 0.12, "{kind} seed {seed}: yaw strayed {max_dev} rad");
+            // No glance: the yaw keeps to the road, turned only by the
+            // class's fitted sweep (the real mean course into the maneuver,
+            // which cues or not the whole gaze follows) and the sway (sd
+            // 0.015 rad). The head takes a few tenths of a second to follow
+            // the sweep's start and end, so those are left out.
+            let rest = trace.head_poses[0].yaw_rad - trace.plan.sweep_at(0.0);
+            let settling = |t: f64| trace.plan.sweeps.iter().any(|s| (t - s.start_s).abs() < 0.6 || (t - s.end_s).abs() < 0.6);
+            let max_dev = trace
+                .head_poses
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (i as f64 / FPS, p))
+                .filter(|(t, _)| !settling(*t))
+                .map(|(t, p)| (p.yaw_rad - rest - trace.plan.sweep_at(t)).abs())
+                .fold(0.0, f64::max);
+            assert!(max_dev < 0.12, "{kind} seed {seed}: yaw strayed {max_dev} rad from road and sweep");
         }
     }
 }

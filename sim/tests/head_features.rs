@@ -93,6 +93,14 @@ fn frames_have_the_real_form_and_pixel_scale() {
     let c = profile.camera.face_centre_px;
     assert!((b[0] + b[2] / 2.0 - c[0]).abs() < 40.0 && (b[1] + b[3] / 2.0 - c[1]).abs() < 60.0, "box {b:?}, centre {c:?}");
     assert!(b[2] > 250.0 && b[2] < 450.0, "face width {} px", b[2]);
-    let e = rest.head_euler_rad.unwrap();
-    assert!((e[1] - profile.camera.azimuth_rad).abs() < 0.1, "rest yaw {e:?}");
+    // The estimate's rest yaw carries a per-drive bias (fitted sd 0.16
+    // rad, the spread between real drives): over drives it centres on the
+    // camera's azimuth.
+    let mut rest_yaws: Vec<f64> = (0..15)
+        .map(|seed| episode(Maneuver::EndAction, seed, &profile))
+        .filter_map(|ep| ep.inside.iter().find_map(|f| f.head_euler_rad).map(|e| e[1]))
+        .collect();
+    rest_yaws.sort_by(f64::total_cmp);
+    let median = rest_yaws[rest_yaws.len() / 2];
+    assert!((median - profile.camera.azimuth_rad).abs() < 0.1, "median rest yaw {median} over {rest_yaws:?}");
 }

@@ -79,7 +79,8 @@ impl GazePlan {
         Direction { yaw_rad: look.yaw_rad + self.sweep_at(t_s), ..look }
     }
 
-    fn sweep_at(&self, t_s: f64) -> f64 {
+    /// The sweep's yaw offset at `t_s` (0 outside every sweep).
+    pub fn sweep_at(&self, t_s: f64) -> f64 {
         let i = self.sweeps.partition_point(|s| s.start_s <= t_s);
         match i.checked_sub(1).map(|k| &self.sweeps[k]) {
             Some(s) if t_s < s.end_s && s.end_s > s.start_s => {
