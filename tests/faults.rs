@@ -16,20 +16,12 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use common::require;
-use common_generate::{b4c, tree};
+use common_generate::{b4c, generate_cmd, tree};
 
-/// The data set both generate cases make: 12 episodes in shards of 4.
+/// The data set the generate cases make: 12 episodes in shards of 5
+/// (`generate_cmd`'s seed and shard size).
 fn generate_12(out: &Path, work: &Path, jobs: usize) -> Command {
-    let mut c = Command::new(b4c());
-    c.args(["generate", "--episodes", "12", "--shard-size", "4", "--seed", "23", "--jobs", &jobs.to_string()])
-        .arg("--out")
-        .arg(out)
-        .arg("--work-dir")
-        .arg(work)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    c
+    generate_cmd(out, work, 12, jobs)
 }
 
 fn stderr(o: &Output) -> String {
@@ -85,10 +77,10 @@ fn a_disk_that_fills_during_generate_is_named_and_the_run_resumes_to_the_same_by
     assert!(o.status.success(), "{}", stderr(&o));
     let want = tree(&reference);
 
-    // An episode file is about 100 kB: 450 kB holds shard 0 and part of
+    // An episode file is about 100 kB: 700 kB holds shard 0 and part of
     // shard 1, so the disk fills inside a shard.
     let mount_at = tmp.path().join("disk");
-    let disk = SmallDisk::mount(&mount_at, "450k");
+    let disk = SmallDisk::mount(&mount_at, "700k");
     let out = mount_at.join("ds");
     let o = match &disk {
         Some(_) => generate_12(&out, &work, 1).output().unwrap(),
@@ -113,7 +105,7 @@ fn a_disk_that_fills_during_generate_is_named_and_the_run_resumes_to_the_same_by
     assert_eq!(stray_files(&out), Vec::<String>::new(), "half-written files left");
     let kept = tree(&out).keys().filter(|k| k.starts_with("episodes/")).count();
     if disk.is_some() {
-        assert!((4..12).contains(&kept), "{kept} episodes kept: the disk should fill inside shard 1");
+        assert!((6..10).contains(&kept), "{kept} episodes kept: the disk should fill inside shard 1");
     }
 
     // Space freed, the same command: the uninterrupted run's bytes.
