@@ -84,10 +84,11 @@ fn drives_that_once_collided_stay_clear() {
     let o = run(&["suite", "run", suite.to_str().unwrap(), "--jobs", "2", "--junit", junit.to_str().unwrap()]);
     assert!(o.status.success(), "traffic suite failed:\n{}\n{}", stdout(&o), stderr(&o));
     let xml = std::fs::read_to_string(&junit).unwrap();
-    for seed in [4, 41] {
+    for seed in [4, 41, 1, 5, 10, 13, 15, 21, 27, 34] {
         assert!(xml.contains(&format!("classname=\"traffic.default-s{seed}\"")), "{xml}");
     }
     assert!(xml.contains("name=\"ego_collisions &lt;= 0\"") && !xml.contains("<failure"), "{xml}");
+    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), 10, "{xml}");
 }
 
 #[test]
@@ -100,6 +101,6 @@ fn ground_truth_holds_on_every_network_kind() {
     let o = run(&["suite", "run", suite.to_str().unwrap(), "--jobs", "2", "--out", out.to_str().unwrap(), "--junit", junit.to_str().unwrap()]);
     assert!(o.status.success(), "ground-truth suite failed:\n{}\n{}", stdout(&o), stderr(&o));
     let xml = std::fs::read_to_string(&junit).unwrap();
-    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), 32, "{xml}");
+    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), 33, "{xml}");
     assert!(!xml.contains("<failure"), "{xml}");
 }

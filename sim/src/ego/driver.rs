@@ -12,6 +12,7 @@ use anticipator::rng::SplitMix64 as Rng;
 use anticipator::Maneuver;
 use serde::Serialize;
 
+use super::beside::{Beside, Room};
 use crate::road::network::{Polyline, RoadNet};
 use crate::road::turn::{heading_change_rad, turn_of};
 use crate::scenario::{EgoSpec, Policy, ScriptAction};
@@ -109,6 +110,17 @@ pub struct Intention {
 /// speed too: no driver edges over in a standing or crawling queue.
 pub const MIN_LANE_CHANGE_SPEED_MS: f64 = 2.5;
 
+/// Within this distance (m) of the lane's end the driver keeps to a lane
+/// that leads on along the route.
+const ROUTE_LANE_NEAR_M: f64 = 300.0;
+
+/// A target this far below the speed (m/s) is braking: a change begun then
+/// may stall half-way in the queue the car is stopping for, and its
+/// lateral move resume only when the queue does (default seed 13 of the
+/// soak: a change stood 13 s at 0.7 m across, and the detector saw its
+/// second half as a change of its own).
+const BRAKING_MARGIN_MS: f64 = 1.0;
+
 /// Seconds on a normal lane after a junction before a lane change starts.
 pub const SETTLE_AFTER_JUNCTION_S: f64 = 2.0;
 
@@ -118,6 +130,8 @@ pub const SETTLE_AFTER_JUNCTION_S: f64 = 2.0;
 /// the marking at a crawl.
 #[derive(Debug, Clone, Copy)]
 struct LaneChange {
+    /// Toward the left (+1) or the right (-1).
+    dir: i32,
     /// Lateral offset of the start position from the target lane's centre.
     offset0_m: f64,
     /// Progress (0 to 1) at time `at_s`, and its rate (1/s) since.
@@ -150,26 +164,6 @@ pub struct Segment {
     pub dir: Option<char>,
     /// The route index of the normal edge this segment is on or leads to.
     pub route_index: usize,
-}
-
-/// Whether each neighbouring lane has room beside the ego: its nearest
-/// leader and follower, if any, are both clear of SUMO's minimum gap
-/// (SUMO reports a collision under it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Beside {
-    pub left: bool,
-    pub right: bool,
-}
-
-impl Beside {
-    pub const CLEAR: Beside = Beside { left: true, right: true };
-
-    /// From the gaps (m, beyond SUMO's minimum gap) of each side's nearest
-    /// leader and follower.
-    pub fn from_gaps(left: [Option<f64>; 2], right: [Option<f64>; 2]) -> Beside {
-        let clear = |gaps: [Option<f64>; 2]| gaps.iter().flatten().all(|&g| g >= 0.0);
-        Beside { left: clear(left), right: clear(right) }
-    }
 }
 
 pub struct Driver {
@@ -254,6 +248,16 @@ impl Driver {
         d.extend_route(net);
         d.rebuild_path(net);
         d
+    }
+
+    /// The side of the lane change under way, if one is: +1 left, -1 right.
+    pub fn changing_toward(&self) -> Option<i32> {
+        self.lane_change.map(|lc| lc.dir)
+    }
+
+    /// How long the driver's lane change takes.
+    pub fn lane_change_s(&self) -> f64 {
+        self.spec.lane_change_s
     }
 
     /// Edges from the current one on, for SUMO's setRoute.
@@ -416,7 +420,7 @@ impl Driver {
         self.execute_turn(&now);
         self.run_script(net, &now);
         self.change_for_route(net, &now);
-        self.take_sumo_wish(&now);
+        self.take_sumo_wish(net, &now);
         self.start_lane_change(net, &now);
         self.keep_on_route(net, &now);
     }
@@ -527,7 +531,7 @@ impl Driver {
     }
 
     /// SUMO's wishes become intentions (sumo policy).
-    fn take_sumo_wish(&mut self, now: &Now) {
+    fn take_sumo_wish(&mut self, net: &RoadNet, now: &Now) {
         if self.spec.policy == Policy::Sumo && now.on_lane && self.pending_change.is_none() && self.lane_change.is_none() {
             if let Some((left, right)) = now.wish {
                 let want = if left & lca::LEFT != 0 && left & (lca::STRATEGIC | lca::SPEEDGAIN | lca::KEEPRIGHT) != 0 {
@@ -537,6 +541,7 @@ impl Driver {
                 } else {
                     None
                 };
+                let want = want.filter(|&(dir, state)| self.wish_keeps_route(net, now, dir, state & lca::STRATEGIC != 0));
                 match (want, self.wish_since) {
                     (Some((dir, _)), Some((d, since))) if d == dir => {
                         let (_, state) = want.unwrap_or((0, 0));
@@ -564,6 +569,26 @@ impl Driver {
         }
     }
 
+    /// Whether a wish of SUMO's toward `dir` keeps the car able to take its
+    /// route's next edge. SUMO plans strategic changes for the route it
+    /// holds, which lags the driver's (it takes a new one only on the
+    /// driver's edge): on default seed 1 of the soak it moved the car off
+    /// the exit lane 200 m before the exit, the driver's move back came too
+    /// late, and the car drove on to the freeway's dead end. A wish for
+    /// speed or to keep right may leave the route's lane while the junction
+    /// is far enough to come back.
+    fn wish_keeps_route(&self, net: &RoadNet, now: &Now, dir: i32, strategic: bool) -> bool {
+        let Some(&next) = self.route.get(self.cur + 1) else { return true };
+        if net.connection_to_edge(self.lane, next).is_none() {
+            return true;
+        }
+        let edge = &net.edges[net.lanes[self.lane].edge];
+        let idx = net.lanes[self.lane].index as i64 + i64::from(dir);
+        let target = (idx >= 0).then(|| edge.lanes.get(idx as usize).copied()).flatten();
+        let target_reaches = target.is_some_and(|l| net.connection_to_edge(l, next).is_some());
+        target_reaches || (!strategic && now.to_end > ROUTE_LANE_NEAR_M)
+    }
+
     /// A due lane change starts, if the lane is there, free and long enough.
     fn start_lane_change(&mut self, net: &RoadNet, now: &Now) {
         if let Some((i, dir, due)) = self.pending_change {
@@ -584,13 +609,29 @@ impl Driver {
                 };
                 let room = now.to_end > now.speed * self.spec.lane_change_s + 5.0 || target.is_some_and(leads_on);
                 let cause = self.intentions[i].cause;
-                // A driver who must leave pushes in after waiting a while.
-                let forced = cause == Cause::Script || (matches!(cause, Cause::SumoStrategic | Cause::Route) && now.t - due > 3.0);
+                // A wish of SUMO's taken on the edge before may have turned
+                // against the route on this one.
+                let sumo_wish = matches!(cause, Cause::SumoStrategic | Cause::SumoSpeedGain | Cause::SumoKeepRight);
+                if sumo_wish && !self.wish_keeps_route(net, now, dir, cause == Cause::SumoStrategic) {
+                    self.abandon(i, Fate::Rerouted);
+                    self.pending_change = None;
+                    return;
+                }
+                // A driver who must leave goes on its own look at the gaps
+                // (`Beside`), not SUMO's: SUMO may hold the lane blocked
+                // until the exit is past (default seed 15 of the soak). A
+                // strategic wish of SUMO's pushes in after waiting a while.
+                let forced = matches!(cause, Cause::Script | Cause::Route) || (cause == Cause::SumoStrategic && now.t - due > 3.0);
                 // Never into a car alongside, pushing in or not: SUMO moves
                 // its ego over the marking onto whoever is there.
-                let room_beside = if dir > 0 { now.beside.left } else { now.beside.right };
-                self.make_room = forced && room && target.is_some() && !room_beside;
-                let moving = now.speed >= MIN_LANE_CHANGE_SPEED_MS && now.target_speed >= MIN_LANE_CHANGE_SPEED_MS;
+                let beside = now.beside.toward(dir);
+                let room_beside = beside == Room::Clear;
+                // Dropping back helps only against the car ahead; a car
+                // coming from behind passes sooner at speed.
+                self.make_room = forced && room && target.is_some() && beside == Room::Leader;
+                let moving = now.speed >= MIN_LANE_CHANGE_SPEED_MS
+                    && now.target_speed >= MIN_LANE_CHANGE_SPEED_MS
+                    && now.target_speed >= now.speed - BRAKING_MARGIN_MS;
                 // Out of a junction the car straightens up first: a change
                 // begun in a turn's overshoot is one motion with it.
                 let settled = now.t - self.last_junction_exit >= SETTLE_AFTER_JUNCTION_S;
@@ -598,6 +639,7 @@ impl Driver {
                     Some(target) if room && room_beside && moving && settled && (!blocked || forced) => {
                         let proj = net.lanes[target].shape.project(self.path.at(now.s_front).0);
                         self.lane_change = Some(LaneChange {
+                            dir,
                             offset0_m: proj.lateral_m,
                             progress: 0.0,
                             at_s: now.t,
@@ -716,20 +758,5 @@ impl Driver {
             }
         }
         false
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::Beside;
-
-    #[test]
-    fn a_side_has_room_only_when_its_leader_and_follower_are_clear() {
-        assert_eq!(Beside::from_gaps([None, None], [None, None]), Beside::CLEAR);
-        // A car alongside: its gap runs negative (it overlaps the ego).
-        let b = Beside::from_gaps([Some(30.0), Some(-3.5)], [Some(0.0), None]);
-        assert_eq!(b, Beside { left: false, right: true });
-        let b = Beside::from_gaps([Some(12.0), Some(4.0)], [Some(-0.1), Some(50.0)]);
-        assert_eq!(b, Beside { left: true, right: false });
     }
 }

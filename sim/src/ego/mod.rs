@@ -1,8 +1,9 @@
 //! The ego car: its rapier body, the controller that steers it, the
 //! stepper that runs the body on a thread of its own, the safe-following
-//! cap on SUMO's target speed, and the driver's decisions (route, lane
+//! cap on SUMO's target speed, the room beside it for a lane change, and the driver's decisions (route, lane
 //! changes, turns) that the body carries out.
 
+pub mod beside;
 pub mod body;
 pub mod controller;
 pub mod driver;

@@ -13,7 +13,8 @@ use super::stage::{Stage, Timers};
 use super::{removed, EGO_ID, EGO_MATCH_THRESHOLD_M, MAKE_ROOM_MS};
 use crate::ego::body::{CarParams, EgoBody, EgoState};
 use crate::ego::controller::{Controller, Reference};
-use crate::ego::driver::{Beside, Driver};
+use crate::ego::beside::{Beside, Seen, Side};
+use crate::ego::driver::Driver;
 use crate::ego::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::ego::stepper::{Stepper, StepperStopped};
 use crate::error::SimError;
@@ -41,13 +42,30 @@ pub(super) struct Drove {
 }
 
 /// What a drive counts as it goes.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub(super) struct Tally {
     /// Vehicles that departed.
     pub departed: i64,
     /// Steps in which SUMO saw the ego collide.
     pub collisions: usize,
+    /// What SUMO said of each of them, to find the cause.
+    pub collision_log: Vec<EgoCollision>,
     pub max_coupling_error_m: f64,
+}
+
+/// One collision of the ego: when, with whom, which of the two ran into
+/// the other, and how SUMO classed it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct EgoCollision {
+    pub t_s: f64,
+    pub other: String,
+    /// `collider` when the ego ran into `other`, else `victim`.
+    pub ego_was: &'static str,
+    pub kind: String,
+    pub lane: String,
+    pub pos_m: f64,
+    pub ego_speed_ms: f64,
+    pub other_speed_ms: f64,
 }
 
 impl Drove {
@@ -78,7 +96,7 @@ pub(super) fn drive_frames(
 ) -> Result<Drove, SimError> {
     let mut drove = Drove::with_capacity(n_frames + 1);
     let mut observer = Observer::default();
-    let mut leader_watch = LeaderWatch::default();
+    let mut leader_watch = Watches::default();
     let mut st = body.state();
     let mut target_speed = sumo.vehicle_speed(EGO_ID)?;
     let mut commanded_front = front;
@@ -96,11 +114,11 @@ pub(super) fn drive_frames(
                 break;
             }
             let advice = timers.time(Stage::SumoRead, || sumo_read(sumo, driver, &st, &fixed.params)).map_err(|e| removed(t, e))?;
-            target_speed = timers.time(Stage::Driver, || decide(fixed, driver, &mut leader_watch, drove.frames.last(), &st, t, advice));
+            target_speed = timers.time(Stage::Driver, || decide(fixed, driver, &mut leader_watch, &drove.frames, &st, t, advice));
             send_route(sumo, driver, fixed.net).map_err(|e| removed(t, e))?;
             let next = timers.time(Stage::Physics, || physics(fixed, &mut stepper, ahead.take(), driver, &st, t, target_speed))?;
             commanded_front = timers.time(Stage::Couple, || couple(sumo, fixed, driver, &next)).map_err(|e| removed(t, e))?;
-            timers.time(Stage::SumoStep, || sumo_step(sumo, &mut drove))?;
+            timers.time(Stage::SumoStep, || sumo_step(sumo, &mut drove, t + STEP_S))?;
             ahead = Some(timers.time(Stage::Physics, || stepper.collect())?);
             st = next;
         }
@@ -122,19 +140,43 @@ fn sumo_read(sumo: &mut Sumo, driver: &Driver, st: &EgoState, params: &CarParams
 fn decide(
     fixed: &Fixed<'_>,
     driver: &mut Driver,
-    leader_watch: &mut LeaderWatch,
-    last: Option<&EgoFrame>,
+    leader_watch: &mut Watches,
+    frames: &[EgoFrame],
     st: &EgoState,
     t: f64,
     advice: Advice,
 ) -> f64 {
-    let gap = |n: &Option<Neighbour>| n.as_ref().map(|n| n.gap_m);
+    let last = frames.last();
+    let before = frames.len().checked_sub(1 + LOOK_BACK_FRAMES).map(|k| &frames[k]);
     let beside = last.map_or(Beside::CLEAR, |f| {
-        Beside::from_gaps([gap(&f.left_leader), gap(&f.left_follower)], [gap(&f.right_leader), gap(&f.right_follower)])
+        let seen = |now: &Option<Neighbour>, then: Option<&Option<Neighbour>>| seen_over(now, then.and_then(Option::as_ref));
+        let left = Side {
+            leader: seen(&f.left_leader, before.map(|b| &b.left_leader)),
+            follower: seen(&f.left_follower, before.map(|b| &b.left_follower)),
+        };
+        let right = Side {
+            leader: seen(&f.right_leader, before.map(|b| &b.right_leader)),
+            follower: seen(&f.right_follower, before.map(|b| &b.right_follower)),
+        };
+        Beside::judge(left, right, st.speed_ms, driver.lane_change_s())
     });
-    let seen = last.and_then(|f| f.leader.as_ref());
-    let sighting = seen.map(|n| LeaderSighting { id: &n.id, gap_m: n.gap_m, xy_m: [n.x_m, n.y_m] });
-    let cap = leader_watch.cap_ms(&fixed.following, sighting, STEP_S);
+    fn sighting(n: Option<&Neighbour>) -> Option<LeaderSighting<'_>> {
+        n.map(|n| LeaderSighting { id: &n.id, gap_m: n.gap_m, xy_m: [n.x_m, n.y_m] })
+    }
+    let cap = leader_watch.own.cap_ms(&fixed.following, sighting(last.and_then(|f| f.leader.as_ref())), STEP_S);
+    // Changing lanes, the driver also follows the car ahead in the lane
+    // being entered: SUMO makes it the ego's leader only half-way across,
+    // too late to brake for it when it slows for a junction (default
+    // seed 10 of the soak).
+    let entering = driver.changing_toward().and_then(|dir| {
+        let f = last?;
+        if dir > 0 { f.left_leader.as_ref() } else { f.right_leader.as_ref() }
+    });
+    let entering_cap = leader_watch.entering.cap_ms(&fixed.following, sighting(entering), STEP_S);
+    let cap = match (cap, entering_cap) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
     let mut target_speed = cap.map_or(advice.speed_ms, |c| advice.speed_ms.min(c));
     let p = &fixed.params;
     let front_axle = [st.xy[0] + p.lf_m * st.heading_rad.cos(), st.xy[1] + p.lf_m * st.heading_rad.sin()];
@@ -145,6 +187,28 @@ fn decide(
         target_speed = target_speed.min((st.speed_ms - MAKE_ROOM_MS).max(0.0));
     }
     target_speed
+}
+
+/// The leaders the driver follows: its lane's, and during a lane change
+/// the one in the lane it enters.
+#[derive(Default)]
+struct Watches {
+    own: LeaderWatch,
+    entering: LeaderWatch,
+}
+
+/// Frames between the two looks that give a neighbour's closing speed
+/// (0.2 s: long enough that the coupling's jitter in the gaps averages out).
+const LOOK_BACK_FRAMES: usize = 5;
+
+/// A neighbour as seen now, with its closing speed from the gap a look
+/// earlier when it was the same car.
+fn seen_over(now: &Option<Neighbour>, then: Option<&Neighbour>) -> Option<Seen> {
+    let n = now.as_ref()?;
+    let closing_ms = then
+        .filter(|b| b.id == n.id)
+        .map(|b| (b.gap_m - n.gap_m) / (LOOK_BACK_FRAMES as f64 * STEP_S));
+    Some(Seen { gap_m: n.gap_m, closing_ms })
 }
 
 /// Sends the driver's changed route to SUMO once SUMO's ego is on the
@@ -203,14 +267,31 @@ fn couple(sumo: &mut Sumo, fixed: &Fixed<'_>, driver: &Driver, next: &EgoState) 
     Ok(front)
 }
 
-/// `sumo_step`: one SUMO step, its departures and any collision of the ego
-/// counted.
-fn sumo_step(sumo: &mut Sumo, drove: &mut Drove) -> Result<(), SumoError> {
+/// `sumo_step`: one SUMO step (to `t_s`), its departures and any collision
+/// of the ego counted.
+fn sumo_step(sumo: &mut Sumo, drove: &mut Drove, t_s: f64) -> Result<(), SumoError> {
     let counts = sumo.step_counted()?;
     drove.tally.departed += counts.departed;
     // The list only in the rare step with a collision.
-    if counts.colliding > 0 && sumo.colliding_vehicles()?.iter().any(|v| v == EGO_ID) {
-        drove.tally.collisions += 1;
+    if counts.colliding > 0 {
+        let ego: Vec<EgoCollision> = sumo
+            .collisions()?
+            .into_iter()
+            .filter_map(|c| {
+                let (ego_was, other, ego_speed_ms, other_speed_ms) = if c.collider == EGO_ID {
+                    ("collider", c.victim, c.collider_speed_ms, c.victim_speed_ms)
+                } else if c.victim == EGO_ID {
+                    ("victim", c.collider, c.victim_speed_ms, c.collider_speed_ms)
+                } else {
+                    return None;
+                };
+                Some(EgoCollision { t_s, other, ego_was, kind: c.kind, lane: c.lane, pos_m: c.pos_m, ego_speed_ms, other_speed_ms })
+            })
+            .collect();
+        if !ego.is_empty() {
+            drove.tally.collisions += 1;
+            drove.tally.collision_log.extend(ego);
+        }
     }
     Ok(())
 }

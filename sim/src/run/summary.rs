@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use anticipator::Maneuver;
 use serde::Serialize;
 
-use super::frame::Tally;
+use super::frame::{EgoCollision, Tally};
 use super::Made;
 use crate::scenario::{Scenario, STEP_S};
 use crate::truth::detect::{self, Check, Detected};
@@ -44,6 +44,8 @@ pub struct Summary {
     pub episodes: usize,
     pub max_coupling_error_m: f64,
     pub ego_collisions: usize,
+    /// Each of them, as SUMO reported it.
+    pub collisions: Vec<EgoCollision>,
     /// Seconds of wall time by stage.
     pub stages_s: BTreeMap<String, f64>,
     pub out: Option<String>,
@@ -90,6 +92,7 @@ pub(super) fn summarize(sc: &Scenario, made: &Made, tally: Tally, clock: Clock, 
         episodes: made.events.episodes.len(),
         max_coupling_error_m: tally.max_coupling_error_m,
         ego_collisions: tally.collisions,
+        collisions: tally.collision_log,
         stages_s: clock.stages_s,
         out,
     }

@@ -77,6 +77,19 @@ impl VehicleSpec {
     }
 }
 
+/// One collision SUMO detected: who ran into whom, how (`collision`,
+/// `frontal`, `side`, `junction`, ...) and where.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Collision {
+    pub collider: String,
+    pub victim: String,
+    pub kind: String,
+    pub lane: String,
+    pub pos_m: f64,
+    pub collider_speed_ms: f64,
+    pub victim_speed_ms: f64,
+}
+
 /// A vehicle near another: its id, the gap along the lane (m) and its
 /// position (front bumper).
 #[derive(Debug, Clone, PartialEq)]
@@ -518,13 +531,25 @@ impl Sumo {
         })
     }
 
-    /// Vehicles that collided in the last step.
-    pub fn colliding_vehicles(&mut self) -> Result<Vec<String>, SumoError> {
+    /// The collisions of the last step, as SUMO saw them
+    /// (`simulation.getCollisions`).
+    pub fn collisions(&mut self) -> Result<Vec<Collision>, SumoError> {
         self.with(|py, lib| {
-            lib.simulation
-                .bind(py)
-                .call_method0("getCollidingVehiclesIDList")?
-                .extract()
+            let list = lib.simulation.bind(py).call_method0("getCollisions")?;
+            let mut out = Vec::new();
+            for c in list.try_iter()? {
+                let c = c?;
+                out.push(Collision {
+                    collider: c.getattr("collider")?.extract()?,
+                    victim: c.getattr("victim")?.extract()?,
+                    kind: c.getattr("type")?.extract()?,
+                    lane: c.getattr("lane")?.extract()?,
+                    pos_m: c.getattr("pos")?.extract()?,
+                    collider_speed_ms: c.getattr("colliderSpeed")?.extract()?,
+                    victim_speed_ms: c.getattr("victimSpeed")?.extract()?,
+                });
+            }
+            Ok(out)
         })
     }
 

@@ -12,7 +12,8 @@
 //!   crossing while the lateral speed toward it stays above a tenth of its
 //!   peak, then on back while it keeps falling and stays above 0.03 m/s,
 //!   so the onset counts but a slow drift before it (the car settling
-//!   after a turn) does not.
+//!   after a turn) does not. A stop half-way (for the lane it enters)
+//!   does not end the walk back: a change stalled in a queue is one change.
 //! - **Turn**: a heading change of 45 degrees or more from the lane the
 //!   car enters a junction on to the lane it leaves it on, whether the
 //!   junction offered a choice or not. A bend of a road, or a curved ramp,
@@ -36,6 +37,9 @@ pub const LATERAL_SPEED_SHARE_OF_PEAK: f64 = 0.1;
 /// way.
 pub const YAW_RATE_THRESHOLD_RADS: f64 = 0.03;
 
+/// Below this speed (m/s) the car stands or barely creeps, and its lateral
+/// speed says nothing of a lane change under way.
+const STALL_SPEED_MS: f64 = 0.5;
 /// How far past the half width a lane still holds the car: a match does
 /// not flicker on a marking.
 const HYSTERESIS_M: f64 = 0.3;
@@ -232,8 +236,22 @@ fn transition(
         let key = (i..=k).max_by(|&x, &y| toward(x).total_cmp(&toward(y))).filter(|&j| toward(j) > LATERAL_SPEED_THRESHOLD_MS).unwrap_or(k);
         let threshold = (toward(key) * LATERAL_SPEED_SHARE_OF_PEAK).max(LATERAL_SPEED_THRESHOLD_MS);
         let mut start = key;
-        while start > floor && toward(start) > threshold {
-            start -= 1;
+        loop {
+            while start > floor && toward(start) > threshold {
+                start -= 1;
+            }
+            // A change can stall half-way when the car stops for the lane
+            // it enters; standing, it has no lateral speed. The motion
+            // goes on before the stall if the car was moving over then.
+            let mut before = start;
+            while before > floor && track[before].speed_ms < STALL_SPEED_MS {
+                before -= 1;
+            }
+            if before < start && toward(before) > threshold {
+                start = before;
+            } else {
+                break;
+            }
         }
         while start > floor && toward(start) > LATERAL_SPEED_THRESHOLD_MS && toward(start - 1) < toward(start) {
             start -= 1;

@@ -123,6 +123,57 @@ fn a_lane_change_across_an_edge_boundary_is_one_change_left() {
     assert!(changes[0].end_frame > changes[0].key_frame);
 }
 
+// Default seed 10 of the soak: the car began a change at 9 m/s, stopped
+// 1.1 m across behind the queue in the lane it entered, stood 10 s and
+// finished the change at a crawl; the detector took the crawl for the
+// whole change, 14 s after its start, and no intention explained it.
+#[test]
+fn a_change_that_stalls_half_way_is_one_change_from_its_first_motion() {
+    let path = right_lane_path();
+    let mut track = Vec::new();
+    let mut t_s = 0.0;
+    let mut s_m: f64 = 120.0;
+    let lateral = change_left_at(140.0);
+    let line = Polyline::new(path.clone());
+    let mut push = |s_m: f64, speed_ms: f64, t_s: f64| {
+        let at = |s: f64| {
+            let (p, h) = line.at(s);
+            let off = lateral(s);
+            [p[0] - off * h.sin(), p[1] + off * h.cos()]
+        };
+        let (a, b) = (at(s_m), at(s_m + 0.1));
+        track.push(TrackPoint { time_s: t_s, xy_m: a, heading_rad: (b[1] - a[1]).atan2(b[0] - a[0]), speed_ms });
+    };
+    // 9 m/s to 150 m (a quarter of the move), brake to a stand by 155 m,
+    // stand 10 s, creep at 1 m/s to the end of the move and on.
+    while s_m < 150.0 {
+        push(s_m, 9.0, t_s);
+        s_m += 9.0 * DT_S;
+        t_s += DT_S;
+    }
+    let mut v: f64 = 9.0;
+    while v > 0.0 {
+        push(s_m, v, t_s);
+        s_m += v * DT_S;
+        v -= 8.1 * DT_S;
+        t_s += DT_S;
+    }
+    for _ in 0..250 {
+        push(s_m, 0.0, t_s);
+        t_s += DT_S;
+    }
+    while s_m < 200.0 {
+        push(s_m, 1.0, t_s);
+        s_m += 1.0 * DT_S;
+        t_s += DT_S;
+    }
+    let d = detect(&road(), &track);
+    assert_eq!(d.len(), 1, "{d:?}");
+    assert_eq!(d[0].maneuver, Maneuver::LChange);
+    // The move starts at s = 140 m: (140 - 120) / 9 s in.
+    assert!((d[0].start_s - 20.0 / 9.0).abs() <= 0.2, "{d:?}");
+}
+
 #[test]
 fn a_lane_change_on_one_edge_and_back_are_two_changes() {
     let track = drive(&right_lane_path()[..=280], 10.0, |s| change_left_at(130.0)(s) - change_left_at(200.0)(s));
