@@ -59,7 +59,8 @@ pub enum Fate {
     /// The car was past the junction before the turn began.
     Missed,
     /// The route changed before the junction (the car's lane did not lead
-    /// where the turn went): another way, another intention.
+    /// where the turn went), or a wish of SUMO's gave way to the change the
+    /// route needs: another way, another intention.
     Rerouted,
 }
 
@@ -123,6 +124,9 @@ const BRAKING_MARGIN_MS: f64 = 1.0;
 
 /// Seconds on a normal lane after a junction before a lane change starts.
 pub const SETTLE_AFTER_JUNCTION_S: f64 = 2.0;
+/// How far past a junction (m) cars behind that are still in it have come
+/// out into SUMO's view of the lanes beside.
+const FOLLOWERS_SEEN_AFTER_M: f64 = 30.0;
 
 /// A lane change being executed. Its progress runs with the distance
 /// driven, not the clock: a car that slows mid-change moves over more
@@ -507,7 +511,14 @@ impl Driver {
     /// The route needs another lane for the next junction: the driver
     /// moves over (SUMO does not always wish it in time).
     fn change_for_route(&mut self, net: &RoadNet, now: &Now) {
-        if now.on_lane && self.pending_change.is_none() && self.lane_change.is_none() && now.t - self.last_change_end >= 1.0 {
+        // A wish of SUMO's waiting for its gap does not hold the route's
+        // change back: on default seed 1018 three blocked wishes to keep
+        // right took turns for 50 s, the route's change came 85 m before
+        // the exit, and the car missed it.
+        let waiting_wish = self.pending_change.is_some_and(|(i, _, _)| {
+            matches!(self.intentions[i].cause, Cause::SumoStrategic | Cause::SumoSpeedGain | Cause::SumoKeepRight)
+        });
+        if now.on_lane && (self.pending_change.is_none() || waiting_wish) && self.lane_change.is_none() && now.t - self.last_change_end >= 1.0 {
             if let Some(&next) = self.route.get(self.cur + 1) {
                 if net.connection_to_edge(self.lane, next).is_none() {
                     let edge = &net.edges[net.lanes[self.lane].edge];
@@ -521,6 +532,9 @@ impl Driver {
                         None
                     };
                     if let Some(dir) = dir {
+                        if let Some((w, _, _)) = self.pending_change.take() {
+                            self.abandon(w, Fate::Rerouted);
+                        }
                         let m = if dir > 0 { Maneuver::LChange } else { Maneuver::RChange };
                         let i = self.intend(m, now.t, Cause::Route);
                         self.pending_change = Some((i, dir, now.t + self.spec.lead_time_s));
@@ -634,7 +648,13 @@ impl Driver {
                     && now.target_speed >= now.speed - BRAKING_MARGIN_MS;
                 // Out of a junction the car straightens up first: a change
                 // begun in a turn's overshoot is one motion with it.
-                let settled = now.t - self.last_junction_exit >= SETTLE_AFTER_JUNCTION_S;
+                // SUMO reports no follower still inside the junction behind:
+                // the driver first gets clear of it (town seed 1171 of the
+                // soak: 15 m past a junction the ego moved over in front of
+                // a car just out of it at twice its speed).
+                let into_lane_m = now.s_front - now.seg.s0;
+                let settled = now.t - self.last_junction_exit >= SETTLE_AFTER_JUNCTION_S
+                    && (into_lane_m >= FOLLOWERS_SEEN_AFTER_M || now.t - self.last_junction_exit >= 2.0 * SETTLE_AFTER_JUNCTION_S + 2.0);
                 match target {
                     Some(target) if room && room_beside && moving && settled && (!blocked || forced) => {
                         let proj = net.lanes[target].shape.project(self.path.at(now.s_front).0);
