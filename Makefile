@@ -6,7 +6,7 @@ TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 B4C := $(TARGET_DIR)/release/b4c
 OUT ?= out
 
-.PHONY: setup setup-ray build demo test bench soak clean-out
+.PHONY: setup setup-ray setup-torch build demo test bench bench-torch soak clean-out
 
 setup:
 	@bash scripts/setup-venv.sh
@@ -15,6 +15,11 @@ setup:
 # .venv-ray from the pinned requirements-ray.txt; a no-op once made.
 setup-ray:
 	@bash scripts/setup-ray-venv.sh
+
+# PyTorch for the reference epoch of `make bench-torch`, in its own
+# .venv-torch from the pinned requirements-torch.txt; a no-op once made.
+setup-torch:
+	@bash scripts/setup-torch-venv.sh
 
 build: setup
 	$(CARGO) build --release --locked
@@ -43,6 +48,12 @@ bench: build
 	$(B4C) bench train
 	$(B4C) bench infer
 	$(B4C) bench generate
+
+# A full-batch F-RNN-EL epoch of b4c and of PyTorch (scripts/torch_epoch.py)
+# side by side, back to back, same threads (THREADS=2, REPEATS=5). Not in CI.
+bench-torch: setup-torch
+	$(CARGO) build --release --locked
+	B4C=$(B4C) bash scripts/bench-torch.sh
 
 # Long checks, not in CI: 108 drives over every network kind and many
 # seeds against the ground-truth and safety bounds, then resident memory
