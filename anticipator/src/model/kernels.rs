@@ -9,45 +9,95 @@
 /// Below this many rows a product uses the plain loop.
 const SMALL_ROWS: usize = 4;
 
+/// Output columns the plain loop keeps in registers at once: 64 floats are
+/// 8 AVX2 or 4 AVX-512 registers, so the sum over `k` never goes through
+/// memory (it did, one load and store per multiply-add, at half the speed).
+const BLOCK: usize = 64;
+
 /// `C[m x n] = beta * C + A[m x k] * B[k x n]`, all row-major and dense.
 /// Inlined so that a caller compiled for AVX2 (see `Net::step`) gets the
 /// small-batch loop in AVX2 too.
 #[inline(always)]
 pub fn matmul(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize, beta: f32) {
-    debug_assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    matmul_lda(a, k, b, c, m, k, n, beta);
+}
+
+/// [`matmul`] with A's rows `lda >= k` apart: the first `k` columns of a
+/// wider matrix (the LSTM's `[x; h]` rows when there is no `h` yet).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn matmul_lda(a: &[f32], lda: usize, b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize, beta: f32) {
+    debug_assert!(lda >= k && (m == 0 || a.len() >= (m - 1) * lda + k) && b.len() >= k * n && c.len() >= m * n);
+    if m == 0 {
+        return;
+    }
     if m <= SMALL_ROWS {
-        for (row_a, row_c) in a.chunks_exact(k).zip(c.chunks_exact_mut(n)).take(m) {
-            if beta == 0.0 {
-                row_c.fill(0.0);
-            } else if beta != 1.0 {
-                row_c.iter_mut().for_each(|v| *v *= beta);
-            }
-            for (&x, row_b) in row_a.iter().zip(b.chunks_exact(n)) {
-                for (cv, &bv) in row_c.iter_mut().zip(row_b) {
-                    *cv += x * bv;
-                }
-            }
+        for i in 0..m {
+            small_row(&a[i * lda..i * lda + k], b, &mut c[i * n..(i + 1) * n], beta);
         }
         return;
     }
-    // SAFETY: the slices hold at least m*k, k*n and m*n elements (asserted
-    // in debug, guaranteed by every caller's buffer sizing), and the strides
-    // describe dense row-major matrices within them.
+    // SAFETY: the slices hold the m rows of A (lda apart), k*n and m*n
+    // elements (asserted in debug, guaranteed by every caller's buffer
+    // sizing), and the strides describe row-major matrices within them.
     unsafe {
         matrixmultiply::sgemm(
-            m, k, n, 1.0, a.as_ptr(), k as isize, 1, b.as_ptr(), n as isize, 1, beta,
+            m, k, n, 1.0, a.as_ptr(), lda as isize, 1, b.as_ptr(), n as isize, 1, beta,
             c.as_mut_ptr(), n as isize, 1,
         );
     }
 }
 
+/// One row of [`matmul`]'s plain loop: `c = beta * c + a B`, each output
+/// summed over `k` in order (the same bits whatever the blocking).
+#[inline(always)]
+fn small_row(a: &[f32], b: &[f32], c: &mut [f32], beta: f32) {
+    let n = c.len();
+    let start = |v: f32| if beta == 0.0 { 0.0 } else if beta == 1.0 { v } else { v * beta };
+    let mut j0 = 0;
+    while j0 + BLOCK <= n {
+        let mut acc = [0.0f32; BLOCK];
+        for (s, &v) in acc.iter_mut().zip(&c[j0..j0 + BLOCK]) {
+            *s = start(v);
+        }
+        for (p, &x) in a.iter().enumerate() {
+            let row_b: &[f32; BLOCK] = b[p * n + j0..p * n + j0 + BLOCK].try_into().expect("BLOCK columns");
+            for (s, &bv) in acc.iter_mut().zip(row_b) {
+                *s += x * bv;
+            }
+        }
+        c[j0..j0 + BLOCK].copy_from_slice(&acc);
+        j0 += BLOCK;
+    }
+    if j0 < n {
+        let tail = &mut c[j0..];
+        tail.iter_mut().for_each(|v| *v = start(*v));
+        for (p, &x) in a.iter().enumerate() {
+            for (cv, &bv) in tail.iter_mut().zip(&b[p * n + j0..(p + 1) * n]) {
+                *cv += x * bv;
+            }
+        }
+    }
+}
+
 /// `C[k x n] += A[m x k]^T * B[m x n]` (a weight gradient: inputs^T * deltas).
 pub fn matmul_at_b_acc(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize) {
-    assert!(a.len() >= m * k && b.len() >= m * n && c.len() >= k * n, "matmul_at_b_acc: buffers too small");
+    matmul_at_b_acc_lda(a, k, b, c, m, k, n);
+}
+
+/// [`matmul_at_b_acc`] with A's rows `lda >= k` apart.
+pub fn matmul_at_b_acc_lda(a: &[f32], lda: usize, b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize) {
+    if m == 0 {
+        return;
+    }
+    assert!(
+        lda >= k && a.len() >= (m - 1) * lda + k && b.len() >= m * n && c.len() >= k * n,
+        "matmul_at_b_acc: buffers too small"
+    );
     // SAFETY: sizes checked above; A is read through transposed strides.
     unsafe {
         matrixmultiply::sgemm(
-            k, m, n, 1.0, a.as_ptr(), 1, k as isize, b.as_ptr(), n as isize, 1, 1.0,
+            k, m, n, 1.0, a.as_ptr(), 1, lda as isize, b.as_ptr(), n as isize, 1, 1.0,
             c.as_mut_ptr(), n as isize, 1,
         );
     }
@@ -56,6 +106,9 @@ pub fn matmul_at_b_acc(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, 
 /// `C[m x k] = beta * C + A[m x n] * B[k x n]^T` (back through a layer:
 /// deltas * weights^T).
 pub fn matmul_a_bt(a: &[f32], b: &[f32], c: &mut [f32], m: usize, n: usize, k: usize, beta: f32) {
+    if m == 0 {
+        return;
+    }
     assert!(a.len() >= m * n && b.len() >= k * n && c.len() >= m * k, "matmul_a_bt: buffers too small");
     // SAFETY: sizes checked above; B is read through transposed strides.
     unsafe {
@@ -152,7 +205,7 @@ mod tests {
 
     #[test]
     fn products_match_the_naive_loop_for_small_and_large_batches() {
-        for &(m, k, n) in &[(1, 9, 256), (3, 5, 7), (37, 9, 256), (64, 68, 64)] {
+        for &(m, k, n) in &[(1, 9, 256), (3, 5, 7), (2, 73, 70), (1, 73, 256), (37, 9, 256), (64, 68, 64)] {
             let (a, b) = (seq(m * k, 0.1), seq(k * n, 0.05));
             let want = naive(&a, &b, m, k, n);
             let mut c = vec![1.0; m * n];
@@ -178,6 +231,38 @@ mod tests {
             for (x, y) in d.iter().zip(&want) {
                 assert!((x - y).abs() < 1e-4);
             }
+        }
+    }
+
+    #[test]
+    fn strided_rows_read_only_their_first_k_columns() {
+        for &(m, k, lda, n) in &[(1, 9, 73, 256), (3, 9, 73, 70), (37, 9, 73, 256)] {
+            let wide = seq(m * lda, 0.1);
+            let dense: Vec<f32> = (0..m).flat_map(|i| wide[i * lda..i * lda + k].to_vec()).collect();
+            let b = seq(k * n, 0.05);
+            let (mut c_wide, mut c_dense) = (vec![0.5; m * n], vec![0.5; m * n]);
+            matmul_lda(&wide, lda, &b, &mut c_wide, m, k, n, 1.0);
+            matmul(&dense, &b, &mut c_dense, m, k, n, 1.0);
+            assert_eq!(c_wide, c_dense, "{m}x{k} (lda {lda}) x{n}");
+            let bm = seq(m * n, 0.03);
+            let (mut g_wide, mut g_dense) = (vec![0.0; k * n], vec![0.0; k * n]);
+            matmul_at_b_acc_lda(&wide, lda, &bm, &mut g_wide, m, k, n);
+            matmul_at_b_acc(&dense, &bm, &mut g_dense, m, k, n);
+            assert_eq!(g_wide, g_dense);
+        }
+    }
+
+    #[test]
+    fn the_plain_loop_sums_in_order_whatever_the_blocking() {
+        // One row, k in order: the bits of a left-to-right scalar sum, in
+        // the register blocks and in the tail columns alike.
+        let (k, n) = (73, 70);
+        let (a, b) = (seq(k, 0.37), seq(k * n, 0.011));
+        let mut c = vec![0.0; n];
+        matmul(&a, &b, &mut c, 1, k, n, 0.0);
+        for (j, &v) in c.iter().enumerate() {
+            let want = (0..k).fold(0.0f32, |s, p| s + a[p] * b[p * n + j]);
+            assert_eq!(v.to_bits(), want.to_bits(), "column {j}");
         }
     }
 

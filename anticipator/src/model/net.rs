@@ -21,7 +21,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::kernels::{
-    add_bias, add_column_sums, matmul, matmul_a_bt, matmul_at_b_acc, sigmoid, softmax_in_place, tanh,
+    add_bias, add_column_sums, matmul, matmul_a_bt, matmul_at_b_acc, matmul_at_b_acc_lda, matmul_lda, sigmoid,
+    softmax_in_place, tanh,
 };
 use crate::rng::SplitMix64;
 
@@ -168,7 +169,7 @@ impl Layout {
         let get = |name: &str| {
             tensors.iter().find(|t| t.name == name).map(TensorSpec::range).unwrap_or(0..0)
         };
-        Layout {
+        let layout = Layout {
             w_x: get("lstm.w_x"),
             w_h: get("lstm.w_h"),
             b: get("lstm.b"),
@@ -176,7 +177,10 @@ impl Layout {
             fusion_b: get("fusion.b"),
             out_w: get("out.w"),
             out_b: get("out.b"),
-        }
+        };
+        // `step` and `backward` treat W_x and W_h as one stacked matrix.
+        assert_eq!(layout.w_x.end, layout.w_h.start, "W_h must follow W_x in the parameters");
+        layout
     }
 }
 
@@ -191,8 +195,10 @@ pub struct Net {
 /// Activations of one step for a batch of `b` streams, each `[b, width]`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepActs {
-    /// LSTM input rows `[b, lstm_in]`.
-    pub x_in: Vec<f32>,
+    /// LSTM input rows and the previous state, `[b, lstm_in + H]`: one
+    /// product with the stacked `[W_x; W_h]` (adjacent in the parameters)
+    /// instead of two, the first of only `lstm_in` (9) columns.
+    pub xh: Vec<f32>,
     /// Gate activations after their non-linearity `[b, 4H]`: i, f, g, o.
     pub gates: Vec<f32>,
     pub c: Vec<f32>,
@@ -210,7 +216,7 @@ impl StepActs {
     fn sized(shape: &Shape, b: usize) -> StepActs {
         let fused = shape.arch == Arch::Fusion;
         StepActs {
-            x_in: vec![0.0; b * shape.lstm_in()],
+            xh: vec![0.0; b * (shape.lstm_in() + shape.hidden)],
             gates: vec![0.0; b * 4 * shape.hidden],
             c: vec![0.0; b * shape.hidden],
             tanh_c: vec![0.0; b * shape.hidden],
@@ -288,17 +294,33 @@ impl Net {
     /// `prev` holds the streams' previous `h` and `c` (`None`: zero state).
     /// `mask[i] == 0` marks a padding step: stream `i` keeps a zero state, so
     /// left-padded training sequences start like unpadded online ones.
+    /// Rows after the last unmasked one are not computed at all (the trainer
+    /// orders its sequences longest first, so a step's padding rows are the
+    /// tail); their state is zero and their probabilities are zero.
     pub fn step(&self, x: &[f32], prev: Option<(&[f32], &[f32])>, mask: Option<&[f32]>, out: &mut StepActs, b: usize) {
         // The online step is a few small matrix-vector products and gate
         // loops; built for the baseline x86-64 (SSE2) they run at a third of
-        // the speed AVX2 gives, so pick the AVX2 build at run time. Same
-        // arithmetic, no FMA contraction: both give the same bits.
+        // the speed AVX2 gives, so pick the widest build at run time. Same
+        // arithmetic, no FMA contraction: every build gives the same bits.
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is present (checked just above).
-            unsafe { self.step_avx2(x, prev, mask, out, b) };
-            return;
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: AVX-512F is present (checked just above).
+                unsafe { self.step_avx512(x, prev, mask, out, b) };
+                return;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is present (checked just above).
+                unsafe { self.step_avx2(x, prev, mask, out, b) };
+                return;
+            }
         }
+        self.step_impl(x, prev, mask, out, b);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn step_avx512(&self, x: &[f32], prev: Option<(&[f32], &[f32])>, mask: Option<&[f32]>, out: &mut StepActs, b: usize) {
         self.step_impl(x, prev, mask, out, b);
     }
 
@@ -312,22 +334,28 @@ impl Net {
     fn step_impl(&self, x: &[f32], prev: Option<(&[f32], &[f32])>, mask: Option<&[f32]>, out: &mut StepActs, b: usize) {
         let s = &self.shape;
         let (d, hd, lin, outside) = (s.input_dims, s.hidden, s.lstm_in(), s.outside_dims);
-        let g = 4 * hd;
+        let (g, xw) = (4 * hd, lin + hd);
         let p = &self.params;
-        for (row_in, row_x) in out.x_in.chunks_exact_mut(lin).zip(x.chunks_exact(d)) {
-            row_in.copy_from_slice(&row_x[..lin]);
+        let act = active_rows(mask, b);
+        for (i, row) in out.xh.chunks_exact_mut(xw).take(act).enumerate() {
+            row[..lin].copy_from_slice(&x[i * d..i * d + lin]);
+            if let Some((h_prev, _)) = prev {
+                row[lin..].copy_from_slice(&h_prev[i * hd..(i + 1) * hd]);
+            }
         }
-        // Pre-activations: x W_x + h W_h + b.
-        matmul(&out.x_in, &p[self.layout.w_x.clone()], &mut out.gates, b, lin, g, 0.0);
-        if let Some((h_prev, _)) = prev {
-            matmul(h_prev, &p[self.layout.w_h.clone()], &mut out.gates, b, hd, g, 1.0);
+        // Pre-activations: [x; h] [W_x; W_h] + b (x W_x alone at the first
+        // step, whose previous state is zero).
+        match prev {
+            Some(_) => matmul(&out.xh[..act * xw], &p[self.layout.w_x.start..self.layout.w_h.end], &mut out.gates, act, xw, g, 0.0),
+            None => matmul_lda(&out.xh, xw, &p[self.layout.w_x.clone()], &mut out.gates, act, lin, g, 0.0),
         }
-        add_bias(&mut out.gates, &p[self.layout.b.clone()]);
-        for i in 0..b {
+        add_bias(&mut out.gates[..act * g], &p[self.layout.b.clone()]);
+        for i in 0..act {
             let gates = &mut out.gates[i * g..(i + 1) * g];
             let (ig, rest) = gates.split_at_mut(hd);
             let (fg, rest) = rest.split_at_mut(hd);
             let (cg, og) = rest.split_at_mut(hd);
+            assert_eq!(og.len(), hd);
             ig.iter_mut().for_each(|v| *v = sigmoid(*v));
             fg.iter_mut().for_each(|v| *v = sigmoid(*v));
             cg.iter_mut().for_each(|v| *v = tanh(*v));
@@ -342,35 +370,53 @@ impl Net {
                 h.fill(0.0);
                 continue;
             }
-            let c_prev = prev.map(|(_, c)| &c[i * hd..(i + 1) * hd]);
-            for j in 0..hd {
-                let cp = c_prev.map_or(0.0, |c| c[j]);
-                let cj = fg[j] * cp + ig[j] * cg[j];
-                c[j] = cj;
-                tc[j] = tanh(cj);
-                h[j] = og[j] * tc[j];
+            match prev {
+                Some((_, c_prev)) => {
+                    let cp = &c_prev[i * hd..(i + 1) * hd];
+                    for j in 0..hd {
+                        let cj = fg[j] * cp[j] + ig[j] * cg[j];
+                        c[j] = cj;
+                        tc[j] = tanh(cj);
+                        h[j] = og[j] * tc[j];
+                    }
+                }
+                // A zero previous cell: `fg * 0.0` kept so the bits are
+                // those of the general case.
+                None => {
+                    for j in 0..hd {
+                        let cj = fg[j] * 0.0 + ig[j] * cg[j];
+                        c[j] = cj;
+                        tc[j] = tanh(cj);
+                        h[j] = og[j] * tc[j];
+                    }
+                }
             }
         }
+        out.c[act * hd..].fill(0.0);
+        out.tanh_c[act * hd..].fill(0.0);
+        out.h[act * hd..].fill(0.0);
         let probs_in: &[f32] = match s.arch {
             Arch::Fusion => {
                 let hi = s.head_in();
-                for i in 0..b {
+                for i in 0..act {
                     let z = &mut out.z[i * hi..(i + 1) * hi];
                     z[..hd].copy_from_slice(&out.h[i * hd..(i + 1) * hd]);
                     z[hd..].copy_from_slice(&x[i * d + d - outside..(i + 1) * d]);
                 }
-                matmul(&out.z, &p[self.layout.fusion_w.clone()], &mut out.e, b, hi, s.fusion, 0.0);
-                add_bias(&mut out.e, &p[self.layout.fusion_b.clone()]);
-                out.e.iter_mut().for_each(|v| *v = tanh(*v));
+                matmul(&out.z, &p[self.layout.fusion_w.clone()], &mut out.e, act, hi, s.fusion, 0.0);
+                add_bias(&mut out.e[..act * s.fusion], &p[self.layout.fusion_b.clone()]);
+                out.e[..act * s.fusion].iter_mut().for_each(|v| *v = tanh(*v));
                 &out.e
             }
             Arch::Simple => &out.h,
         };
-        matmul(probs_in, &p[self.layout.out_w.clone()], &mut out.p, b, s.out_in(), s.outputs, 0.0);
-        add_bias(&mut out.p, &p[self.layout.out_b.clone()]);
-        for row in out.p.chunks_exact_mut(s.outputs) {
+        let o = s.outputs;
+        matmul(probs_in, &p[self.layout.out_w.clone()], &mut out.p, act, s.out_in(), o, 0.0);
+        add_bias(&mut out.p[..act * o], &p[self.layout.out_b.clone()]);
+        for row in out.p[..act * o].chunks_exact_mut(o) {
             softmax_in_place(row);
         }
+        out.p[act * o..].fill(0.0);
     }
 
     /// The forward pass over `[t, b, D]` inputs with a `[t, b]` mask,
@@ -408,13 +454,26 @@ impl Net {
     /// BPTT: adds to `grad` (flat, like the parameters) the gradient of
     /// `sum_t sum_i w[t, i] * -log p_t[i][label_i]` over the traced batch.
     pub fn backward(&self, trace: &Trace, targets: &Targets, grad: &mut [f32], scratch: &mut BackScratch) {
-        // As in `step`: the element-wise loops run twice as wide with AVX2.
+        // As in `step`: the element-wise loops run wider with AVX2/AVX-512.
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is present (checked just above).
-            unsafe { self.backward_avx2(trace, targets, grad, scratch) };
-            return;
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: AVX-512F is present (checked just above).
+                unsafe { self.backward_avx512(trace, targets, grad, scratch) };
+                return;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is present (checked just above).
+                unsafe { self.backward_avx2(trace, targets, grad, scratch) };
+                return;
+            }
         }
+        self.backward_impl(trace, targets, grad, scratch);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn backward_avx512(&self, trace: &Trace, targets: &Targets, grad: &mut [f32], scratch: &mut BackScratch) {
         self.backward_impl(trace, targets, grad, scratch);
     }
 
@@ -428,18 +487,22 @@ impl Net {
     fn backward_impl(&self, trace: &Trace, targets: &Targets, grad: &mut [f32], scratch: &mut BackScratch) {
         let s = &self.shape;
         let (b, hd, o, lin) = (trace.batch, s.hidden, s.outputs, s.lstm_in());
-        let g = 4 * hd;
+        let (g, xw) = (4 * hd, lin + hd);
         let p = &self.params;
         let l = &self.layout;
         scratch.resize(s, b);
-        let BackScratch { d_logits, d_act, d_z, dh, dh_next, dc_next, da } = scratch;
+        let BackScratch { d_logits, d_act, d_z, dh, dh_next, dc_next, da, zeros } = scratch;
         dh_next.fill(0.0);
         dc_next.fill(0.0);
         let t_len = trace.steps.len();
         for step in (0..t_len).rev() {
             let acts = &trace.steps[step];
+            let mask = &targets.mask[step * b..(step + 1) * b];
+            // Rows past the last real one were not computed forward and
+            // carry no gradient: every product below stops at `act`.
+            let act = active_rows(Some(mask), b);
             // Softmax + weighted cross-entropy: w * (p - onehot).
-            for i in 0..b {
+            for i in 0..act {
                 let w = targets.weights[step * b + i];
                 let row = &mut d_logits[i * o..(i + 1) * o];
                 for (dv, &pv) in row.iter_mut().zip(&acts.p[i * o..(i + 1) * o]) {
@@ -451,19 +514,21 @@ impl Net {
                 Arch::Fusion => &acts.e,
                 Arch::Simple => &acts.h,
             };
-            matmul_at_b_acc(act_in, d_logits, &mut grad[l.out_w.clone()], b, s.out_in(), o);
+            let d_logits = &d_logits[..act * o];
+            matmul_at_b_acc(act_in, d_logits, &mut grad[l.out_w.clone()], act, s.out_in(), o);
             add_column_sums(d_logits, &mut grad[l.out_b.clone()]);
-            matmul_a_bt(d_logits, &p[l.out_w.clone()], d_act, b, o, s.out_in(), 0.0);
+            matmul_a_bt(d_logits, &p[l.out_w.clone()], d_act, act, o, s.out_in(), 0.0);
             match s.arch {
                 Arch::Fusion => {
                     let hi = s.head_in();
-                    for (dv, &e) in d_act.iter_mut().zip(&acts.e) {
+                    for (dv, &e) in d_act[..act * s.fusion].iter_mut().zip(&acts.e) {
                         *dv *= 1.0 - e * e;
                     }
-                    matmul_at_b_acc(&acts.z, d_act, &mut grad[l.fusion_w.clone()], b, hi, s.fusion);
+                    let d_act = &d_act[..act * s.fusion];
+                    matmul_at_b_acc(&acts.z, d_act, &mut grad[l.fusion_w.clone()], act, hi, s.fusion);
                     add_column_sums(d_act, &mut grad[l.fusion_b.clone()]);
-                    matmul_a_bt(d_act, &p[l.fusion_w.clone()], d_z, b, s.fusion, hi, 0.0);
-                    for i in 0..b {
+                    matmul_a_bt(d_act, &p[l.fusion_w.clone()], d_z, act, s.fusion, hi, 0.0);
+                    for i in 0..act {
                         let dz = &d_z[i * hi..i * hi + hd];
                         let dn = &dh_next[i * hd..(i + 1) * hd];
                         for ((out, &a), &n) in dh[i * hd..(i + 1) * hd].iter_mut().zip(dz).zip(dn) {
@@ -472,45 +537,64 @@ impl Net {
                     }
                 }
                 Arch::Simple => {
-                    for ((out, &a), &n) in dh.iter_mut().zip(d_act.iter()).zip(dh_next.iter()) {
+                    for ((out, &a), &n) in dh[..act * hd].iter_mut().zip(d_act.iter()).zip(dh_next.iter()) {
                         *out = a + n;
                     }
                 }
             }
             let c_prev = step.checked_sub(1).map(|k| trace.steps[k].c.as_slice());
-            for i in 0..b {
+            for i in 0..act {
                 let gates = &acts.gates[i * g..(i + 1) * g];
                 let (ig, fg, cg, og) = (&gates[..hd], &gates[hd..2 * hd], &gates[2 * hd..3 * hd], &gates[3 * hd..]);
                 let da_row = &mut da[i * g..(i + 1) * g];
                 // A padding step kept a zero state: nothing flows through it.
-                if targets.mask[step * b + i] == 0.0 {
+                if mask[i] == 0.0 {
                     da_row.fill(0.0);
                     dc_next[i * hd..(i + 1) * hd].fill(0.0);
                     continue;
                 }
+                // Equal-length slices so the loop vectorises (indexing the
+                // whole buffers kept it scalar, a sixth of an epoch).
+                let rows = i * hd..(i + 1) * hd;
+                let (dh_r, tc_r) = (&dh[rows.clone()], &acts.tanh_c[rows.clone()]);
+                let cp_r = c_prev.map_or(&zeros[..], |c| &c[rows.clone()]);
+                let dcn_r = &mut dc_next[rows];
+                let (da_i, rest) = da_row.split_at_mut(hd);
+                let (da_f, rest) = rest.split_at_mut(hd);
+                let (da_g, da_o) = rest.split_at_mut(hd);
+                assert!(dh_r.len() == hd && tc_r.len() == hd && cp_r.len() == hd && dcn_r.len() == hd && da_o.len() == hd);
                 for j in 0..hd {
-                    let dhj = dh[i * hd + j];
-                    let tc = acts.tanh_c[i * hd + j];
-                    let dc = dc_next[i * hd + j] + dhj * og[j] * (1.0 - tc * tc);
-                    let cp = c_prev.map_or(0.0, |c| c[i * hd + j]);
-                    da_row[j] = dc * cg[j] * ig[j] * (1.0 - ig[j]);
-                    da_row[hd + j] = dc * cp * fg[j] * (1.0 - fg[j]);
-                    da_row[2 * hd + j] = dc * ig[j] * (1.0 - cg[j] * cg[j]);
-                    da_row[3 * hd + j] = dhj * tc * og[j] * (1.0 - og[j]);
-                    dc_next[i * hd + j] = dc * fg[j];
+                    let dhj = dh_r[j];
+                    let tc = tc_r[j];
+                    let dc = dcn_r[j] + dhj * og[j] * (1.0 - tc * tc);
+                    let cp = cp_r[j];
+                    da_i[j] = dc * cg[j] * ig[j] * (1.0 - ig[j]);
+                    da_f[j] = dc * cp * fg[j] * (1.0 - fg[j]);
+                    da_g[j] = dc * ig[j] * (1.0 - cg[j] * cg[j]);
+                    da_o[j] = dhj * tc * og[j] * (1.0 - og[j]);
+                    dcn_r[j] = dc * fg[j];
                 }
             }
-            matmul_at_b_acc(&acts.x_in, da, &mut grad[l.w_x.clone()], b, lin, g);
+            // The padding rows' state was zero: nothing flows back from them.
+            dc_next[act * hd..].fill(0.0);
+            let da = &da[..act * g];
             add_column_sums(da, &mut grad[l.b.clone()]);
-            match step.checked_sub(1) {
-                Some(k) => {
-                    matmul_at_b_acc(&trace.steps[k].h, da, &mut grad[l.w_h.clone()], b, hd, g);
-                    matmul_a_bt(da, &p[l.w_h.clone()], dh_next, b, g, hd, 0.0);
-                }
-                None => dh_next.fill(0.0),
+            if step == 0 {
+                matmul_at_b_acc_lda(&acts.xh, xw, da, &mut grad[l.w_x.clone()], act, lin, g);
+                dh_next.fill(0.0);
+            } else {
+                // [x; h_prev]^T da into the adjacent W_x and W_h at once.
+                matmul_at_b_acc(&acts.xh, da, &mut grad[l.w_x.start..l.w_h.end], act, xw, g);
+                matmul_a_bt(da, &p[l.w_h.clone()], dh_next, act, g, hd, 0.0);
+                dh_next[act * hd..].fill(0.0);
             }
         }
     }
+}
+
+/// Rows up to the last unmasked one (all `b` without a mask).
+fn active_rows(mask: Option<&[f32]>, b: usize) -> usize {
+    mask.map_or(b, |m| m[..b].iter().rposition(|&v| v != 0.0).map_or(0, |i| i + 1))
 }
 
 /// Buffers of [`Net::backward`], reused across epochs.
@@ -523,6 +607,8 @@ pub struct BackScratch {
     dh_next: Vec<f32>,
     dc_next: Vec<f32>,
     da: Vec<f32>,
+    /// `hidden` zeros: the cell state before the first step.
+    zeros: Vec<f32>,
 }
 
 impl BackScratch {
@@ -534,5 +620,62 @@ impl BackScratch {
         self.dh_next.resize(b * s.hidden, 0.0);
         self.dc_next.resize(b * s.hidden, 0.0);
         self.da.resize(b * 4 * s.hidden, 0.0);
+        self.zeros.clear();
+        self.zeros.resize(s.hidden, 0.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A batch whose padding is anywhere (left, right, in between), in two
+    /// row orders: the gradient must not depend on the order, whether the
+    /// padding rows are a step's tail (skipped) or not (masked).
+    #[test]
+    fn skipping_tail_padding_rows_gives_the_masked_gradient() {
+        let shape = Shape { arch: Arch::Fusion, input_dims: 7, outside_dims: 3, hidden: 5, fusion: 4, outputs: 4 };
+        let net = Net::init(shape, 3);
+        let (t, b, d) = (4, 7, 7);
+        // Real steps per row: left-padded, right-padded and holed rows.
+        let real = |i: usize, step: usize| match i % 4 {
+            0 => step >= i % 3,
+            1 => step < 3,
+            2 => step != 1,
+            _ => true,
+        };
+        let mut rng = SplitMix64::new(9);
+        let feats: Vec<f32> = (0..t * b * d).map(|_| (rng.uniform() * 2.0 - 1.0) as f32).collect();
+        let run = |order: &[usize]| {
+            let mut xs = vec![0.0f32; t * b * d];
+            let mut mask = vec![0.0f32; t * b];
+            let mut weights = vec![0.0f32; t * b];
+            let labels: Vec<u8> = order.iter().map(|&i| 1 + (i % 3) as u8).collect();
+            for step in 0..t {
+                for (r, &i) in order.iter().enumerate() {
+                    let src = &feats[(step * b + i) * d..(step * b + i + 1) * d];
+                    xs[(step * b + r) * d..(step * b + r + 1) * d].copy_from_slice(src);
+                    let m = if real(i, step) { 1.0 } else { 0.0 };
+                    mask[step * b + r] = m;
+                    weights[step * b + r] = m * (0.5 + step as f32 * 0.25);
+                }
+            }
+            let mut trace = Trace::default();
+            net.forward(&xs, &mask, t, b, &mut trace);
+            let targets = Targets { mask: &mask, weights: &weights, labels: &labels };
+            let mut grad = vec![0.0f32; net.params().len()];
+            net.backward(&trace, &targets, &mut grad, &mut BackScratch::default());
+            (net.loss(&trace, &targets), grad)
+        };
+        let (loss_a, grad_a) = run(&[0, 1, 2, 3, 4, 5, 6]);
+        // The holed rows (i % 4 == 2) last: at step 1 they are the skipped
+        // tail between real steps, so the gradient that reached them from
+        // step 2 must stop there; the right-padded rows sit in between.
+        let (loss_b, grad_b) = run(&[0, 3, 4, 1, 5, 2, 6]);
+        assert!((loss_a - loss_b).abs() < 1e-5 * loss_a.abs(), "{loss_a} vs {loss_b}");
+        for (k, (x, y)) in grad_a.iter().zip(&grad_b).enumerate() {
+            assert!((x - y).abs() < 1e-5 * (1.0 + x.abs()), "parameter {k}: {x} vs {y}");
+        }
+        assert!(grad_a.iter().any(|g| g.abs() > 1e-3));
     }
 }

@@ -216,18 +216,26 @@ fn decay_mask(shape: &crate::model::Shape) -> Vec<bool> {
 
 /// Splits the set into [`CHUNKS`] contiguous row ranges, normalised, with
 /// per-step loss weights that already hold the `1 / N` of the mean.
+///
+/// Within a chunk the sequences go longest first (stable): the set is
+/// left-padded, so at every step the padding rows are then the tail, which
+/// the network skips (`Net::step`), about an eighth of the work on the
+/// published folds.
 fn make_chunks(set: &SeqSet, norm: Option<&Normalisation>, exponential: bool) -> Vec<Chunk> {
     let (t, n, d) = (set.t, set.n, set.d);
     let mut out = Vec::with_capacity(CHUNKS);
     for c in 0..CHUNKS {
         let (lo, hi) = (c * n / CHUNKS, (c + 1) * n / CHUNKS);
         let b = hi - lo;
+        let real_steps = |row: usize| (0..t).filter(|&step| set.mask[step * n + row] != 0.0).count();
+        let mut rows: Vec<usize> = (lo..hi).collect();
+        rows.sort_by_key(|&row| std::cmp::Reverse(real_steps(row)));
         let mut xs = vec![0.0f32; t * b * d];
         let mut mask = vec![0.0f32; t * b];
         let mut weights = vec![0.0f32; t * b];
         for step in 0..t {
             let w_t = if exponential { (-((t - 1 - step) as f64)).exp() } else { 1.0 };
-            for (i, row) in (lo..hi).enumerate() {
+            for (i, &row) in rows.iter().enumerate() {
                 let src = &set.xs[(step * n + row) * d..(step * n + row + 1) * d];
                 let dst = &mut xs[(step * b + i) * d..(step * b + i + 1) * d];
                 match norm {
@@ -239,7 +247,8 @@ fn make_chunks(set: &SeqSet, norm: Option<&Normalisation>, exponential: bool) ->
                 weights[step * b + i] = (f64::from(m) * w_t / n as f64) as f32;
             }
         }
-        out.push(Chunk { xs, mask, weights, labels: set.labels[lo..hi].to_vec(), b });
+        let labels = rows.iter().map(|&row| set.labels[row]).collect();
+        out.push(Chunk { xs, mask, weights, labels, b });
     }
     out
 }
