@@ -553,27 +553,17 @@ impl Net {
                     dc_next[i * hd..(i + 1) * hd].fill(0.0);
                     continue;
                 }
-                // Equal-length slices so the loop vectorises (indexing the
-                // whole buffers kept it scalar, a sixth of an epoch).
                 let rows = i * hd..(i + 1) * hd;
-                let (dh_r, tc_r) = (&dh[rows.clone()], &acts.tanh_c[rows.clone()]);
-                let cp_r = c_prev.map_or(&zeros[..], |c| &c[rows.clone()]);
-                let dcn_r = &mut dc_next[rows];
+                let cp = c_prev.map_or(&zeros[..], |c| &c[rows.clone()]);
                 let (da_i, rest) = da_row.split_at_mut(hd);
                 let (da_f, rest) = rest.split_at_mut(hd);
                 let (da_g, da_o) = rest.split_at_mut(hd);
-                assert!(dh_r.len() == hd && tc_r.len() == hd && cp_r.len() == hd && dcn_r.len() == hd && da_o.len() == hd);
-                for j in 0..hd {
-                    let dhj = dh_r[j];
-                    let tc = tc_r[j];
-                    let dc = dcn_r[j] + dhj * og[j] * (1.0 - tc * tc);
-                    let cp = cp_r[j];
-                    da_i[j] = dc * cg[j] * ig[j] * (1.0 - ig[j]);
-                    da_f[j] = dc * cp * fg[j] * (1.0 - fg[j]);
-                    da_g[j] = dc * ig[j] * (1.0 - cg[j] * cg[j]);
-                    da_o[j] = dhj * tc * og[j] * (1.0 - og[j]);
-                    dcn_r[j] = dc * fg[j];
-                }
+                cell_backward(
+                    CellActs { i: ig, f: fg, g: cg, o: og, tanh_c: &acts.tanh_c[rows.clone()], c_prev: cp },
+                    &dh[rows.clone()],
+                    &mut dc_next[rows],
+                    [da_i, da_f, da_g, da_o],
+                );
             }
             // The padding rows' state was zero: nothing flows back from them.
             dc_next[act * hd..].fill(0.0);
@@ -589,6 +579,39 @@ impl Net {
                 dh_next[act * hd..].fill(0.0);
             }
         }
+    }
+}
+
+/// One stream's LSTM activations at one step, each `hidden` long.
+struct CellActs<'a> {
+    i: &'a [f32],
+    f: &'a [f32],
+    g: &'a [f32],
+    o: &'a [f32],
+    tanh_c: &'a [f32],
+    c_prev: &'a [f32],
+}
+
+/// Back through one stream's LSTM cell: the gate pre-activation deltas
+/// `[i, f, g, o]` from `dh`, and `dc` (the cell delta from the next step
+/// in, the one to the previous step out). Its own function so that the
+/// slices are known not to overlap: inline in `backward` the loop stayed
+/// scalar, a sixth of an epoch.
+#[inline(always)]
+fn cell_backward(a: CellActs, dh: &[f32], dc: &mut [f32], da: [&mut [f32]; 4]) {
+    let hd = dh.len();
+    let [da_i, da_f, da_g, da_o] = da;
+    assert!([a.i, a.f, a.g, a.o, a.tanh_c, a.c_prev].iter().all(|v| v.len() == hd) && dc.len() == hd);
+    assert!(da_i.len() == hd && da_f.len() == hd && da_g.len() == hd && da_o.len() == hd);
+    for j in 0..hd {
+        let (ig, fg, cg, og, tc) = (a.i[j], a.f[j], a.g[j], a.o[j], a.tanh_c[j]);
+        let dhj = dh[j];
+        let dcj = dc[j] + dhj * og * (1.0 - tc * tc);
+        da_i[j] = dcj * cg * ig * (1.0 - ig);
+        da_f[j] = dcj * a.c_prev[j] * fg * (1.0 - fg);
+        da_g[j] = dcj * ig * (1.0 - cg * cg);
+        da_o[j] = dhj * tc * og * (1.0 - og);
+        dc[j] = dcj * fg;
     }
 }
 
