@@ -23,6 +23,8 @@ pub enum EvalError {
     Score(#[from] ScoreError),
     #[error("no episode could be scored ({too_short} too short for a window, {other_class} of classes the model does not predict)")]
     Nothing { too_short: usize, other_class: usize },
+    #[error(transparent)]
+    NotCausal(crate::causality::NotCausal),
 }
 
 /// What the model said about one episode.
@@ -47,6 +49,7 @@ pub struct EpisodeEval {
 
 /// Runs `model` over every episode and scores it at `threshold`.
 pub fn evaluate_episodes(model: &dyn SequenceModel, episodes: &[Episode], threshold: f32) -> Result<EpisodeEval, EvalError> {
+    crate::causality::require_causal(model).map_err(EvalError::NotCausal)?;
     let classes = model.setting().classes();
     let layout = model.layout();
     let (mut too_short, mut other_class) = (0, 0);

@@ -25,6 +25,10 @@ pub enum FeatureLayout {
     /// Feature type 15: 3 head-pose dimensions, then the 13 of `Face13`
     /// (the `all_new_features` folds, Table III).
     HeadPose16,
+    /// The 8 raw-track motion dimensions of [`crate::features_motion`],
+    /// then the 16 of `HeadPose16` (our `all_motion` setting; no published
+    /// fold has them).
+    Motion24,
 }
 
 impl FeatureLayout {
@@ -32,6 +36,17 @@ impl FeatureLayout {
         match self {
             FeatureLayout::Face13 => 13,
             FeatureLayout::HeadPose16 => 16,
+            FeatureLayout::Motion24 => 24,
+        }
+    }
+
+    /// Frames after a window's end frame its features read: 0 for every
+    /// layout here (each reads its own 21 frames), checked by the online
+    /// interface ([`crate::causality`]) so a layout that needed the future
+    /// would be refused there.
+    pub fn lookahead_frames(self) -> usize {
+        match self {
+            FeatureLayout::Face13 | FeatureLayout::HeadPose16 | FeatureLayout::Motion24 => 0,
         }
     }
 
@@ -39,6 +54,7 @@ impl FeatureLayout {
         match self {
             FeatureLayout::Face13 => "face13",
             FeatureLayout::HeadPose16 => "head_pose16",
+            FeatureLayout::Motion24 => "motion24",
         }
     }
 }
@@ -109,7 +125,10 @@ pub fn window_features(
     // the published folds, where frames k-20 .. k match 137 events of 350.
     let outside = &outside[w.start_frame()..w.end_frame];
     let mut out = Vec::with_capacity(layout.dims());
-    if layout == FeatureLayout::HeadPose16 {
+    if layout == FeatureLayout::Motion24 {
+        out.extend(crate::features_motion::motion_features(inside));
+    }
+    if matches!(layout, FeatureLayout::HeadPose16 | FeatureLayout::Motion24) {
         out.extend(head_pose(inside));
     }
     out.extend(face_motion(inside));

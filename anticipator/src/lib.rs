@@ -3,11 +3,13 @@
 
 pub mod atomic_file;
 pub mod baselines;
+pub mod causality;
 pub mod dataset;
 pub mod episode;
 pub mod episode_eval;
 pub mod episode_mcap;
 pub mod features;
+pub mod features_motion;
 pub mod import;
 pub mod model;
 pub mod paper;
@@ -18,6 +20,7 @@ pub mod scoring;
 pub mod sequence_model;
 pub mod setting;
 pub mod splits;
+pub mod tcn;
 pub mod train;
 
 pub use episode::{Episode, InsideFrame, LanePosition, Maneuver, OutsideFrame, Source};

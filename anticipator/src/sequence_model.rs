@@ -73,6 +73,13 @@ pub trait SequenceModel {
     fn layout(&self) -> FeatureLayout {
         self.setting().feature_layout()
     }
+    /// How many windows after step `t` the model reads to give step `t`'s
+    /// row: 0 for every model that can run online. A model that smooths
+    /// over or looks ahead declares it here, and the online interface
+    /// ([`crate::causality`]) refuses it.
+    fn lookahead_windows(&self) -> usize {
+        0
+    }
     /// A stream before its first window.
     fn zero_state(&self) -> StepState;
     /// One window of a stream: the output probabilities after it, from the

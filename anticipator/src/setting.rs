@@ -21,6 +21,9 @@ pub enum Setting {
     All,
     /// All five classes, head-pose features (Table III).
     AllNewFeatures,
+    /// All five classes, head pose plus the raw-track motion features
+    /// (ours, beyond the paper: drive-grouped folds only).
+    AllMotion,
 }
 
 const LANE_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LChange, Maneuver::RChange];
@@ -31,15 +34,17 @@ impl Setting {
     pub fn feature_layout(self) -> FeatureLayout {
         match self {
             Setting::AllNewFeatures => FeatureLayout::HeadPose16,
+            Setting::AllMotion => FeatureLayout::Motion24,
             Setting::All | Setting::Lane | Setting::Turns => FeatureLayout::Face13,
         }
     }
 
-    pub const ALL: [Setting; 4] = [
+    pub const ALL: [Setting; 5] = [
         Setting::Lane,
         Setting::Turns,
         Setting::All,
         Setting::AllNewFeatures,
+        Setting::AllMotion,
     ];
 
     /// The name of the setting's folder under `folds/`.
@@ -49,6 +54,7 @@ impl Setting {
             Setting::Turns => "turns",
             Setting::All => "all",
             Setting::AllNewFeatures => "all_new_features",
+            Setting::AllMotion => "all_motion",
         }
     }
 
@@ -57,7 +63,7 @@ impl Setting {
         match self {
             Setting::Lane => &LANE_CLASSES,
             Setting::Turns => &TURN_CLASSES,
-            Setting::All | Setting::AllNewFeatures => &Maneuver::ALL,
+            Setting::All | Setting::AllNewFeatures | Setting::AllMotion => &Maneuver::ALL,
         }
     }
 
@@ -75,7 +81,7 @@ impl fmt::Display for Setting {
 
 /// A setting name that is none of `lane`, `turns`, `all`, `all_new_features`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown setting {0:?}: expected lane, turns, all or all_new_features")]
+#[error("unknown setting {0:?}: expected lane, turns, all, all_new_features or all_motion")]
 pub struct UnknownSetting(pub String);
 
 impl FromStr for Setting {

@@ -5,6 +5,7 @@ pub mod run;
 pub mod train;
 pub mod eval;
 pub mod paper;
+pub mod paper_models;
 pub mod bench;
 pub mod calibrate;
 pub mod suite;

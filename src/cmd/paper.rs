@@ -13,6 +13,7 @@ use anticipator::atomic_file::write_atomically;
 use anticipator::features::episode_windows;
 use anticipator::import::params_mat::{list_params_files, read_params_file};
 use anticipator::model::ModelKind;
+use super::paper_models::PaperModel;
 use anticipator::paper::folds::{grouped_folds, published_folds};
 use anticipator::paper::pretrain::{pretrain, pretrained_name, FineTuneFitter, PretrainInfo, PRETRAINED_SUFFIX};
 use anticipator::paper::report::{markdown_table, paired_markdown, PairedDiff, PaperRow};
@@ -38,9 +39,9 @@ pub struct PaperArgs {
     /// Redraw the figures (and paper.md) from DIR/paper.json, without training
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
     pub plots_from: Option<PathBuf>,
-    /// Models, comma-separated
+    /// Models, comma-separated (also tcn, tcn+: the causal convolution)
     #[arg(long, value_delimiter = ',', default_value = "s-rnn,f-rnn-ul,f-rnn-el,f-rnn-el+")]
-    pub models: Vec<ModelKind>,
+    pub models: Vec<PaperModel>,
     /// Published settings, comma-separated
     #[arg(long, value_delimiter = ',', default_value = "lane,turns,all,all_new_features")]
     pub settings: Vec<Setting>,
@@ -203,9 +204,8 @@ impl Family<'_> {
 fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Family<'a>> {
     let mut out: Vec<Family<'a>> = Vec::new();
     let deep = if a.no_deep { &[][..] } else { &a.models[..] };
-    for &kind in deep {
-        let cfg = super::train::config(kind, Setting::All, a.epochs, None, a.seed, a.threads);
-        out.push(Family { fitter: Box::new(RnnFitter { cfg, on_epoch }), baseline: false });
+    for &model in deep {
+        out.push(Family { fitter: model.fitter(a.epochs, a.seed, a.threads, on_epoch), baseline: false });
     }
     if !a.no_baselines {
         let config = anticipator::baselines::BaselineConfig { seed: a.seed, ..Default::default() };
@@ -341,7 +341,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             published * protocols.len() + grouped
         })
         .sum::<usize>()
-        + if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.len() } else { 0 };
+        + if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.iter().filter_map(|m| m.rnn()).count() } else { 0 };
     rows_bar.set_length(row_count as u64);
     let saved = saved_rows(&a, &out, epochs_per_run)?;
     if a.resume && a.pretrain_synthetic.is_some() {
@@ -393,7 +393,8 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 save_report(&out, &rows, &meta(&split_note, false, &pretrain_runs))?;
                 rows_bar.inc(1);
             }
-            for &kind in synthetic.as_ref().map_or(&[][..], |_| &a.models[..]) {
+            let pretrainable: Vec<ModelKind> = a.models.iter().filter_map(|m| m.rnn()).collect();
+            for &kind in synthetic.as_ref().map_or(&[][..], |_| &pretrainable[..]) {
                 let name = pretrained_name(kind.name());
                 rows_bar.set_message(format!("grouped {setting} {name}"));
                 let row = match saved_row("grouped", setting, &name, Protocol::Validation) {

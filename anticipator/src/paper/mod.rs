@@ -59,6 +59,9 @@ pub enum PaperError {
     NoCandidate { fold: usize },
     #[error("no folds")]
     NoFolds,
+    /// A candidate that could not run online (see [`crate::causality`]).
+    #[error(transparent)]
+    NotCausal(#[from] crate::causality::NotCausal),
 }
 
 /// One fold of data: training sequences (augmented or not, padded or not)
@@ -126,6 +129,12 @@ pub fn evaluate(
         };
         let mut best: Option<Best> = None;
         let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<(), PaperError> {
+            // The anticipator runs online: a candidate that reads ahead is
+            // refused, not scored on windows it would not have.
+            match fold.test.first() {
+                Some(probe) => crate::causality::verify_causal(model, &probe.features)?,
+                None => crate::causality::require_causal(model)?,
+            }
             let test_probs = probs_of(model, &fold.test, "test")?;
             let test_sweep = sweep_threshold(&test_probs, classes, &grid)?;
             let (sel_f1, threshold, test) = match &selection {

@@ -46,7 +46,10 @@ pub enum RealismError {
 /// Names of the dimensions of a layout, in order (PROTOCOL.md section 2).
 pub fn feature_names(layout: FeatureLayout) -> Vec<String> {
     let mut names: Vec<String> = Vec::new();
-    if layout == FeatureLayout::HeadPose16 {
+    if layout == FeatureLayout::Motion24 {
+        names.extend(crate::features_motion::MOTION_NAMES.map(String::from));
+    }
+    if matches!(layout, FeatureLayout::HeadPose16 | FeatureLayout::Motion24) {
         names.extend(["euler_x", "euler_y", "euler_z"].map(String::from));
     }
     names.extend((0..4).map(|i| format!("motion_hist_{i}")));

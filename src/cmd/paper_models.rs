@@ -1,0 +1,92 @@
+//! The model names `b4c paper --models` takes: the recurrent kinds of
+//! `anticipator::model` and the other causal families (the TCN of
+//! `anticipator::tcn`), each made into the report's `Fitter`.
+
+use std::fmt;
+use std::str::FromStr;
+
+use anticipator::model::ModelKind;
+use anticipator::paper::rnn_fitter::RnnFitter;
+use anticipator::paper::Fitter;
+use anticipator::setting::Setting;
+use anticipator::tcn::fitter::TcnFitter;
+use anticipator::tcn::train::TcnConfig;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PaperModel {
+    Rnn(ModelKind),
+    /// The dilated causal convolution, one seed.
+    Tcn,
+    /// Its ensemble of three seeds.
+    TcnPlus,
+}
+
+/// Members of `tcn+`.
+const TCN_PLUS_MEMBERS: usize = 3;
+
+impl PaperModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            PaperModel::Rnn(k) => k.name(),
+            PaperModel::Tcn => "tcn",
+            PaperModel::TcnPlus => "tcn+",
+        }
+    }
+
+    /// The recurrent kind, for what only the RNNs support (synthetic
+    /// pre-training).
+    pub fn rnn(self) -> Option<ModelKind> {
+        match self {
+            PaperModel::Rnn(k) => Some(k),
+            _ => None,
+        }
+    }
+
+    pub fn fitter<'a>(self, epochs: Option<usize>, seed: u64, threads: usize, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Box<dyn Fitter + 'a> {
+        match self {
+            PaperModel::Rnn(kind) => {
+                let cfg = super::train::config(kind, Setting::All, epochs, None, seed, threads);
+                Box::new(RnnFitter { cfg, on_epoch })
+            }
+            PaperModel::Tcn | PaperModel::TcnPlus => {
+                let defaults = TcnConfig::new(Setting::All);
+                let members = if self == PaperModel::TcnPlus { TCN_PLUS_MEMBERS } else { 1 };
+                let cfg = TcnConfig { epochs: epochs.unwrap_or(defaults.epochs), seed, members, ..defaults };
+                Box::new(TcnFitter { name: self.name().to_string(), cfg })
+            }
+        }
+    }
+}
+
+impl fmt::Display for PaperModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for PaperModel {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "tcn" => Ok(PaperModel::Tcn),
+            "tcn+" => Ok(PaperModel::TcnPlus),
+            _ => s.parse::<ModelKind>().map(PaperModel::Rnn).map_err(|_| {
+                format!("unknown model {s:?}: expected s-rnn, f-rnn-ul, f-rnn-el, f-rnn-el+, tcn or tcn+")
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_back() {
+        for m in [PaperModel::Rnn(ModelKind::FRnnEl), PaperModel::Rnn(ModelKind::SRnn), PaperModel::Tcn, PaperModel::TcnPlus] {
+            assert_eq!(m.name().parse::<PaperModel>(), Ok(m));
+        }
+        assert!("gru".parse::<PaperModel>().unwrap_err().contains("tcn or tcn+"));
+    }
+}
