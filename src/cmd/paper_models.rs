@@ -21,6 +21,10 @@ pub enum PaperModel {
     TcnPlus,
 }
 
+/// The TCN's hyper-parameter grid, `(hidden units, learning rate)`: each
+/// point's checkpoints are candidates picked on the validation events.
+const TCN_GRID: [(usize, f64); 6] = [(16, 1e-3), (16, 5e-3), (32, 1e-3), (32, 5e-3), (64, 1e-3), (64, 5e-3)];
+
 /// Members of `tcn+`.
 const TCN_PLUS_MEMBERS: usize = 3;
 
@@ -51,8 +55,11 @@ impl PaperModel {
             PaperModel::Tcn | PaperModel::TcnPlus => {
                 let defaults = TcnConfig::new(Setting::All);
                 let members = if self == PaperModel::TcnPlus { TCN_PLUS_MEMBERS } else { 1 };
-                let cfg = TcnConfig { epochs: epochs.unwrap_or(defaults.epochs), seed, members, ..defaults };
-                Box::new(TcnFitter { name: self.name().to_string(), cfg })
+                let grid = TCN_GRID
+                    .iter()
+                    .map(|&(hidden, learning_rate)| TcnConfig { hidden, learning_rate, epochs: epochs.unwrap_or(defaults.epochs), seed, members, ..defaults.clone() })
+                    .collect();
+                Box::new(TcnFitter { name: self.name().to_string(), grid })
             }
         }
     }

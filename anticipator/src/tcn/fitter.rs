@@ -9,7 +9,15 @@ use crate::train::data::LabelledSequence;
 pub struct TcnFitter {
     /// The row's name (`tcn`, `tcn+` for the ensemble).
     pub name: String,
-    pub cfg: TcnConfig,
+    /// One training run per configuration (a hyper-parameter grid); every
+    /// checkpoint of every run is a candidate, so the grid point is picked
+    /// on the validation events like the epoch, never on the test fold.
+    pub grid: Vec<TcnConfig>,
+}
+
+/// A candidate's label: the grid point and the epoch.
+fn label(cfg: &TcnConfig, epoch: usize) -> String {
+    format!("hidden {} lr {} epoch {epoch}", cfg.hidden, cfg.learning_rate)
 }
 
 impl Fitter for TcnFitter {
@@ -18,11 +26,16 @@ impl Fitter for TcnFitter {
     }
 
     fn fit(&self, setting: Setting, train_set: &[LabelledSequence], _fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError> {
-        let cfg = TcnConfig { setting, ..self.cfg.clone() };
-        let mut hook = |c: super::train::TcnCheckpoint| {
-            sink(&format!("epoch {}", c.epoch), c.model).map_err(|e| TcnTrainError::Callback(e.to_string()))
-        };
-        train_tcn(&cfg, &self.name, train_set, &mut hook).map_err(|e| PaperError::Fit(e.to_string()))?;
+        if self.grid.is_empty() {
+            return Err(PaperError::Fit(format!("{}: an empty hyper-parameter grid", self.name)));
+        }
+        for point in &self.grid {
+            let cfg = TcnConfig { setting, ..point.clone() };
+            let mut hook = |c: super::train::TcnCheckpoint| {
+                sink(&label(&cfg, c.epoch), c.model).map_err(|e| TcnTrainError::Callback(e.to_string()))
+            };
+            train_tcn(&cfg, &self.name, train_set, &mut hook).map_err(|e| PaperError::Fit(e.to_string()))?;
+        }
         Ok(())
     }
 }
