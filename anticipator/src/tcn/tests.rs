@@ -167,3 +167,23 @@ fn training_learns_and_is_deterministic() {
     });
     assert!(correct.count() >= 38);
 }
+
+#[test]
+fn the_fitter_hands_every_grid_point_checkpoint_as_a_candidate() {
+    use crate::paper::Fitter;
+    let mut rng = SplitMix64::new(12);
+    let seqs: Vec<LabelledSequence> = (0..10).map(|i| sequence(&mut rng, 4, 1 + (i % 5) as u8)).collect();
+    let point = |hidden| TcnConfig { hidden, epochs: 2, checkpoint_every: 1, ..TcnConfig::new(Setting::All) };
+    let fitter = super::fitter::TcnFitter { name: "tcn".into(), grid: vec![point(4), point(8)] };
+    let mut labels = Vec::new();
+    fitter
+        .fit(Setting::AllNewFeatures, &seqs, 1, &mut |label, model| {
+            assert_eq!(model.setting(), Setting::AllNewFeatures, "the fold's setting, not the grid's");
+            labels.push(label.to_string());
+            Ok(())
+        })
+        .expect("fits");
+    assert_eq!(labels, ["hidden 4 lr 0.005 epoch 1", "hidden 4 lr 0.005 epoch 2", "hidden 8 lr 0.005 epoch 1", "hidden 8 lr 0.005 epoch 2"]);
+    let empty = super::fitter::TcnFitter { name: "tcn".into(), grid: vec![] };
+    assert!(empty.fit(Setting::All, &seqs, 1, &mut |_, _| Ok(())).unwrap_err().to_string().contains("empty hyper-parameter grid"));
+}
