@@ -59,15 +59,15 @@ pub fn verify_causal(model: &dyn SequenceModel, probe: &[Vec<f32>]) -> Result<()
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::sequence_model::StepState;
     use crate::setting::Setting;
 
     /// Scores each window by the mean of it and the next: a smoother, the
     /// kind of model that looks fine offline and cannot run online.
-    struct Smoother {
-        declares: usize,
+    pub(crate) struct Smoother {
+        pub declares: usize,
     }
 
     impl SequenceModel for Smoother {

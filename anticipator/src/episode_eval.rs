@@ -130,4 +130,11 @@ mod tests {
         assert_eq!(eval.scored.len(), 1);
         assert_eq!(eval.scored[0].step_probs, model.sequence(&extract_f32(&episode(), model.layout())).expect("scores"));
     }
+
+    #[test]
+    fn a_model_that_reads_ahead_is_refused_before_any_episode() {
+        let smoother = crate::causality::tests::Smoother { declares: 2 };
+        let err = evaluate_episodes(&smoother, &[episode()], 0.5).unwrap_err().to_string();
+        assert!(err.contains("smoother: not causal, it reads 2 window(s) after"), "{err}");
+    }
 }
