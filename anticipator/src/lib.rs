@@ -8,6 +8,7 @@ pub mod episode;
 pub mod episode_eval;
 pub mod episode_mcap;
 pub mod features;
+pub mod horizon_metrics;
 pub mod import;
 pub mod model;
 pub mod paper;

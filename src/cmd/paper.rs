@@ -5,6 +5,7 @@
 //! Other model families join by implementing
 //! `anticipator::paper::Fitter` and adding a line to [`fitters`].
 
+use std::cell::Cell;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -13,16 +14,16 @@ use anticipator::atomic_file::write_atomically;
 use anticipator::features::episode_windows;
 use anticipator::import::params_mat::{list_params_files, read_params_file};
 use anticipator::model::ModelKind;
-use anticipator::paper::folds::{grouped_folds, published_folds};
+use anticipator::paper::folds::{grouped_folds, published_folds, random_event_split};
 use anticipator::paper::pretrain::{pretrain, pretrained_name, FineTuneFitter, PretrainInfo, PRETRAINED_SUFFIX};
-use anticipator::paper::report::{markdown_table, paired_markdown, PairedDiff, PaperRow};
+use anticipator::paper::report::{horizon_markdown, markdown_table, paired_markdown, PairedDiff, PaperRow};
 use anticipator::paper::rnn_fitter::RnnFitter;
-use anticipator::paper::{evaluate, FoldData, Fitter, Protocol};
+use anticipator::paper::{evaluate_shared, EvalOptions, FoldData, Fitter, Protocol};
 use anticipator::setting::Setting;
 use anticipator::splits::{grouped_stratified_split, Split, SplitEvent};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
 use crate::data_dir;
@@ -68,6 +69,22 @@ pub struct PaperArgs {
     pub validation_fraction: f64,
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Stop a fold's training after N checkpoints in a row without a gain
+    /// in validation F1 (0: never); the validation events decide, never
+    /// the test fold
+    #[arg(long, default_value_t = 3)]
+    pub patience: usize,
+    /// Settings of the random event-level split's table (fixed-horizon
+    /// metrics beside the later works', which split this way; it leaks
+    /// drives), comma-separated
+    #[arg(long, value_delimiter = ',', default_value = "all_new_features")]
+    pub random_settings: Vec<Setting>,
+    /// Deep models of the random event-level table, comma-separated
+    #[arg(long, value_delimiter = ',', default_value = "f-rnn-el")]
+    pub random_models: Vec<ModelKind>,
+    /// Skip the random event-level table
+    #[arg(long)]
+    pub no_random: bool,
     // --- baselines (issue 4) ---
     /// Baselines, comma-separated; by default the rows of Tables I-II
     #[arg(long, value_delimiter = ',', value_parser = crate::model_arg::baseline_parser(), default_values_t = anticipator::baselines::BaselineKind::ALL)]
@@ -185,17 +202,42 @@ impl From<ProtocolArg> for Protocol {
 struct Family<'a> {
     fitter: Box<dyn Fitter + 'a>,
     baseline: bool,
+    /// Expected epochs per fold (deep models; 1 for baselines), for the bar.
+    epochs: usize,
+    /// Estimated milliseconds per training step (window) of a fold.
+    cost_ms_per_step: f64,
 }
 
 impl Family<'_> {
     fn runs_on(&self, a: &PaperArgs, table: &str, setting: Setting) -> bool {
         if !self.baseline {
-            return true;
+            return table != "random" || a.random_models.iter().any(|k| k.name() == self.fitter.name());
         }
         match table {
             "grouped" => a.grouped_baselines,
+            "random" => false,
             _ => a.baseline_settings.contains(&setting),
         }
+    }
+}
+
+/// Measured cost of one epoch of one member, per training window, ms
+/// (F-RNN-EL on a published `all` fold, `--max-folds 1`).
+const DEEP_MS_PER_STEP_EPOCH: f64 = 6.0e-3;
+
+/// Measured cost of a baseline's whole candidate grid per training
+/// window, ms (published `all` fold, `--max-folds 1`).
+fn baseline_ms_per_step(kind: anticipator::baselines::BaselineKind) -> f64 {
+    use anticipator::baselines::BaselineKind as K;
+    match kind {
+        K::Chance => 0.001,
+        K::Svm => 1.5,
+        K::RandomForest => 0.2,
+        K::HmmE => 0.02,
+        K::HmmF => 0.12,
+        K::HmmEF => 0.18,
+        K::Iohmm | K::IohmmCond => 0.65,
+        K::AioHmm | K::AioHmmCond => 0.8,
     }
 }
 
@@ -205,13 +247,16 @@ fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Fa
     let deep = if a.no_deep { &[][..] } else { &a.models[..] };
     for &kind in deep {
         let cfg = super::train::config(kind, Setting::All, a.epochs, None, a.seed, a.threads);
-        out.push(Family { fitter: Box::new(RnnFitter { cfg, on_epoch }), baseline: false });
+        // With early stopping the folds measured stopped near half the epochs.
+        let epochs = if a.patience > 0 { cfg.epochs.div_ceil(2) } else { cfg.epochs };
+        let cost_ms_per_step = DEEP_MS_PER_STEP_EPOCH * (epochs * cfg.members.max(1)) as f64;
+        out.push(Family { fitter: Box::new(RnnFitter { cfg, on_epoch }), baseline: false, epochs, cost_ms_per_step });
     }
     if !a.no_baselines {
         let config = anticipator::baselines::BaselineConfig { seed: a.seed, ..Default::default() };
         for &kind in &a.baselines {
             let fitter = Box::new(anticipator::baselines::BaselineFitter::new(kind, config.clone()));
-            out.push(Family { fitter, baseline: true });
+            out.push(Family { fitter, baseline: true, epochs: 1, cost_ms_per_step: baseline_ms_per_step(kind) });
         }
     }
     out
@@ -269,6 +314,50 @@ fn save_report(out: &std::path::Path, rows: &[PaperRow], meta: &serde_json::Valu
     save_text(out, "paper.md", &render(rows, meta))
 }
 
+/// One unit of work of the report: a family on one table and setting,
+/// trained once per fold for every protocol it reports there.
+struct Unit<'f, 'a> {
+    table: &'static str,
+    setting: Setting,
+    family: &'f Family<'a>,
+    protocols: Vec<Protocol>,
+    /// Estimated cost of one fold, progress units (ms).
+    fold_cost: u64,
+}
+
+/// Training steps (real windows) of a fold's training set.
+fn train_steps(fold: &FoldData) -> f64 {
+    fold.train.iter().map(|s| s.labels.iter().filter(|&&l| l != 0).count()).sum::<usize>() as f64
+}
+
+/// The estimated milliseconds of one fold of `family` (on 2 cores of
+/// this machine, measured with `--max-folds 1`): only the progress bar's
+/// weights and ETA depend on it.
+fn fold_cost_ms(family: &Family, fold: &FoldData, validating: bool) -> u64 {
+    let steps = train_steps(fold) * if validating { 0.8 } else { 1.0 };
+    (steps * family.cost_ms_per_step).max(1.0) as u64
+}
+
+/// One line of the timing table: where the run's time went.
+#[derive(serde::Serialize, serde::Deserialize, Clone)]
+struct Timing {
+    table: String,
+    setting: String,
+    model: String,
+    /// The protocols the one training run per fold served.
+    protocols: String,
+    folds: usize,
+    /// Epochs trained, summed over folds (deep models; early stopping).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    epochs_trained: Option<usize>,
+    elapsed_s: f64,
+    estimated_s: f64,
+    /// Per fold, every checkpoint's best F1 on the validation events and
+    /// on the test fold: the selection curves early stopping cut.
+    #[serde(default)]
+    curves: Vec<Vec<anticipator::paper::CandidateScore>>,
+}
+
 pub fn run(a: PaperArgs) -> Result<ExitCode> {
     if let Some(dir) = &a.plots_from {
         return plots_from(dir);
@@ -285,43 +374,48 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     crate::out_dir::create(&out)?;
     let started = Instant::now();
     let max_folds = a.max_folds.unwrap_or(usize::MAX);
-    let multi = MultiProgress::new();
-    let style = ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} {wide_msg}")
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> ");
-    let rows_bar = multi.add(ProgressBar::new(0));
-    rows_bar.set_style(style.clone());
-    rows_bar.set_prefix("rows");
-    let epoch_bar = multi.add(ProgressBar::new(0));
-    epoch_bar.set_style(style);
-    epoch_bar.set_prefix("epochs");
-    // Fold 0 is the synthetic pre-training.
+    // One bar over the whole run, in estimated milliseconds of work, so
+    // its ETA weighs a fold of the 3-member ensemble above one of chance.
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {percent:>3}% ETA {eta_precise} {wide_msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    // Where the current unit's folds start on the bar, and their cost.
+    let unit_base = Cell::new(0u64);
+    let unit_fold_cost = Cell::new(0u64);
+    let unit_epochs = Cell::new(1usize);
+    let epochs_trained = Cell::new(0usize);
+    // Fold 0 is the synthetic pre-training, which the bar does not weigh.
     let on_epoch = |fold: usize, epoch: usize, loss: f64| {
-        if epoch == 1 {
-            epoch_bar.reset();
+        if fold == 0 {
+            bar.set_message(format!("synthetic pre-training epoch {epoch} loss {loss:.4}"));
+            return;
         }
-        epoch_bar.set_position(epoch as u64);
-        match fold {
-            0 => epoch_bar.set_message(format!("synthetic pre-training loss {loss:.4}")),
-            _ => epoch_bar.set_message(format!("fold {fold} loss {loss:.4}")),
-        }
+        epochs_trained.set(epochs_trained.get() + 1);
+        let within = unit_fold_cost.get() * epoch.min(unit_epochs.get()) as u64 / unit_epochs.get().max(1) as u64;
+        bar.set_position(unit_base.get() + (fold as u64 - 1) * unit_fold_cost.get() + within);
     };
     let epochs_per_run = a.epochs.unwrap_or(TrainConfigDefaults::epochs());
-    epoch_bar.set_length(epochs_per_run as u64);
     let fitters = fitters(&a, &on_epoch);
     let mut pretrain_runs: Vec<PretrainInfo> = Vec::new();
-    let meta = |split_note: &str, complete: bool, runs: &[PretrainInfo]| {
+    let mut timings: Vec<Timing> = Vec::new();
+    let meta = |split_note: &str, random_note: &str, complete: bool, runs: &[PretrainInfo], timings: &[Timing]| {
         let mut m = serde_json::json!({
             "command": super::train::command_line(),
             "data": root.display().to_string(),
             "seed": a.seed,
             "epochs": epochs_per_run,
+            "patience": a.patience,
             "validation_fraction": a.validation_fraction,
             "threads": a.threads,
             "elapsed_s": started.elapsed().as_secs_f64(),
             "b4c_version": env!("CARGO_PKG_VERSION"),
             "grouped_split": split_note,
+            "random_split": random_note,
             "complete": complete,
+            "timing": timings,
         });
         if a.pretrain_synthetic.is_some() {
             let mut p = pretrain_key(&a, epochs_per_run);
@@ -333,97 +427,136 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let protocols: Vec<Protocol> = a.protocols.iter().map(|&p| p.into()).collect();
     let grouped_settings: Vec<Setting> = if a.no_grouped { Vec::new() } else { a.settings.clone() };
     let published_settings: Vec<Setting> = if a.no_published { Vec::new() } else { a.settings.clone() };
-    let row_count: usize = fitters
-        .iter()
-        .map(|f| {
-            let published = published_settings.iter().filter(|&&s| f.runs_on(&a, "published", s)).count();
-            let grouped = grouped_settings.iter().filter(|&&s| f.runs_on(&a, "grouped", s)).count();
-            published * protocols.len() + grouped
-        })
-        .sum::<usize>()
-        + if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.len() } else { 0 };
-    rows_bar.set_length(row_count as u64);
+    let random_settings: Vec<Setting> = if a.no_random || a.no_deep { Vec::new() } else { a.random_settings.clone() };
     let saved = saved_rows(&a, &out, epochs_per_run)?;
-    if a.resume && a.pretrain_synthetic.is_some() {
-        // The pre-training behind resumed rows stays on record.
+    if a.resume {
         let text = std::fs::read_to_string(out.join("paper.json")).unwrap_or_default();
         let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
-        pretrain_runs = serde_json::from_value(v["meta"]["pretrain"]["runs"].clone()).unwrap_or_default();
+        if a.pretrain_synthetic.is_some() {
+            // The pre-training behind resumed rows stays on record.
+            pretrain_runs = serde_json::from_value(v["meta"]["pretrain"]["runs"].clone()).unwrap_or_default();
+        }
+        timings = serde_json::from_value(v["meta"]["timing"].clone()).unwrap_or_default();
     }
     let saved_row = |table: &str, setting: Setting, model: &str, protocol: Protocol| {
         saved.iter().find(|r| r.table == table && r.setting == setting.name() && r.model == model && r.protocol == protocol).cloned()
     };
-    let mut rows: Vec<PaperRow> = Vec::new();
+
+    // Every fold set up front, so the bar knows the whole run's cost.
+    let mut fold_sets: Vec<(&'static str, Setting, Vec<FoldData>)> = Vec::new();
     for &setting in &published_settings {
-        let folds = published_folds(&root, setting, max_folds)?;
-        for family in fitters.iter().filter(|f| f.runs_on(&a, "published", setting)) {
-            let f = &family.fitter;
-            for &protocol in &protocols {
-                rows_bar.set_message(format!("published {setting} {} {}", f.name(), protocol.name()));
-                let row = match saved_row("published", setting, &f.name(), protocol) {
-                    Some(row) => row,
-                    None => evaluate(f.as_ref(), setting, "published", &folds, protocol, a.validation_fraction, a.seed)?,
-                };
-                rows_bar.suspend(|| eprintln!("{}", summary(&row)));
-                rows.push(row);
-                save_report(&out, &rows, &meta("", false, &[]))?;
-                rows_bar.inc(1);
+        fold_sets.push(("published", setting, published_folds(&root, setting, max_folds)?));
+    }
+    let (mut split_note, mut random_note) = (String::new(), String::new());
+    let mut episodes = Vec::new();
+    if !grouped_settings.is_empty() || !random_settings.is_empty() {
+        let (eps, split, note) = grouped_inputs(&root, a.split.as_deref())?;
+        for &setting in &grouped_settings {
+            fold_sets.push(("grouped", setting, grouped_folds(&eps, setting, &split).into_iter().take(max_folds).collect()));
+        }
+        if !random_settings.is_empty() {
+            let usable: Vec<SplitEvent> =
+                eps.iter().filter(|ep| !episode_windows(ep).is_empty()).map(|ep| SplitEvent::new(&ep.id, ep.maneuver)).collect();
+            let random = random_event_split(&usable, 5, a.seed)?;
+            random_note = format!("random event-level 5-fold split, seed {} (drives leak across folds)", a.seed);
+            for &setting in &random_settings {
+                fold_sets.push(("random", setting, grouped_folds(&eps, setting, &random).into_iter().take(max_folds).collect()));
             }
         }
+        if !grouped_settings.is_empty() {
+            split_note = note;
+        }
+        episodes = eps;
     }
-    let mut split_note = String::new();
-    if !grouped_settings.is_empty() {
-        let (episodes, split, note) = grouped_inputs(&root, a.split.as_deref())?;
-        split_note = note;
-        let synthetic = match &a.pretrain_synthetic {
-            Some(dir) if !a.no_deep => Some(synthetic_episodes(dir, &episodes)?),
-            _ => None,
-        };
-        for &setting in &grouped_settings {
-            let folds: Vec<FoldData> = grouped_folds(&episodes, setting, &split).into_iter().take(max_folds).collect();
-            for family in fitters.iter().filter(|f| f.runs_on(&a, "grouped", setting)) {
-                let f = &family.fitter;
-                rows_bar.set_message(format!("grouped {setting} {}", f.name()));
-                let row = match saved_row("grouped", setting, &f.name(), Protocol::Validation) {
-                    Some(row) => row,
-                    None => evaluate(f.as_ref(), setting, "grouped", &folds, Protocol::Validation, a.validation_fraction, a.seed)?,
-                };
-                rows_bar.suspend(|| eprintln!("{}", summary(&row)));
-                rows.push(row);
-                save_report(&out, &rows, &meta(&split_note, false, &pretrain_runs))?;
-                rows_bar.inc(1);
+    let mut units: Vec<(Unit, &[FoldData])> = Vec::new();
+    for (table, setting, folds) in &fold_sets {
+        for family in fitters.iter().filter(|f| f.runs_on(&a, table, *setting)) {
+            let protocols = if *table == "published" { protocols.clone() } else { vec![Protocol::Validation] };
+            let validating = protocols.contains(&Protocol::Validation);
+            let fold_cost = folds.first().map_or(1, |f| fold_cost_ms(family, f, validating));
+            units.push((Unit { table, setting: *setting, family, protocols, fold_cost }, folds));
+        }
+    }
+    let pretrain_units = if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.len() } else { 0 };
+    bar.set_length(units.iter().map(|(u, f)| u.fold_cost * f.len() as u64).sum::<u64>().max(1));
+
+    let opts = EvalOptions { validation_fraction: a.validation_fraction, seed: a.seed, patience: (a.patience > 0).then_some(a.patience) };
+    let mut rows: Vec<PaperRow> = Vec::new();
+    let mut done = 0u64;
+    for (unit, folds) in &units {
+        let f = &unit.family.fitter;
+        let name = f.name();
+        let saved: Option<Vec<PaperRow>> = unit.protocols.iter().map(|&p| saved_row(unit.table, unit.setting, &name, p)).collect();
+        unit_base.set(done);
+        unit_fold_cost.set(unit.fold_cost);
+        unit_epochs.set(unit.family.epochs.max(1));
+        epochs_trained.set(0);
+        let label: Vec<&str> = unit.protocols.iter().map(|p| p.name()).collect();
+        bar.set_message(format!("{} {} {} ({})", unit.table, unit.setting, name, label.join("+")));
+        let new_rows = match saved {
+            Some(rows) => rows,
+            None => {
+                let base = done;
+                let cost = unit.fold_cost;
+                let mut on_fold = |fold: usize| bar.set_position(base + fold as u64 * cost);
+                let e = evaluate_shared(f.as_ref(), unit.setting, unit.table, folds, &unit.protocols, &opts, &mut on_fold)?;
+                timings.retain(|t| !(t.table == unit.table && t.setting == unit.setting.name() && t.model == name));
+                timings.push(Timing {
+                    table: unit.table.into(),
+                    setting: unit.setting.name().into(),
+                    model: name.clone(),
+                    protocols: label.join("+"),
+                    folds: folds.len(),
+                    epochs_trained: (!unit.family.baseline).then(|| epochs_trained.get()),
+                    elapsed_s: e.elapsed_s,
+                    estimated_s: (unit.fold_cost * folds.len() as u64) as f64 / 1000.0,
+                    curves: e.curves,
+                });
+                e.rows
             }
-            for &kind in synthetic.as_ref().map_or(&[][..], |_| &a.models[..]) {
+        };
+        for row in new_rows {
+            bar.suspend(|| eprintln!("{}", summary(&row)));
+            rows.push(row);
+        }
+        done += unit.fold_cost * folds.len() as u64;
+        bar.set_position(done);
+        save_report(&out, &rows, &meta(&split_note, &random_note, false, &pretrain_runs, &timings))?;
+    }
+    if pretrain_units > 0 {
+        let dir = a.pretrain_synthetic.as_deref().context("--pretrain-synthetic")?;
+        let synthetic = synthetic_episodes(dir, &episodes)?;
+        for (table, setting, folds) in fold_sets.iter().filter(|(t, _, _)| *t == "grouped") {
+            for &kind in &a.models {
                 let name = pretrained_name(kind.name());
-                rows_bar.set_message(format!("grouped {setting} {name}"));
-                let row = match saved_row("grouped", setting, &name, Protocol::Validation) {
+                bar.set_message(format!("{table} {setting} {name}"));
+                let row = match saved_row(table, *setting, &name, Protocol::Validation) {
                     Some(row) => row,
                     None => {
-                        let episodes = synthetic.as_deref().unwrap_or_default();
                         let pretrain_epochs = a.pretrain_epochs.or(a.epochs);
-                        let cfg = super::train::config(kind, setting, pretrain_epochs, None, a.seed, a.threads);
-                        epoch_bar.set_length(cfg.epochs as u64);
-                        let p = pretrain(&cfg, episodes, a.validation_fraction, &mut |e, l| on_epoch(0, e, l))?;
-                        epoch_bar.set_length(epochs_per_run as u64);
-                        rows_bar.suspend(|| eprintln!("pre-trained {kind} on {} synthetic {setting} events: epoch {} picked, F1 {:.1} on held-out synthetic drives", p.info.events, p.info.selected_epoch, 100.0 * p.info.validation_f1));
+                        let cfg = super::train::config(kind, *setting, pretrain_epochs, None, a.seed, a.threads);
+                        let p = pretrain(&cfg, &synthetic, a.validation_fraction, &mut |e, l| on_epoch(0, e, l))?;
+                        bar.suspend(|| eprintln!("pre-trained {kind} on {} synthetic {setting} events: epoch {} picked, F1 {:.1} on held-out synthetic drives", p.info.events, p.info.selected_epoch, 100.0 * p.info.validation_f1));
                         pretrain_runs.retain(|r| !(r.setting == setting.name() && r.model == kind.name()));
                         pretrain_runs.push(p.info);
-                        let mut cfg = super::train::config(kind, setting, a.epochs, None, a.seed, a.threads);
+                        let mut cfg = super::train::config(kind, *setting, a.epochs, None, a.seed, a.threads);
                         cfg.init = Some(p.model);
+                        // The fine-tuning is not on the bar; keep it still.
+                        unit_fold_cost.set(0);
                         let fitter = FineTuneFitter { rnn: RnnFitter { cfg, on_epoch: &on_epoch } };
-                        evaluate(&fitter, setting, "grouped", &folds, Protocol::Validation, a.validation_fraction, a.seed)?
+                        // Selected and stopped as the real-only rows, so the pair differs in the start only.
+                        let e = evaluate_shared(&fitter, *setting, table, folds, &[Protocol::Validation], &opts, &mut |_| {})?;
+                        e.rows.into_iter().next().context("no row")?
                     }
                 };
-                rows_bar.suspend(|| eprintln!("{}", summary(&row)));
+                bar.suspend(|| eprintln!("{}", summary(&row)));
                 rows.push(row);
-                save_report(&out, &rows, &meta(&split_note, false, &pretrain_runs))?;
-                rows_bar.inc(1);
+                save_report(&out, &rows, &meta(&split_note, &random_note, false, &pretrain_runs, &timings))?;
             }
         }
     }
-    epoch_bar.finish_and_clear();
-    rows_bar.finish_and_clear();
-    write_report(&out, &rows, &meta(&split_note, true, &pretrain_runs))
+    bar.finish_and_clear();
+    write_report(&out, &rows, &meta(&split_note, &random_note, true, &pretrain_runs, &timings))
 }
 
 /// `--plots-from DIR`: the figures and paper.md again from DIR/paper.json.
@@ -493,7 +626,7 @@ fn render(rows: &[PaperRow], meta: &serde_json::Value) -> String {
     let grouped: Vec<PaperRow> = rows.iter().filter(|r| r.table == "grouped").cloned().collect();
     let mut md = String::from("# b4c paper: the recurrent anticipators on the Brain4Cars data\n\n");
     md.push_str(&format!(
-        "Command: `{}`; seed {}; {} epochs per run; {:.0} s.\n\
+        "Command: `{}`; seed {}; up to {} epochs per run; {:.0} s.\n\
          Pr, Re and F1 are macro averages over the maneuver classes (as the paper's tables), \
          mean ± standard error over folds; fpp is the fraction of driving-straight events \
          predicted as a maneuver (Table II). Threshold grid 0.15..0.95.\n",
@@ -520,6 +653,58 @@ fn render(rows: &[PaperRow], meta: &serde_json::Value) -> String {
             meta["grouped_split"].as_str().unwrap_or("")
         ));
         md.push_str(&markdown_table(&grouped, false));
+    }
+    let random: Vec<PaperRow> = rows.iter().filter(|r| r.table == "random").cloned().collect();
+    if !random.is_empty() {
+        md.push_str(&format!(
+            "\n## Table 3: random event-level 5-fold CV (validation protocol; leaks drives)\n\n\
+             The split the later works use ({}): events dealt to folds at random within each class, \
+             so a drive's events sit on both sides. Optimistic next to Table 2; for comparison with \
+             those works only.\n",
+            meta["random_split"].as_str().unwrap_or("")
+        ));
+        md.push_str(&markdown_table(&random, false));
+    }
+    let horizon_rows: Vec<PaperRow> = grouped.iter().chain(&random).cloned().collect();
+    let horizons = horizon_markdown(&horizon_rows);
+    if !horizons.is_empty() {
+        md.push_str(
+            "\n## Fixed-horizon accuracy and macro F1 (the later works' metrics)\n\n\
+             The K-class decision (argmax of the output, padding as end_action, no threshold) of each \
+             fold's validation-picked checkpoint, at the window ending `ceil(h / 0.8 s)` windows before \
+             the maneuver starts: 0, 1, 2, 3, 4 s read windows ending 0, 1.6, 2.4, 3.2, 4.0 s before, \
+             so no decision sees later data than its horizon. Events too short for a horizon are left \
+             out of it. Macro F1 over all K classes, end_action included; mean over folds. \
+             `grouped` folds keep drives apart; `random` folds leak them.\n\n",
+        );
+        md.push_str(&horizons);
+    }
+    if let Some(t) = meta["timing"].as_array().filter(|t| !t.is_empty()) {
+        md.push_str(
+            "\n## Where the time went\n\n\
+             One training run per fold serves every protocol listed; epochs trained are summed over \
+             folds (training stops after `patience` checkpoints without a validation gain). \
+             Estimated: the progress bar's weight.\n\n\
+             | table | setting | model | protocols | folds | epochs trained | time (s) | estimated (s) |\n\
+             |---|---|---|---|---|---|---|---|\n",
+        );
+        let mut total = 0.0;
+        for u in t {
+            let elapsed = u["elapsed_s"].as_f64().unwrap_or(0.0);
+            total += elapsed;
+            md.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {:.1} | {:.1} |\n",
+                u["table"].as_str().unwrap_or(""),
+                u["setting"].as_str().unwrap_or(""),
+                u["model"].as_str().unwrap_or(""),
+                u["protocols"].as_str().unwrap_or(""),
+                u["folds"],
+                u["epochs_trained"].as_u64().map_or("-".to_string(), |e| e.to_string()),
+                elapsed,
+                u["estimated_s"].as_f64().unwrap_or(0.0)
+            ));
+        }
+        md.push_str(&format!("| all | | | | | | {total:.1} | |\n"));
     }
     let paired = paired_differences(rows).unwrap_or_default();
     if !paired.is_empty() {

@@ -197,6 +197,7 @@ impl Fitter for BaselineFitter {
     fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError> {
         for candidate in self.candidates() {
             let model = self.train(setting, train, &candidate, fold).map_err(|e| PaperError::Fit(format!("{}: {e}", self.kind.name())))?;
+            // A grid is short and unordered: every setting is tried.
             sink(&candidate.label(), model.as_ref())?;
         }
         Ok(())

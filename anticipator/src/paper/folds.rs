@@ -7,7 +7,10 @@ use std::path::{Path, PathBuf};
 
 use super::FoldData;
 use crate::import::fold_pickle::{fold_dirs, read_fold, FoldError, FoldSplit};
+use crate::episode::Maneuver;
+use crate::rng::SplitMix64;
 use crate::setting::Setting;
+use crate::splits::{Assignment, Split, SplitError, SplitEvent, SPLIT_FORMAT_VERSION};
 use crate::train::data::{augmented_training_set, event_of, Event};
 
 #[derive(Debug, thiserror::Error)]
@@ -108,6 +111,40 @@ pub fn grouped_folds(
         .collect()
 }
 
+/// A random event-level split, stratified by class: each class's events
+/// shuffled (seeded) and dealt round the folds, drives ignored. The later
+/// Brain4Cars works split this way; events of one drive land on both
+/// sides, so its scores leak the drive and sit above the drive-grouped
+/// ones. Only for comparison with them.
+pub fn random_event_split(events: &[SplitEvent], folds: usize, seed: u64) -> Result<Split, SplitError> {
+    if folds < 2 {
+        return Err(SplitError::TooFewFolds(folds));
+    }
+    if events.len() < folds {
+        return Err(SplitError::TooFewDrives { folds, drives: events.len() });
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(e) = events.iter().find(|e| !seen.insert(e.event.as_str())) {
+        return Err(SplitError::DuplicateEvent(e.event.clone()));
+    }
+    let mut rng = SplitMix64::new(seed ^ 0x0e7e_4717_5b11);
+    let mut assignments = Vec::with_capacity(events.len());
+    // Dealing continues across classes so the fold sizes stay within one.
+    let mut next = 0usize;
+    for class in Maneuver::ALL {
+        let mut mine: Vec<&SplitEvent> = events.iter().filter(|e| e.maneuver == class).collect();
+        rng.shuffle(&mut mine);
+        for e in mine {
+            assignments.push(Assignment { event: e.clone(), fold: next % folds });
+            next += 1;
+        }
+    }
+    Ok(Split { format_version: SPLIT_FORMAT_VERSION, folds, grouping: RANDOM_GROUPING.into(), assignments })
+}
+
+/// The `grouping` of [`random_event_split`]'s splits.
+pub const RANDOM_GROUPING: &str = "event (random; drives leak across folds)";
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -116,6 +153,25 @@ mod tests {
 
     fn split(actions: &[&str], sequences: Vec<LabelledSequence>) -> FoldSplit {
         FoldSplit { sequences, actions: actions.iter().map(|a| a.to_string()).collect() }
+    }
+
+    #[test]
+    fn random_split_is_stratified_seeded_and_mixes_drives() {
+        let events: Vec<SplitEvent> = (0..50)
+            .map(|i| SplitEvent::new(&format!("d{}_e{i}", i % 5), if i % 5 == 0 { Maneuver::LTurn } else { Maneuver::EndAction }))
+            .collect();
+        let s = random_event_split(&events, 5, 7).unwrap();
+        assert_eq!(s, random_event_split(&events, 5, 7).unwrap(), "same seed, same split");
+        assert_ne!(s, random_event_split(&events, 5, 8).unwrap());
+        for f in 0..5 {
+            let mine: Vec<&Assignment> = s.assignments.iter().filter(|a| a.fold == f).collect();
+            assert_eq!(mine.len(), 10);
+            assert_eq!(mine.iter().filter(|a| a.event.maneuver == Maneuver::LTurn).count(), 2, "fold {f}");
+        }
+        let drive_folds = |d: &str| s.assignments.iter().filter(|a| a.event.drive == d).map(|a| a.fold).collect::<std::collections::BTreeSet<_>>();
+        assert!(drive_folds("d1").len() > 1, "a drive is spread over folds");
+        assert!(random_event_split(&events[..3], 5, 1).is_err());
+        assert!(random_event_split(&events, 1, 1).is_err());
     }
 
     #[test]

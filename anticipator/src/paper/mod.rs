@@ -15,6 +15,10 @@
 //!   a validation split ([`carve_validation`], whole events held out);
 //!   candidate and threshold are picked on the validation events, and the
 //!   test fold is scored once with them. The honest figure.
+//!
+//! [`evaluate_shared`] runs both from one training run per fold (on the
+//! fold minus its validation events, see there), and may stop a fold's
+//! training early when the validation events stop improving.
 
 pub mod figures;
 pub mod folds;
@@ -24,6 +28,7 @@ pub mod rnn_fitter;
 
 use serde::{Deserialize, Serialize};
 
+use crate::horizon_metrics::{horizon_scores, HorizonScore, HORIZONS_S};
 use crate::scoring::{reference_threshold_grid, score, sweep_threshold, Report, ScoreError, SweepPoint};
 use crate::sequence_model::SequenceModel;
 use crate::setting::Setting;
@@ -71,15 +76,26 @@ pub struct FoldData {
     pub test: Vec<Event>,
 }
 
+
+/// What a fitter should do after handing a candidate over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    /// No gain on the validation events for `patience` candidates: later
+    /// candidates would not be picked, so training may stop.
+    Stop,
+}
+
 /// Receives candidates: a label and the model.
-pub type CandidateSink<'a> = dyn FnMut(&str, &dyn SequenceModel) -> Result<(), PaperError> + 'a;
+pub type CandidateSink<'a> = dyn FnMut(&str, &dyn SequenceModel) -> Result<Flow, PaperError> + 'a;
 
 /// A model family that can be trained on a fold.
 pub trait Fitter {
     /// The row's model name.
     fn name(&self) -> String;
     /// Trains on `train` and hands every candidate to `sink`, in order
-    /// (ties in selection go to the earlier candidate).
+    /// (ties in selection go to the earlier candidate), until it runs out
+    /// or the sink answers [`Flow::Stop`].
     fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError>;
 }
 
@@ -91,12 +107,48 @@ fn probs_of(model: &dyn SequenceModel, events: &[Event], set: &'static str) -> R
         .collect()
 }
 
+/// The candidate a protocol has picked so far on one fold.
 struct Best {
     candidate: String,
     selection_f1: f64,
     threshold: f32,
     test: Report,
     test_curve: Vec<SweepPoint>,
+    horizons: Vec<HorizonScore>,
+}
+
+/// How [`evaluate_shared`] trains and selects.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalOptions {
+    /// Fraction of the training fold's events held out for validation.
+    pub validation_fraction: f64,
+    /// Seeds the validation split (plus the fold number).
+    pub seed: u64,
+    /// Stop a fold's training after this many candidates in a row without
+    /// a gain in validation F1 (`None`: every candidate). Decided on the
+    /// validation events only, never the test fold.
+    pub patience: Option<usize>,
+}
+
+/// One candidate's scores, for the selection curves in `paper.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateScore {
+    pub candidate: String,
+    /// Best macro F1 over the threshold grid on the validation events.
+    pub validation_f1: Option<f64>,
+    /// Best macro F1 over the threshold grid on the test fold.
+    pub test_f1: f64,
+}
+
+/// What [`evaluate_shared`] returns: one row per protocol asked, the
+/// candidates seen per fold, and the wall time.
+pub struct Evaluated {
+    pub rows: Vec<PaperRow>,
+    /// Per fold (in order), every candidate's selection and test F1.
+    pub curves: Vec<Vec<CandidateScore>>,
+    pub elapsed_s: f64,
+    /// Whether one training run per fold served every protocol.
+    pub shared: bool,
 }
 
 /// Trains and scores `fitter` on each fold under `protocol`; one row.
@@ -110,56 +162,114 @@ pub fn evaluate(
     validation_fraction: f64,
     seed: u64,
 ) -> Result<PaperRow, PaperError> {
-    if folds.is_empty() {
+    let opts = EvalOptions { validation_fraction, seed, patience: None };
+    let mut e = evaluate_shared(fitter, setting, table, folds, &[protocol], &opts, &mut |_| {})?;
+    e.rows.pop().ok_or(PaperError::NoFolds)
+}
+
+/// Trains `fitter` once per fold and picks a candidate and threshold under
+/// every protocol in `protocols` from that one run; one row per protocol,
+/// in the order given.
+///
+/// With [`Protocol::Validation`] among them, the run trains on the fold
+/// minus its validation events, and `Reference` picks among the same
+/// checkpoints by the test fold (so the two rows differ only in how they
+/// pick, and training may stop early on the validation events). Reference
+/// alone trains on the whole training fold, as the paper did.
+/// `on_fold` is called with each finished fold's number.
+pub fn evaluate_shared(
+    fitter: &dyn Fitter,
+    setting: Setting,
+    table: &str,
+    folds: &[FoldData],
+    protocols: &[Protocol],
+    opts: &EvalOptions,
+    on_fold: &mut dyn FnMut(usize),
+) -> Result<Evaluated, PaperError> {
+    if folds.is_empty() || protocols.is_empty() {
         return Err(PaperError::NoFolds);
     }
+    let started = std::time::Instant::now();
     let grid = reference_threshold_grid();
     let classes = setting.classes();
-    let mut per_fold = Vec::with_capacity(folds.len());
+    let validating = protocols.contains(&Protocol::Validation);
+    let mut per_fold: Vec<Vec<FoldScore>> = vec![Vec::with_capacity(folds.len()); protocols.len()];
+    let mut curves = Vec::with_capacity(folds.len());
     for fold in folds {
-        let (train, selection): (Vec<LabelledSequence>, Option<Vec<Event>>) = match protocol {
-            Protocol::Reference => (fold.train.clone(), None),
-            Protocol::Validation => {
-                let (rest, val) = carve_validation(&fold.train, setting, validation_fraction, seed.wrapping_add(fold.fold as u64));
-                (rest, Some(val))
-            }
+        let (train, validation): (Vec<LabelledSequence>, Option<Vec<Event>>) = if validating {
+            let (rest, val) = carve_validation(&fold.train, setting, opts.validation_fraction, opts.seed.wrapping_add(fold.fold as u64));
+            (rest, Some(val))
+        } else {
+            (fold.train.clone(), None)
         };
-        let mut best: Option<Best> = None;
-        let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<(), PaperError> {
+        let mut best: Vec<Option<Best>> = protocols.iter().map(|_| None).collect();
+        let mut curve: Vec<CandidateScore> = Vec::new();
+        let mut since_gain = 0usize;
+        let mut best_validation_f1 = f64::NEG_INFINITY;
+        let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<Flow, PaperError> {
             let test_probs = probs_of(model, &fold.test, "test")?;
             let test_sweep = sweep_threshold(&test_probs, classes, &grid)?;
-            let (sel_f1, threshold, test) = match &selection {
-                None => (test_sweep.best.f1_macro, test_sweep.best.threshold, test_sweep.best),
-                Some(val) => {
-                    let s = sweep_threshold(&probs_of(model, val, "validation")?, classes, &grid)?;
-                    let test = score(&test_probs, classes, s.best.threshold)?;
-                    (s.best.f1_macro, s.best.threshold, test)
-                }
+            let val_sweep = match &validation {
+                Some(val) => Some(sweep_threshold(&probs_of(model, val, "validation")?, classes, &grid)?),
+                None => None,
             };
-            if best.as_ref().is_none_or(|b| sel_f1 > b.selection_f1) {
-                let test_curve = test_sweep.curve;
-                best = Some(Best { candidate: label.to_string(), selection_f1: sel_f1, threshold, test, test_curve });
+            curve.push(CandidateScore {
+                candidate: label.to_string(),
+                validation_f1: val_sweep.as_ref().map(|s| s.best.f1_macro),
+                test_f1: test_sweep.best.f1_macro,
+            });
+            for (slot, &protocol) in best.iter_mut().zip(protocols) {
+                let (sel_f1, threshold) = match (protocol, &val_sweep) {
+                    (Protocol::Validation, Some(s)) => (s.best.f1_macro, s.best.threshold),
+                    _ => (test_sweep.best.f1_macro, test_sweep.best.threshold),
+                };
+                if slot.as_ref().is_none_or(|b| sel_f1 > b.selection_f1) {
+                    let test = if threshold == test_sweep.best.threshold { test_sweep.best.clone() } else { score(&test_probs, classes, threshold)? };
+                    let horizons = horizon_scores(&test_probs, classes, &HORIZONS_S);
+                    let test_curve = test_sweep.curve.clone();
+                    *slot = Some(Best { candidate: label.to_string(), selection_f1: sel_f1, threshold, test, test_curve, horizons });
+                }
             }
-            Ok(())
+            let Some(v) = &val_sweep else { return Ok(Flow::Continue) };
+            if v.best.f1_macro > best_validation_f1 {
+                best_validation_f1 = v.best.f1_macro;
+                since_gain = 0;
+            } else {
+                since_gain += 1;
+            }
+            Ok(match opts.patience {
+                Some(p) if since_gain >= p => Flow::Stop,
+                _ => Flow::Continue,
+            })
         };
         fitter.fit(setting, &train, fold.fold, &mut sink)?;
-        let b = best.ok_or(PaperError::NoCandidate { fold: fold.fold })?;
-        per_fold.push(FoldScore {
-            fold: fold.fold,
-            pr: b.test.pr_macro,
-            re: b.test.re_macro,
-            f1: b.test.f1_macro,
-            ttm_s: b.test.ttm_s,
-            fpp: b.test.fpp,
-            pr_micro: b.test.pr_micro,
-            re_micro: b.test.re_micro,
-            threshold: b.threshold,
-            candidate: b.candidate,
-            selection_f1: b.selection_f1,
-            test_events: b.test.events,
-            test_curve: b.test_curve,
-            confusion: Some(b.test.confusion),
-        });
+        for (rows, b) in per_fold.iter_mut().zip(best) {
+            let b = b.ok_or(PaperError::NoCandidate { fold: fold.fold })?;
+            rows.push(FoldScore {
+                fold: fold.fold,
+                pr: b.test.pr_macro,
+                re: b.test.re_macro,
+                f1: b.test.f1_macro,
+                ttm_s: b.test.ttm_s,
+                fpp: b.test.fpp,
+                pr_micro: b.test.pr_micro,
+                re_micro: b.test.re_micro,
+                threshold: b.threshold,
+                candidate: b.candidate,
+                selection_f1: b.selection_f1,
+                test_events: b.test.events,
+                test_curve: b.test_curve,
+                confusion: Some(b.test.confusion),
+                horizons: b.horizons,
+            });
+        }
+        curves.push(curve);
+        on_fold(fold.fold);
     }
-    Ok(PaperRow::from_folds(table, setting.name(), &fitter.name(), protocol, per_fold))
+    let rows = protocols
+        .iter()
+        .zip(per_fold)
+        .map(|(&protocol, scores)| PaperRow::from_folds(table, setting.name(), &fitter.name(), protocol, scores))
+        .collect();
+    Ok(Evaluated { rows, curves, elapsed_s: started.elapsed().as_secs_f64(), shared: validating && protocols.len() > 1 })
 }

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::figures::published_figures;
 use super::Protocol;
+use crate::horizon_metrics::HorizonScore;
 use crate::scoring::{ConfusionMatrix, SweepPoint};
 
 /// Mean and standard error (sample std / sqrt(n); 0 for one fold).
@@ -55,6 +56,10 @@ pub struct FoldScore {
     /// The test fold's confusion matrix at the picked threshold.
     #[serde(default)]
     pub confusion: Option<ConfusionMatrix>,
+    /// Accuracy and macro F1 of the picked candidate's argmax decision at
+    /// fixed horizons before the maneuver ([`crate::horizon_metrics`]).
+    #[serde(default)]
+    pub horizons: Vec<HorizonScore>,
 }
 
 /// One row of a table: a model, a setting, a protocol, over folds.
@@ -142,6 +147,45 @@ pub fn markdown_table(rows: &[PaperRow], with_paper: bool) -> String {
             }
             out.push('\n');
         }
+    }
+    out
+}
+
+/// A row's fixed-horizon scores over its folds: per horizon, the mean ±
+/// standard error over folds of the accuracy and the macro F1 (folds with
+/// no event at a horizon left out), and the events scored in all.
+pub fn horizon_summary(row: &PaperRow) -> Vec<(f64, MeanSe, MeanSe, u64)> {
+    let Some(first) = row.per_fold.iter().find(|f| !f.horizons.is_empty()) else { return Vec::new() };
+    (0..first.horizons.len())
+        .map(|i| {
+            let at: Vec<&HorizonScore> = row.per_fold.iter().filter_map(|f| f.horizons.get(i)).filter(|h| h.events > 0).collect();
+            let acc: Vec<f64> = at.iter().map(|h| h.accuracy).collect();
+            let f1: Vec<f64> = at.iter().map(|h| h.f1_macro).filter(|v| v.is_finite()).collect();
+            (first.horizons[i].horizon_s, MeanSe::of(&acc), MeanSe::of(&f1), at.iter().map(|h| h.events).sum())
+        })
+        .collect()
+}
+
+/// The fixed-horizon table of rows: accuracy / macro F1 (%) per horizon.
+pub fn horizon_markdown(rows: &[PaperRow]) -> String {
+    let Some(horizons) = rows.iter().map(horizon_summary).find(|h| !h.is_empty()) else { return String::new() };
+    let mut out = String::from("| split | setting | model |");
+    for (h, ..) in &horizons {
+        out.push_str(&format!(" {h:.0} s: Acc / F1 (%) |"));
+    }
+    out.push_str(" events at 0 s |\n|---|---|---|");
+    out.push_str(&"---|".repeat(horizons.len() + 1));
+    out.push('\n');
+    for r in rows {
+        let summary = horizon_summary(r);
+        if summary.is_empty() {
+            continue;
+        }
+        out.push_str(&format!("| {} | {} | {} |", r.table, r.setting, r.model));
+        for (_, acc, f1, _) in &summary {
+            out.push_str(&format!(" {:.1} / {:.1} |", 100.0 * acc.mean, 100.0 * f1.mean));
+        }
+        out.push_str(&format!(" {} |\n", summary[0].3));
     }
     out
 }
@@ -305,6 +349,7 @@ mod tests {
                 test_events: 100,
                 test_curve: vec![],
                 confusion: None,
+                horizons: vec![],
             })
             .collect();
         PaperRow::from_folds("grouped", "all", model, Protocol::Validation, per_fold)
@@ -322,5 +367,20 @@ mod tests {
         assert!(PairedDiff::of(&row("a", &[0.7]), &row("b", &[0.7, 0.8])).is_err(), "different folds cannot be paired");
         assert_eq!(MeanCi::of(&[0.5]).ci95_half, None);
         assert!((t_quantile_975(40) - 2.021).abs() < 1e-3 && (t_quantile_975(120) - 1.980).abs() < 1e-3);
+    }
+
+    #[test]
+    fn horizon_summary_averages_folds_and_skips_empty_horizons() {
+        let mut r = row("a", &[0.7, 0.8]);
+        let h = |acc: f64, events: u64| HorizonScore { horizon_s: 2.0, window_end_s: 2.4, events, accuracy: acc, f1_macro: acc / 2.0 };
+        r.per_fold[0].horizons = vec![h(0.6, 10)];
+        r.per_fold[1].horizons = vec![h(0.8, 20)];
+        let s = horizon_summary(&r);
+        assert_eq!(s.len(), 1);
+        assert!((s[0].1.mean - 0.7).abs() < 1e-12 && (s[0].2.mean - 0.35).abs() < 1e-12);
+        assert_eq!(s[0].3, 30);
+        r.per_fold[1].horizons = vec![h(f64::NAN, 0)];
+        assert!((horizon_summary(&r)[0].1.mean - 0.6).abs() < 1e-12, "a fold with no event there is left out");
+        assert!(horizon_markdown(&[r]).contains("| grouped | all | a | 60.0 / 30.0 |"));
     }
 }

@@ -1,7 +1,9 @@
 //! The recurrent models of [`crate::train`] as a [`Fitter`] of the
 //! paper's harness.
 
-use super::{CandidateSink, Fitter, PaperError};
+use std::cell::Cell;
+
+use super::{CandidateSink, Fitter, Flow, PaperError};
 use crate::setting::Setting;
 use crate::train::data::LabelledSequence;
 use crate::train::{train, Checkpoint, TrainConfig, TrainError};
@@ -29,10 +31,21 @@ impl Fitter for RnnFitter<'_> {
         let mut cfg = self.cfg.clone();
         cfg.setting = setting;
         let mut on_epoch = |epoch: usize, loss: f64| (self.on_epoch)(fold, epoch, loss);
-        let mut on_checkpoint = |c: Checkpoint| {
-            sink(&format!("epoch {}", c.epoch), c.model).map_err(|e| TrainError::Callback(e.to_string()))
+        // The training loop stops on a callback error; a stop the sink
+        // asked for is told apart from a real error by this flag.
+        let stopped = Cell::new(false);
+        let mut on_checkpoint = |c: Checkpoint| match sink(&format!("epoch {}", c.epoch), c.model) {
+            Ok(Flow::Continue) => Ok(()),
+            Ok(Flow::Stop) => {
+                stopped.set(true);
+                Err(TrainError::Callback(format!("stopped early at epoch {}", c.epoch)))
+            }
+            Err(e) => Err(TrainError::Callback(e.to_string())),
         };
-        train(&cfg, train_set, &mut on_epoch, &mut on_checkpoint).map_err(|e| PaperError::Fit(e.to_string()))?;
-        Ok(())
+        match train(&cfg, train_set, &mut on_epoch, &mut on_checkpoint) {
+            Ok(_) => Ok(()),
+            Err(_) if stopped.get() => Ok(()),
+            Err(e) => Err(PaperError::Fit(e.to_string())),
+        }
     }
 }
