@@ -25,6 +25,7 @@ const COMMANDS: &[(&str, &[&str])] = &[
         &[
             "--data", "--out", "--plots-from", "--models", "--settings", "--protocols", "--epochs", "--max-folds", "--no-grouped",
             "--no-published", "--split", "--baselines", "--no-baselines", "--no-deep", "--from", "--pretrain-synthetic", "--pretrain-epochs",
+            "--patience", "--random-settings", "--random-models", "--no-random",
         ],
     ),
     ("bench", &[]),

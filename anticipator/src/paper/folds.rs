@@ -158,7 +158,7 @@ mod tests {
     #[test]
     fn random_split_is_stratified_seeded_and_mixes_drives() {
         let events: Vec<SplitEvent> = (0..50)
-            .map(|i| SplitEvent::new(&format!("d{}_e{i}", i % 5), if i % 5 == 0 { Maneuver::LTurn } else { Maneuver::EndAction }))
+            .map(|i| SplitEvent::new(&format!("2014_d{}_{i}_0", i % 5), if i % 5 == 0 { Maneuver::LTurn } else { Maneuver::EndAction }))
             .collect();
         let s = random_event_split(&events, 5, 7).unwrap();
         assert_eq!(s, random_event_split(&events, 5, 7).unwrap(), "same seed, same split");
@@ -169,7 +169,7 @@ mod tests {
             assert_eq!(mine.iter().filter(|a| a.event.maneuver == Maneuver::LTurn).count(), 2, "fold {f}");
         }
         let drive_folds = |d: &str| s.assignments.iter().filter(|a| a.event.drive == d).map(|a| a.fold).collect::<std::collections::BTreeSet<_>>();
-        assert!(drive_folds("d1").len() > 1, "a drive is spread over folds");
+        assert!(drive_folds("2014_d1").len() > 1, "a drive is spread over folds");
         assert!(random_event_split(&events[..3], 5, 1).is_err());
         assert!(random_event_split(&events, 1, 1).is_err());
     }
