@@ -10,6 +10,7 @@ pub mod episode_eval;
 pub mod episode_mcap;
 pub mod features;
 pub mod features_motion;
+pub mod horizon_metrics;
 pub mod import;
 pub mod model;
 pub mod paper;

@@ -46,6 +46,21 @@ impl PaperModel {
         }
     }
 
+    /// Epochs per training run and the runs per epoch (ensemble members,
+    /// grid points), for the progress bar's estimate of the cost.
+    pub fn cost_epochs(self, epochs: Option<usize>, seed: u64, threads: usize) -> (usize, usize) {
+        match self {
+            PaperModel::Rnn(kind) => {
+                let cfg = super::train::config(kind, Setting::All, epochs, None, seed, threads);
+                (cfg.epochs, cfg.members.max(1))
+            }
+            PaperModel::Tcn | PaperModel::TcnPlus => {
+                let members = if self == PaperModel::TcnPlus { TCN_PLUS_MEMBERS } else { 1 };
+                (epochs.unwrap_or(TcnConfig::new(Setting::All).epochs), members * TCN_GRID.len())
+            }
+        }
+    }
+
     pub fn fitter<'a>(self, epochs: Option<usize>, seed: u64, threads: usize, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Box<dyn Fitter + 'a> {
         match self {
             PaperModel::Rnn(kind) => {

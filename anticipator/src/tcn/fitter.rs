@@ -32,7 +32,9 @@ impl Fitter for TcnFitter {
         for point in &self.grid {
             let cfg = TcnConfig { setting, ..point.clone() };
             let mut hook = |c: super::train::TcnCheckpoint| {
-                sink(&label(&cfg, c.epoch), c.model).map_err(|e| TcnTrainError::Callback(e.to_string()))
+                // Each grid point trains its full schedule: the sink's early
+                // stop counts candidates across the grid, not one point's.
+                sink(&label(&cfg, c.epoch), c.model).map(|_| ()).map_err(|e| TcnTrainError::Callback(e.to_string()))
             };
             train_tcn(&cfg, &self.name, train_set, &mut hook).map_err(|e| PaperError::Fit(e.to_string()))?;
         }
