@@ -11,7 +11,7 @@ fn paper_writes_rows_under_both_protocols() {
     let dir = tempfile::tempdir().unwrap();
     let o = run(&[
         "paper", "--data", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(),
-        "--models", "f-rnn-el", "--settings", "turns", "--epochs", "3", "--max-folds", "2", "--no-grouped", "--no-baselines",
+        "--models", "f-rnn-el", "--settings", "turns", "--epochs", "3", "--max-folds", "2", "--no-grouped", "--no-baselines", "--no-random",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let json: serde_json::Value =
@@ -43,7 +43,7 @@ fn paper_merges_earlier_reports_without_training() {
     for (dir, setting) in [(&a, "turns"), (&b, "lane")] {
         let o = run(&[
             "paper", "--data", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--models", "f-rnn-el",
-            "--settings", setting, "--protocols", "reference", "--epochs", "2", "--max-folds", "1", "--no-grouped", "--no-baselines",
+            "--settings", setting, "--protocols", "reference", "--epochs", "2", "--max-folds", "1", "--no-grouped", "--no-baselines", "--no-random",
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
@@ -82,7 +82,7 @@ fn paper_adds_a_synthetic_pretrained_row_and_its_paired_difference() {
     let paper = |out: &std::path::Path, synthetic: &std::path::Path| {
         run(&[
             "paper", "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--models", "f-rnn-el", "--settings", "all",
-            "--epochs", "2", "--pretrain-epochs", "2", "--max-folds", "1", "--no-published", "--no-baselines",
+            "--epochs", "2", "--pretrain-epochs", "2", "--max-folds", "1", "--no-published", "--no-baselines", "--no-random",
             "--pretrain-synthetic", synthetic.to_str().unwrap(),
         ])
     };

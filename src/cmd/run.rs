@@ -108,6 +108,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     opts.knobs = a.set;
     opts.keep_inputs = a.keep_inputs;
     opts.body_thread = a.threads.map_or(true, |n| n > 1);
+    // Only the Rerun view reads the whole inside stream back.
+    opts.keep_streams = rerun_inputs.is_some();
+    opts.keep_episodes = rerun_inputs.is_some();
     // The bench times SUMO alone, the full run and SUMO alone again in
     // this process; the later ones would skip the interpreter start and
     // libsumo import the first pays, so all come after it.

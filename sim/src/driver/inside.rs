@@ -36,28 +36,92 @@ pub fn inside_stream(frame_count: usize, intentions: &[CueIntention], profile: &
 
 /// [`inside_stream`] with the ground truth behind it.
 pub fn simulate_inside(frame_count: usize, intentions: &[CueIntention], profile: &DriverProfile, seed: u64) -> InsideTrace {
-    let rate_hz = profile.camera.frame_rate_hz;
-    let dt_s = 1.0 / rate_hz;
-    let duration_s = frame_count as f64 * dt_s;
-    let (plan, cue_onsets) = plan_drive(profile.gaze(), duration_s, intentions, &mut stream_rng(seed, 1));
-    let mut head_rng = stream_rng(seed, 2);
-    let mut tracker_rng = stream_rng(seed, 3);
-    let face = Face3d::from_spec(&profile.face);
-    let camera = CabinCamera::new(&profile.camera, &face);
-    let head = HeadModel { params: &profile.head };
-    let rest_yaw_rad = camera.head_euler_in_camera(&HeadPose::default())[1];
-    let tracker = Tracker { spec: &profile.tracker, frame_rate_hz: rate_hz, rest_yaw_rad };
-    let mut head_state = HeadState::at_rest(&plan, 0.0);
-    let mut tracker_state = TrackerState::default();
+    let mut stream = InsideStream::new(frame_count, intentions, profile, seed);
     let mut head_poses = Vec::with_capacity(frame_count);
     let mut frames = Vec::with_capacity(frame_count);
-    for k in 0..frame_count {
-        let pose = if k == 0 { head_state.pose } else { head.step(&mut head_state, &plan, dt_s, &mut head_rng) };
-        let landmarks = camera.project(&face, &pose);
-        let euler = camera.head_euler_in_camera(&pose);
-        frames.push(tracker.observe(&mut tracker_state, &landmarks, euler, &mut tracker_rng));
+    for (pose, frame) in stream.by_ref() {
         head_poses.push(pose);
+        frames.push(frame);
     }
-    InsideTrace { plan, cue_onsets, head_poses, frames, track_losses: tracker_state.losses }
+    let track_losses = stream.track_losses();
+    let InsideStream { plan, cue_onsets, .. } = stream;
+    InsideTrace { plan, cue_onsets, head_poses, frames, track_losses }
 }
 
+/// The inside stream frame by frame: each true head pose and the tracker's
+/// frame of it, made as they are asked for, so that a long drive need not
+/// hold them all (the same frames as [`simulate_inside`], which collects
+/// them).
+pub struct InsideStream<'p> {
+    pub plan: GazePlan,
+    pub cue_onsets: Vec<CueOnset>,
+    profile: &'p DriverProfile,
+    face: Face3d,
+    camera: CabinCamera,
+    rest_yaw_rad: f64,
+    head_rng: Rng,
+    tracker_rng: Rng,
+    head_state: HeadState,
+    tracker_state: TrackerState,
+    dt_s: f64,
+    rate_hz: f64,
+    next: usize,
+    frame_count: usize,
+}
+
+impl<'p> InsideStream<'p> {
+    pub fn new(frame_count: usize, intentions: &[CueIntention], profile: &'p DriverProfile, seed: u64) -> InsideStream<'p> {
+        let rate_hz = profile.camera.frame_rate_hz;
+        let dt_s = 1.0 / rate_hz;
+        let duration_s = frame_count as f64 * dt_s;
+        let (plan, cue_onsets) = plan_drive(profile.gaze(), duration_s, intentions, &mut stream_rng(seed, 1));
+        let face = Face3d::from_spec(&profile.face);
+        let camera = CabinCamera::new(&profile.camera, &face);
+        let rest_yaw_rad = camera.head_euler_in_camera(&HeadPose::default())[1];
+        let head_state = HeadState::at_rest(&plan, 0.0);
+        InsideStream {
+            plan,
+            cue_onsets,
+            profile,
+            face,
+            camera,
+            rest_yaw_rad,
+            head_rng: stream_rng(seed, 2),
+            tracker_rng: stream_rng(seed, 3),
+            head_state,
+            tracker_state: TrackerState::default(),
+            dt_s,
+            rate_hz,
+            next: 0,
+            frame_count,
+        }
+    }
+
+    /// Track losses so far.
+    pub fn track_losses(&self) -> usize {
+        self.tracker_state.losses
+    }
+}
+
+impl Iterator for InsideStream<'_> {
+    type Item = (HeadPose, InsideFrame);
+
+    fn next(&mut self) -> Option<(HeadPose, InsideFrame)> {
+        if self.next >= self.frame_count {
+            return None;
+        }
+        let head = HeadModel { params: &self.profile.head };
+        let pose = if self.next == 0 { self.head_state.pose } else { head.step(&mut self.head_state, &self.plan, self.dt_s, &mut self.head_rng) };
+        let landmarks = self.camera.project(&self.face, &pose);
+        let euler = self.camera.head_euler_in_camera(&pose);
+        let tracker = Tracker { spec: &self.profile.tracker, frame_rate_hz: self.rate_hz, rest_yaw_rad: self.rest_yaw_rad };
+        let frame = tracker.observe(&mut self.tracker_state, &landmarks, euler, &mut self.tracker_rng);
+        self.next += 1;
+        Some((pose, frame))
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.frame_count - self.next;
+        (left, Some(left))
+    }
+}

@@ -13,6 +13,6 @@ pub mod profile;
 pub mod spread;
 pub mod sweep_fit;
 
-pub use inside::{inside_stream, simulate_inside, InsideTrace};
+pub use inside::{inside_stream, simulate_inside, InsideStream, InsideTrace};
 pub use population::DriverPopulation;
 pub use profile::{DriverProfile, ProfileError};

@@ -35,7 +35,7 @@ use serde::Serialize;
 use crate::ego::driver::Intention;
 use crate::head::HeadPose;
 use crate::truth::detect::TrackPoint;
-use crate::truth::labels::GroundTruth;
+use crate::truth::labels::{EpisodeRef, GroundTruth};
 
 /// What one frame of the drive recorded, beyond the outside stream.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -94,7 +94,7 @@ pub struct Neighbour {
 }
 
 /// Everything a run writes.
-pub struct RunRecord<'a> {
+pub struct RunRecord<'a, 's> {
     pub scenario_name: &'a str,
     pub seed: u64,
     pub scenario_toml: &'a str,
@@ -102,18 +102,26 @@ pub struct RunRecord<'a> {
     pub profile_toml: &'a str,
     pub sumo_version: &'a str,
     pub frames: &'a [EgoFrame],
+    /// The drive's episode: its header and outside stream (its inside
+    /// frames come from `inside`).
     pub drive: &'a Episode,
+    /// The true head pose and the tracker's frame of every frame, in order,
+    /// made afresh for the writer: a long drive's inside stream need not be
+    /// held whole.
+    pub inside: &'a InsideSource<'s>,
     pub intentions: &'a [Intention],
     pub ground_truth: &'a [GroundTruth],
-    pub episodes: &'a [Episode],
-    /// The head model's true pose per frame (what the tracker estimates).
-    pub head_poses: &'a [HeadPose],
+    /// Where each cut episode lies in the drive.
+    pub episode_refs: &'a [EpisodeRef],
     /// Lane centre lines for the road scene.
     pub roads: Vec<(String, Vec<[f64; 2]>)>,
     pub car_length_m: f64,
     pub car_width_m: f64,
 }
 
+
+/// Makes the inside stream (true head pose, tracker frame) of every frame.
+pub type InsideSource<'a> = dyn Fn() -> Box<dyn Iterator<Item = (HeadPose, anticipator::InsideFrame)> + Send + 'a> + Sync + 'a;
 
 mod channels;
 mod foxglove;
@@ -192,6 +200,17 @@ mod tests {
             outside,
         };
         let frames: Vec<EgoFrame> = (0..n).map(ego).collect();
+        let held = drive.inside.clone();
+        let refs: Vec<EpisodeRef> = episodes
+            .iter()
+            .map(|e| {
+                let range: Vec<usize> = e.id.rsplit('_').take(2).filter_map(|v| v.parse().ok()).collect();
+                EpisodeRef { id: e.id.clone(), maneuver: e.maneuver, first_frame: range[1], last_frame: range[0] }
+            })
+            .collect();
+        let inside = move || -> Box<dyn Iterator<Item = (HeadPose, anticipator::InsideFrame)> + Send + '_> {
+            Box::new(held.clone().into_iter().map(|f| (HeadPose::default(), f)))
+        };
         write_run(path, &RunRecord {
             scenario_name: "t",
             seed: 7,
@@ -200,10 +219,10 @@ mod tests {
             sumo_version: "test",
             frames: &frames,
             drive: &drive,
+            inside: &inside,
             intentions: &[],
             ground_truth: &[],
-            episodes,
-            head_poses: &[],
+            episode_refs: &refs,
             roads: Vec::new(),
             car_length_m: 4.5,
             car_width_m: 1.8,

@@ -25,7 +25,7 @@ fn ns_of(t: f64) -> u64 {
 
 /// The anticipator's episode message bodies, by the same field names (its
 /// message structs are private; its JSON Schemas are the contract).
-fn header_json(ep: &Episode) -> Value {
+fn header_json(ep: &Episode, frame_count: usize) -> Value {
     json!({
         "format_version": schema::FORMAT_VERSION,
         "id": ep.id,
@@ -34,7 +34,7 @@ fn header_json(ep: &Episode) -> Value {
         "frame_rate_hz": ep.frame_rate_hz,
         "first_tracked_frame": ep.first_tracked_frame,
         "maneuver_start_frame": ep.maneuver_start_frame,
-        "frame_count": ep.frame_count(),
+        "frame_count": frame_count,
     })
 }
 
@@ -55,8 +55,8 @@ type Emit<'e> = dyn FnMut(u64, usize, u32, &dyn erased::Ser) -> Result<(), SimEr
 /// channel order (inside before outside, as the episode reader expects of
 /// a frame), then the sparse ones (intentions, ground truth, episode
 /// references) in that order.
-fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
-    emit(0, CH_EPISODE, 0, &header_json(r.drive))?;
+fn each_msg(r: &RunRecord<'_, '_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
+    emit(0, CH_EPISODE, 0, &header_json(r.drive, r.frames.len()))?;
     let lines: Vec<Line> = r
         .roads
         .iter()
@@ -84,13 +84,8 @@ fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
     for (k, g) in r.ground_truth.iter().enumerate() {
         sparse.push((ns_of(g.start_s), CH_GT, k as u32, Box::new(g)));
     }
-    let drive_prefix = format!("{}_", crate::truth::labels::drive_id(r.scenario_name, r.seed));
-    for (k, ep) in r.episodes.iter().enumerate() {
-        let range = ep.id.strip_prefix(&drive_prefix).unwrap_or("");
-        let mut it = range.split('_').map(|v| v.parse::<usize>().unwrap_or(0));
-        let (first, last) = (it.next().unwrap_or(0), it.next().unwrap_or(0));
-        sparse.push((ns_of(last as f64 * crate::scenario::STEP_S), CH_EPISODES, k as u32, Box::new(json!({"id": ep.id, "maneuver": ep.maneuver,
-            "first_frame": first, "last_frame": last}))));
+    for (k, e) in r.episode_refs.iter().enumerate() {
+        sparse.push((ns_of(e.last_frame as f64 * crate::scenario::STEP_S), CH_EPISODES, k as u32, Box::new(e)));
     }
     sparse.sort_by_key(|m| m.0);
     let mut sparse = sparse.into_iter().peekable();
@@ -98,15 +93,15 @@ fn each_msg(r: &RunRecord<'_>, emit: &mut Emit<'_>) -> Result<(), SimError> {
     let frame_ns = |i: usize| {
         schema::frame_time_ns(i as u64, 1.0 / crate::scenario::STEP_S).ok_or_else(|| SimError::Record(format!("frame {i} has no log time")))
     };
+    let mut inside = (r.inside)();
     for (i, f) in r.frames.iter().enumerate() {
         let seq = i as u32;
         let ns = frame_ns(i)?;
-        emit(ns, CH_INSIDE, seq, &InsideJson(&r.drive.inside[i]))?;
+        let (head_pose, inside_frame) = inside.next().ok_or_else(|| SimError::Record(format!("the inside stream ended before frame {i}")))?;
+        emit(ns, CH_INSIDE, seq, &InsideJson(&inside_frame))?;
         emit(ns, CH_OUTSIDE, seq, &r.drive.outside[i])?;
         emit(ns, CH_STATE, seq, f)?;
-        if let Some(h) = r.head_poses.get(i) {
-            emit(ns, CH_HEAD_TRUE, seq, h)?;
-        }
+        emit(ns, CH_HEAD_TRUE, seq, &head_pose)?;
         emit(ns, CH_POSE, seq, &PoseInFrame { timestamp: stamp(ns), frame_id: "map", pose: pose(f.x_m, f.y_m, 0.0, f.heading_rad) })?;
         emit(ns, CH_TF, seq, &FrameTransform {
             timestamp: stamp(ns),
@@ -183,7 +178,7 @@ const PIPELINE_DEPTH: usize = 512;
 /// Two threads, producing the same bytes as one would: the messages are
 /// serialised on one, and this one writes (and compresses) them in order
 /// as they come.
-pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
+pub fn write_run(path: &Path, r: &RunRecord<'_, '_>) -> Result<(), SimError> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| SimError::io(format!("cannot create {}", dir.display()), e))?;
     write_atomically_with(path, |file| {
@@ -212,7 +207,7 @@ pub fn write_run(path: &Path, r: &RunRecord<'_>) -> Result<(), SimError> {
 /// messages as they arrive.
 fn write_messages(
     file: &std::fs::File,
-    r: &RunRecord<'_>,
+    r: &RunRecord<'_, '_>,
     messages: std::sync::mpsc::Receiver<Msg>,
     recycle: &std::sync::mpsc::Sender<Vec<u8>>,
 ) -> Result<(), SimError> {

@@ -421,7 +421,14 @@ fn show(c: &BTreeMap<Maneuver, usize>) -> String {
 /// recording.
 fn run_options(work_dir: &Path, plan: &Plan) -> RunOptions {
     // Its workers fill the cores already: the body steps inline.
-    RunOptions { knobs: plan.knobs.clone(), preflight: run::PreflightPolicy::OncePerNetwork, body_thread: false, ..RunOptions::new(work_dir) }
+    RunOptions {
+        knobs: plan.knobs.clone(),
+        preflight: run::PreflightPolicy::OncePerNetwork,
+        body_thread: false,
+        // Only the episodes are kept.
+        keep_streams: false,
+        ..RunOptions::new(work_dir)
+    }
 }
 
 /// The `shard_size` episodes of shard `shard`, in order (the last shard of

@@ -4,7 +4,9 @@
 
 use anticipator::{Episode, Maneuver, OutsideFrame, Source};
 
-use crate::driver::{simulate_inside, InsideTrace};
+use anticipator::InsideFrame;
+
+use crate::driver::{simulate_inside, InsideStream, InsideTrace};
 use crate::ego::driver::Intention;
 use crate::driver::DriverProfile;
 use crate::head::CueIntention;
@@ -28,7 +30,7 @@ pub(super) fn simulate_driver(
 /// The head model's view of the driver's intentions: each one carried out
 /// (not abandoned, executed), with the start of the maneuver that carried
 /// it out.
-fn cue_intentions(intentions: &[Intention], maneuvers: &[GroundTruth]) -> Vec<CueIntention> {
+pub(super) fn cue_intentions(intentions: &[Intention], maneuvers: &[GroundTruth]) -> Vec<CueIntention> {
     intentions
         .iter()
         .filter(|i| !i.abandoned)
@@ -38,6 +40,42 @@ fn cue_intentions(intentions: &[Intention], maneuvers: &[GroundTruth]) -> Vec<Cu
             Some(CueIntention { maneuver: i.maneuver, intention_time_s: i.time_s, maneuver_start_s: start.max(i.time_s) })
         })
         .collect()
+}
+
+/// The episodes of `events` cut from an inside stream that is not held
+/// whole: only the frames of their windows are kept as it goes by.
+pub(super) fn cut_streamed(
+    sc: &Scenario,
+    stream: &mut InsideStream<'_>,
+    outside: &[OutsideFrame],
+    events: &[GroundTruth],
+) -> Vec<Episode> {
+    let before = labels::EPISODE_FRAMES_BEFORE;
+    // Window start -> the events ending 150 frames later, in frame order.
+    let mut windows: Vec<(usize, usize, Maneuver)> =
+        events.iter().filter(|g| g.start_frame >= before).map(|g| (g.start_frame - before, g.start_frame, g.maneuver)).collect();
+    windows.sort_by_key(|w| w.0);
+    debug_assert!(events.windows(2).all(|p| p[0].start_frame <= p[1].start_frame));
+    let mut open: std::collections::VecDeque<InsideFrame> = std::collections::VecDeque::with_capacity(before + 1);
+    let mut cut = Vec::with_capacity(windows.len());
+    let mut next = 0;
+    // The whole stream, for its track-loss count.
+    for (k, (_, frame)) in stream.by_ref().enumerate() {
+        // The last 151 frames: every window ending here lies within them.
+        if open.len() == before + 1 {
+            open.pop_front();
+        }
+        open.push_back(frame);
+        while next < windows.len() && windows[next].1 == k {
+            let (_, end, maneuver) = windows[next];
+            if open.len() == before + 1 {
+                cut.extend(labels::cut_episode_window(&sc.name, sc.seed, open.iter().cloned().collect(), outside, end, maneuver));
+            }
+            next += 1;
+        }
+    }
+    // `events` are by start frame, and the stable sort kept their order.
+    cut
 }
 
 /// The continuous drive as one episode: the inside stream (taken out of

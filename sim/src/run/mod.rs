@@ -40,9 +40,10 @@ mod summary;
 use std::path::Path;
 use std::time::Instant;
 
-use anticipator::Episode;
+use anticipator::{Episode, InsideFrame};
 
-use crate::driver::InsideTrace;
+use crate::driver::{InsideStream, InsideTrace};
+use crate::head::HeadPose;
 use crate::ego::body::CarParams;
 use crate::ego::controller::Controller;
 use crate::ego::driver::{Driver, Intention};
@@ -55,7 +56,7 @@ use crate::scenario::{Scenario, STEP_S};
 use crate::sumo::python_env::PythonEnv;
 use crate::sumo::{Sumo, SumoError, SumoTools};
 use crate::truth::detect::Detected;
-use crate::truth::labels::GroundTruth;
+use crate::truth::labels::{self, EpisodeRef, GroundTruth};
 
 pub use options::{as_run, resolve_population, resolve_profile, PreflightPolicy, RunOptions};
 use prepare::{prepare, Prepared};
@@ -121,6 +122,7 @@ struct Made {
     pub detected: Vec<Detected>,
     pub maneuvers: Vec<GroundTruth>,
     pub events: Events,
+    pub episode_refs: Vec<EpisodeRef>,
 }
 
 /// Run the scenario; writes the recording (if `out`) only when it all worked.
@@ -170,13 +172,39 @@ fn drive(
 
     let (detected, maneuvers) = timers.time(Stage::Label, || label::detect_maneuvers(net, &frames, &driver.intentions));
     label::settle_fates(&mut driver.intentions, &maneuvers, frames.len());
-    let mut inside = timers.time(Stage::Inside, || inside::simulate_driver(&driver.intentions, &maneuvers, outside.len(), &profile, sc.seed));
-    let events = timers.time(Stage::Label, || label::cut_events(sc, &detected, &driver.intentions, &maneuvers, &inside.frames, &outside));
+    let cues = inside::cue_intentions(&driver.intentions, &maneuvers);
+    let frame_count = outside.len();
+    let (mut inside, events) = if opts.keep_streams {
+        let inside = timers.time(Stage::Inside, || inside::simulate_driver(&driver.intentions, &maneuvers, frame_count, &profile, sc.seed));
+        let events = timers.time(Stage::Label, || label::cut_events(sc, &detected, &driver.intentions, &maneuvers, &inside.frames, &outside));
+        (inside, events)
+    } else {
+        // The stream goes by once for the episodes' windows; the writer
+        // makes it again.
+        let mut events = timers.time(Stage::Label, || label::cut_events(sc, &detected, &driver.intentions, &maneuvers, &[], &outside));
+        let mut stream = InsideStream::new(frame_count, &cues, &profile, sc.seed);
+        let wanted: &[GroundTruth] = if opts.keep_episodes { &events.ground_truth } else { &[] };
+        events.episodes = timers.time(Stage::Inside, || inside::cut_streamed(sc, &mut stream, &outside, wanted));
+        let track_losses = stream.track_losses();
+        let InsideStream { plan, cue_onsets, .. } = stream;
+        (InsideTrace { plan, cue_onsets, head_poses: Vec::new(), frames: Vec::new(), track_losses }, events)
+    };
     let drive = inside::drive_episode(sc, &mut inside, outside);
-    let made = Made { frames, drive, inside, intentions: driver.intentions, detected, maneuvers, events };
+    let episode_refs = labels::episode_refs(&sc.name, sc.seed, frame_count, &events.ground_truth);
+    let made = Made { frames, drive, inside, intentions: driver.intentions, detected, maneuvers, events, episode_refs };
 
     if let Some(out) = &opts.out {
-        timers.time(Stage::Record, || recording::write_recording(out, sc, &profile, &sumo_version, net, &params, &made))?;
+        let held = opts.keep_streams;
+        let (drive_inside, head_poses) = (&made.drive.inside, &made.inside.head_poses);
+        let (cues, profile) = (&cues, &profile);
+        let source = move || -> Box<dyn Iterator<Item = (HeadPose, InsideFrame)> + Send + '_> {
+            if held {
+                Box::new(head_poses.iter().copied().zip(drive_inside.iter().cloned()))
+            } else {
+                Box::new(InsideStream::new(frame_count, cues, profile, sc.seed))
+            }
+        };
+        timers.time(Stage::Record, || recording::write_recording(out, sc, profile, &sumo_version, net, &params, &made, &source))?;
     }
     let clock = Clock { wall_s: wall.elapsed().as_secs_f64(), stages_s: timers.by_name() };
     let summary = summary::summarize(sc, &made, tally, clock, opts.out.as_ref().map(|p| p.display().to_string()));

@@ -40,6 +40,16 @@ pub struct RunOptions {
     /// [`crate::ego::stepper`]); the same bytes either way. Off for runs that
     /// fill every core already (`b4c generate`'s workers).
     pub body_thread: bool,
+    /// Keep the whole drive's inside stream and true head poses in the
+    /// returned [`RunOutput`](super::RunOutput) (the Rerun view and tests
+    /// read them). Off, they are made twice instead, once for the episodes'
+    /// windows and once as the run file is written, and never held whole:
+    /// a long drive's memory then stays flat.
+    pub keep_streams: bool,
+    /// Cut the episodes' frames for [`RunOutput::episodes`](super::RunOutput)
+    /// (`b4c generate` keeps only them). The run file references episodes
+    /// by their frames, so `b4c run` needs none of them held.
+    pub keep_episodes: bool,
 }
 
 impl RunOptions {
@@ -53,6 +63,8 @@ impl RunOptions {
             keep_inputs: false,
             preflight: PreflightPolicy::Always,
             body_thread: true,
+            keep_streams: true,
+            keep_episodes: true,
         }
     }
 }

@@ -6,13 +6,14 @@ use super::Made;
 use crate::ego::body::CarParams;
 use crate::error::SimError;
 use crate::driver::DriverProfile;
-use crate::record::{self, RunRecord};
+use crate::record::{self, InsideSource, RunRecord};
 use crate::road::network::RoadNet;
 use crate::scenario::Scenario;
 
 /// Writes the run file to `out`: the scenario and profile as run, SUMO's
 /// version, every frame and event, and the roads (every lane's centre line
 /// outside junctions).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn write_recording(
     out: &Path,
     sc: &Scenario,
@@ -21,6 +22,7 @@ pub(super) fn write_recording(
     net: &RoadNet,
     params: &CarParams,
     made: &Made,
+    inside: &InsideSource<'_>,
 ) -> Result<(), SimError> {
     let toml = sc.to_toml();
     let profile_toml = profile.to_toml().map_err(|e| SimError::Profile(e.to_string()))?;
@@ -38,10 +40,10 @@ pub(super) fn write_recording(
         sumo_version,
         frames: &made.frames,
         drive: &made.drive,
+        inside,
         intentions: &made.intentions,
         ground_truth: &made.events.ground_truth,
-        episodes: &made.events.episodes,
-        head_poses: &made.inside.head_poses,
+        episode_refs: &made.episode_refs,
         roads,
         car_length_m: params.length_m,
         car_width_m: params.width_m,

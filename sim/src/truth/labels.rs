@@ -132,6 +132,30 @@ pub fn cut_episodes(
     events.iter().filter_map(|g| cut_episode(scenario, seed, inside, outside, g.start_frame, g.maneuver)).collect()
 }
 
+/// Where an event's episode lies in its drive, as the run file references
+/// it (the reader cuts the episode again from the drive's frames).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeRef {
+    // Fields in the order of the keys of the JSON the run file held before.
+    pub first_frame: usize,
+    pub id: String,
+    pub last_frame: usize,
+    pub maneuver: Maneuver,
+}
+
+/// The episodes [`cut_episodes`] would cut from a drive of `frame_count`
+/// frames, without their frames.
+pub fn episode_refs(scenario: &str, seed: u64, frame_count: usize, events: &[GroundTruth]) -> Vec<EpisodeRef> {
+    events
+        .iter()
+        .filter(|g| g.start_frame >= EPISODE_FRAMES_BEFORE && g.start_frame < frame_count)
+        .map(|g| {
+            let (lo, f) = (g.start_frame - EPISODE_FRAMES_BEFORE, g.start_frame);
+            EpisodeRef { id: format!("{}_{lo}_{f}", drive_id(scenario, seed)), maneuver: g.maneuver, first_frame: lo, last_frame: f }
+        })
+        .collect()
+}
+
 /// The episode of a maneuver starting at drive frame `start_frame`: the
 /// 6 s up to and including it. `None` when the drive does not hold them.
 /// The run file keeps only each episode's frames and maneuver, and reading
@@ -149,7 +173,25 @@ pub fn cut_episode(
         return None;
     }
     let lo = f - EPISODE_FRAMES_BEFORE;
-    let ins = inside[lo..=f].to_vec();
+    cut_episode_window(scenario, seed, inside[lo..=f].to_vec(), outside, start_frame, maneuver)
+}
+
+/// [`cut_episode`] from the inside frames of its window alone (drive
+/// frames `start_frame - 150 ..= start_frame`), for a drive whose inside
+/// stream is not held whole. `None` when the drive does not hold them.
+pub fn cut_episode_window(
+    scenario: &str,
+    seed: u64,
+    ins: Vec<InsideFrame>,
+    outside: &[OutsideFrame],
+    start_frame: usize,
+    maneuver: Maneuver,
+) -> Option<Episode> {
+    let f = start_frame;
+    if f < EPISODE_FRAMES_BEFORE || f >= outside.len() || ins.len() != EPISODE_FRAMES_BEFORE + 1 {
+        return None;
+    }
+    let lo = f - EPISODE_FRAMES_BEFORE;
     let first_tracked = ins.iter().position(|x| !x.landmarks_px.is_empty()).unwrap_or(EPISODE_FRAMES_BEFORE);
     Some(Episode {
         id: format!("{}_{lo}_{f}", drive_id(scenario, seed)),
