@@ -155,7 +155,7 @@ fn log_run(rec: &RecordingStream, run: &RunOutput, drive: &Episode, inputs: &Rer
             "world/traffic/neighbours_m",
             &Boxes3D::from_centers_and_half_sizes(centres, neighbours.iter().map(|_| half_size))
                 .with_quaternions(neighbours.iter().map(|_| RotationQuat(quat_z(f.heading_rad))))
-                .with_labels(neighbours.iter().map(|n| n.id.clone()))
+                .with_labels(neighbours.iter().map(|n| n.id.to_string()))
                 .with_colors(neighbours.iter().map(|_| Color::from_rgb(230, 110, 30))),
         )?;
 

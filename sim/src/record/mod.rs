@@ -37,6 +37,11 @@ use crate::head::HeadPose;
 use crate::truth::detect::TrackPoint;
 use crate::truth::labels::{EpisodeRef, GroundTruth};
 
+/// A SUMO id (lane, vehicle) as a frame holds it: shared with every other
+/// frame naming the same one, so an hour's frames (90,000) do not each
+/// carry copies of the same few strings.
+pub type SumoId = std::sync::Arc<str>;
+
 /// What one frame of the drive recorded, beyond the outside stream.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EgoFrame {
@@ -52,7 +57,7 @@ pub struct EgoFrame {
     pub latitude: Option<f64>,
     pub longitude: Option<f64>,
     /// Matched lane (SUMO id), lane numbers from the right.
-    pub lane_id: String,
+    pub lane_id: SumoId,
     pub lane_no: u32,
     pub total_lanes: u32,
     pub left_lane: bool,
@@ -85,7 +90,7 @@ impl From<&EgoFrame> for TrackPoint {
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Neighbour {
-    pub id: String,
+    pub id: SumoId,
     /// Gap along the lane (m).
     pub gap_m: f64,
     /// Its front bumper, network coordinates.

@@ -7,7 +7,7 @@ use anticipator::{LanePosition, OutsideFrame};
 use super::{EGO_ID, INTERSECTION_RADIUS_M, LEADER_RANGE_M};
 use crate::ego::body::EgoState;
 use crate::ego::driver::Driver;
-use crate::record::{EgoFrame, Neighbour};
+use crate::record::{EgoFrame, Neighbour, SumoId};
 use crate::road::netgen;
 use crate::road::network::{Edge, RoadNet};
 use crate::sumo::{Nearby, Sumo, SumoError, XY};
@@ -19,10 +19,26 @@ const MATCH_HYSTERESIS_M: f64 = 0.3;
 /// What the outside stream remembers from frame to frame.
 #[derive(Default)]
 pub(super) struct Observer {
+    ids: Ids,
     last_matched: Option<usize>,
     last_lane_pos: Option<(u32, u32)>,
     since_junction_m: f64,
     last_t: f64,
+}
+
+/// The SUMO ids seen so far, each held once (see [`SumoId`]).
+#[derive(Default)]
+struct Ids(std::collections::HashMap<String, SumoId>);
+
+impl Ids {
+    fn get(&mut self, id: &str) -> SumoId {
+        if let Some(a) = self.0.get(id) {
+            return a.clone();
+        }
+        let a: SumoId = id.into();
+        self.0.insert(id.to_string(), a.clone());
+        a
+    }
 }
 
 /// The lane the ego is matched to, and where it is on it.
@@ -71,7 +87,7 @@ impl Observer {
             intersection: Some(junction.intersection),
             junction_distance_m: junction.distance_m,
         };
-        let frame = ego_frame(net, sumo, s, speed, &matched, &junction);
+        let frame = ego_frame(net, sumo, &mut self.ids, s, speed, &matched, &junction);
         (frame, out)
     }
 
@@ -155,7 +171,7 @@ fn next_intersection_m(net: &RoadNet, driver: &Driver, s_m: f64) -> Option<f64> 
 
 /// The recorded frame: the body's state, the match, and what SUMO sees
 /// around its ego.
-fn ego_frame(net: &RoadNet, sumo: &mut Sumo, s: &Sighting<'_>, speed_ms: f64, m: &Matched, j: &Junction) -> Result<EgoFrame, SumoError> {
+fn ego_frame(net: &RoadNet, sumo: &mut Sumo, ids: &mut Ids, s: &Sighting<'_>, speed_ms: f64, m: &Matched, j: &Junction) -> Result<EgoFrame, SumoError> {
     let st = s.state;
     let around = sumo.neighbourhood(EGO_ID, LEADER_RANGE_M)?;
     let sp = around.position;
@@ -167,7 +183,8 @@ fn ego_frame(net: &RoadNet, sumo: &mut Sumo, s: &Sighting<'_>, speed_ms: f64, m:
     } else {
         netgen::local_lat_lon(st.xy)
     };
-    let neighbour = |v: Option<Nearby>| v.map(|n| Neighbour { id: n.id, gap_m: n.gap_m, x_m: n.position.x, y_m: n.position.y });
+    let lane_id = ids.get(&net.lanes[m.lane].id);
+    let mut neighbour = |v: Option<Nearby>| v.map(|n| Neighbour { id: ids.get(&n.id), gap_m: n.gap_m, x_m: n.position.x, y_m: n.position.y });
     let cmd = s.commanded_front;
     Ok(EgoFrame {
         time_s: s.t_s,
@@ -179,7 +196,7 @@ fn ego_frame(net: &RoadNet, sumo: &mut Sumo, s: &Sighting<'_>, speed_ms: f64, m:
         steer_rad: st.steer_rad,
         latitude: Some(lat),
         longitude: Some(lon),
-        lane_id: net.lanes[m.lane].id.clone(),
+        lane_id,
         lane_no: m.lane_no,
         total_lanes: m.total_lanes,
         left_lane: m.lane_no < m.total_lanes,
