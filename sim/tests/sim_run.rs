@@ -134,7 +134,7 @@ fn scripted_run_is_labelled_and_read_back(env: &PythonEnv, work: &std::path::Pat
     // The outside stream against the network: on A0A1 (2 lanes), lane
     // numbers from the right; junction distances shrink toward A1.
     let f0 = &r.frames[50];
-    assert_eq!((f0.lane_id.as_str(), f0.lane_no, f0.total_lanes), ("A0A1_0", 1, 2), "{f0:?}");
+    assert_eq!((&*f0.lane_id, f0.lane_no, f0.total_lanes), ("A0A1_0", 1, 2), "{f0:?}");
     assert!(f0.left_lane && !f0.right_lane);
     let mid = r.frames.iter().find(|f| f.time_s > 12.5 && f.time_s < 13.0).expect("frame at 12.5 s");
     assert_eq!((mid.lane_no, mid.total_lanes), (2, 2), "{mid:?}");
