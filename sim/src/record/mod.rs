@@ -30,7 +30,7 @@
 //! drive.
 
 use anticipator::Episode;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::ego::driver::Intention;
 use crate::head::HeadPose;
@@ -43,7 +43,7 @@ use crate::truth::labels::{EpisodeRef, GroundTruth};
 pub type SumoId = std::sync::Arc<str>;
 
 /// What one frame of the drive recorded, beyond the outside stream.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EgoFrame {
     pub time_s: f64,
     /// Centre of mass, network coordinates (m).
@@ -88,7 +88,7 @@ impl From<&EgoFrame> for TrackPoint {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Neighbour {
     pub id: SumoId,
     /// Gap along the lane (m).
@@ -106,7 +106,8 @@ pub struct RunRecord<'a, 's> {
     /// The driver profile as used (overrides and knobs applied), TOML.
     pub profile_toml: &'a str,
     pub sumo_version: &'a str,
-    pub frames: &'a [EgoFrame],
+    /// Every frame's ego state, read once, in order.
+    pub frames: &'a EgoTrack,
     /// The drive's episode: its header and outside stream (its inside
     /// frames come from `inside`).
     pub drive: &'a Episode,
@@ -131,9 +132,11 @@ pub type InsideSource<'a> = dyn Fn() -> Box<dyn Iterator<Item = (HeadPose, antic
 mod channels;
 mod foxglove;
 mod read;
+mod track;
 mod write;
 
 pub use read::{read_run, RunFile};
+pub use track::{EgoTrack, TrackWriter};
 pub use write::write_run;
 
 #[cfg(test)]
@@ -153,7 +156,7 @@ mod tests {
         assert_eq!(listed, fates);
     }
 
-    fn ego(i: usize) -> EgoFrame {
+    pub(super) fn ego(i: usize) -> EgoFrame {
         let x_m = i as f64;
         EgoFrame {
             time_s: i as f64 * crate::scenario::STEP_S,
@@ -204,7 +207,7 @@ mod tests {
             inside,
             outside,
         };
-        let frames: Vec<EgoFrame> = (0..n).map(ego).collect();
+        let frames = EgoTrack::from_frames((0..n).map(ego).collect());
         let held = drive.inside.clone();
         let refs: Vec<EpisodeRef> = episodes
             .iter()

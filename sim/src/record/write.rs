@@ -94,7 +94,8 @@ fn each_msg(r: &RunRecord<'_, '_>, emit: &mut Emit<'_>) -> Result<(), SimError> 
         schema::frame_time_ns(i as u64, 1.0 / crate::scenario::STEP_S).ok_or_else(|| SimError::Record(format!("frame {i} has no log time")))
     };
     let mut inside = (r.inside)();
-    for (i, f) in r.frames.iter().enumerate() {
+    let n_frames = r.frames.len();
+    r.frames.try_for_each(|i, f| {
         let seq = i as u32;
         let ns = frame_ns(i)?;
         let (head_pose, inside_frame) = inside.next().ok_or_else(|| SimError::Record(format!("the inside stream ended before frame {i}")))?;
@@ -135,11 +136,12 @@ fn each_msg(r: &RunRecord<'_, '_>, emit: &mut Emit<'_>) -> Result<(), SimError> 
         }
         let traffic = SceneEntity::new(ns, "traffic", 80_000_000, cubes, Vec::new());
         emit(ns, CH_TRAFFIC, seq, &SceneUpdate { deletions: [], entities: [traffic] })?;
-        let next_ns = if i + 1 < r.frames.len() { Some(frame_ns(i + 1)?) } else { None };
+        let next_ns = if i + 1 < n_frames { Some(frame_ns(i + 1)?) } else { None };
         while let Some((t, ch, k, v)) = sparse.next_if(|m| next_ns.is_none_or(|n| m.0 < n)) {
             emit(t, ch, k, v.as_ref())?;
         }
-    }
+        Ok(())
+    })?;
     for (t, ch, k, v) in sparse {
         emit(t, ch, k, v.as_ref())?;
     }

@@ -18,7 +18,7 @@ use crate::ego::driver::Driver;
 use crate::ego::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::ego::stepper::{Stepper, StepperStopped};
 use crate::error::SimError;
-use crate::record::{EgoFrame, Neighbour};
+use crate::record::{EgoFrame, EgoTrack, Neighbour, TrackWriter};
 use crate::road::network::RoadNet;
 use crate::scenario::STEP_S;
 use crate::sumo::{Advice, Sumo, SumoError, XY};
@@ -36,9 +36,16 @@ pub(super) struct Fixed<'a> {
 /// What the frame loop made: one recorded frame and one outside frame per
 /// frame, and its tallies.
 pub(super) struct Drove {
-    pub frames: Vec<EgoFrame>,
+    pub track: EgoTrack,
     pub outside: Vec<OutsideFrame>,
     pub tally: Tally,
+}
+
+/// What the frame loop holds while it runs.
+struct Driving {
+    track: TrackWriter,
+    outside: Vec<OutsideFrame>,
+    tally: Tally,
 }
 
 /// What a drive counts as it goes.
@@ -68,21 +75,18 @@ pub struct EgoCollision {
     pub other_speed_ms: f64,
 }
 
-impl Drove {
-    fn with_capacity(n: usize) -> Drove {
-        Drove { frames: Vec::with_capacity(n), outside: Vec::with_capacity(n), tally: Tally::default() }
-    }
-
-    fn push(&mut self, frame: EgoFrame, out: OutsideFrame) {
+impl Driving {
+    fn push(&mut self, frame: EgoFrame, out: OutsideFrame) -> Result<(), SimError> {
         self.tally.max_coupling_error_m = self.tally.max_coupling_error_m.max(frame.coupling_error_m);
-        self.frames.push(frame);
+        self.track.push(frame)?;
         self.outside.push(out);
+        Ok(())
     }
 }
 
 /// Drives `n_frames` frames (fewer if the driver's route ends), starting
-/// from `body` with SUMO's ego at `front`. `threaded`: the body steps on a
-/// thread of its own.
+/// from `body` with SUMO's ego at `front`, recording into `track`.
+/// `threaded`: the body steps on a thread of its own.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn drive_frames(
     fixed: &Fixed<'_>,
@@ -91,10 +95,11 @@ pub(super) fn drive_frames(
     body: EgoBody,
     front: XY,
     n_frames: usize,
+    track: TrackWriter,
     threaded: bool,
     timers: &mut Timers,
 ) -> Result<Drove, SimError> {
-    let mut drove = Drove::with_capacity(n_frames + 1);
+    let mut drove = Driving { track, outside: Vec::with_capacity(n_frames + 1), tally: Tally::default() };
     let mut observer = Observer::default();
     let mut leader_watch = Watches::default();
     let mut st = body.state();
@@ -109,12 +114,12 @@ pub(super) fn drive_frames(
             // Observe the state at t (after the previous frame's SUMO step).
             let seen = Sighting { driver, state: &st, t_s: t, target_speed_ms: target_speed, commanded_front, geo: fixed.geo };
             let (frame, out) = timers.time(Stage::Observe, || observer.observe(fixed.net, sumo, &seen));
-            drove.push(frame.map_err(|e| removed(t, e))?, out);
+            drove.push(frame.map_err(|e| removed(t, e))?, out)?;
             if k == n_frames || driver.route_ended {
                 break;
             }
             let advice = timers.time(Stage::SumoRead, || sumo_read(sumo, driver, &st, &fixed.params)).map_err(|e| removed(t, e))?;
-            target_speed = timers.time(Stage::Driver, || decide(fixed, driver, &mut leader_watch, &drove.frames, &st, t, advice));
+            target_speed = timers.time(Stage::Driver, || decide(fixed, driver, &mut leader_watch, &drove.track, &st, t, advice));
             send_route(sumo, driver, fixed.net).map_err(|e| removed(t, e))?;
             let next = timers.time(Stage::Physics, || physics(fixed, &mut stepper, ahead.take(), driver, &st, t, target_speed))?;
             commanded_front = timers.time(Stage::Couple, || couple(sumo, fixed, driver, &next)).map_err(|e| removed(t, e))?;
@@ -124,7 +129,8 @@ pub(super) fn drive_frames(
         }
         stepper.finish().map_err(SimError::from)
     })?;
-    Ok(drove)
+    let Driving { track, outside, tally } = drove;
+    Ok(Drove { track: track.finish()?, outside, tally })
 }
 
 /// `sumo_read`: SUMO's target speed for its ego and, on a lane (not in a
@@ -141,13 +147,13 @@ fn decide(
     fixed: &Fixed<'_>,
     driver: &mut Driver,
     leader_watch: &mut Watches,
-    frames: &[EgoFrame],
+    track: &TrackWriter,
     st: &EgoState,
     t: f64,
     advice: Advice,
 ) -> f64 {
-    let last = frames.last();
-    let before = frames.len().checked_sub(1 + LOOK_BACK_FRAMES).map(|k| &frames[k]);
+    let last = track.back(0);
+    let before = track.back(LOOK_BACK_FRAMES);
     let beside = last.map_or(Beside::CLEAR, |f| {
         let seen = |now: &Option<Neighbour>, then: Option<&Option<Neighbour>>| seen_over(now, then.and_then(Option::as_ref));
         let left = Side {
@@ -199,7 +205,7 @@ struct Watches {
 
 /// Frames between the two looks that give a neighbour's closing speed
 /// (0.2 s: long enough that the coupling's jitter in the gaps averages out).
-const LOOK_BACK_FRAMES: usize = 5;
+pub(super) const LOOK_BACK_FRAMES: usize = 5;
 
 /// A neighbour as seen now, with its closing speed from the gap a look
 /// earlier when it was the same car.
@@ -269,7 +275,7 @@ fn couple(sumo: &mut Sumo, fixed: &Fixed<'_>, driver: &Driver, next: &EgoState) 
 
 /// `sumo_step`: one SUMO step (to `t_s`), its departures and any collision
 /// of the ego counted.
-fn sumo_step(sumo: &mut Sumo, drove: &mut Drove, t_s: f64) -> Result<(), SumoError> {
+fn sumo_step(sumo: &mut Sumo, drove: &mut Driving, t_s: f64) -> Result<(), SumoError> {
     let counts = sumo.step_counted()?;
     drove.tally.departed += counts.departed;
     // The list only in the rare step with a collision.

@@ -5,7 +5,6 @@
 use anticipator::{Episode, InsideFrame, OutsideFrame};
 
 use crate::ego::driver::{Fate, Intention};
-use crate::record::EgoFrame;
 use crate::road::network::RoadNet;
 use crate::scenario::{Scenario, STEP_S};
 use crate::truth::detect::{self, Detected, TrackPoint};
@@ -17,9 +16,8 @@ const UNFINISHED_S: f64 = 8.0;
 
 /// Every maneuver the detector finds in the recorded frames, and those of
 /// them that carried out an intention, as ground truth.
-pub(super) fn detect_maneuvers(net: &RoadNet, frames: &[EgoFrame], intentions: &[Intention]) -> (Vec<Detected>, Vec<GroundTruth>) {
-    let track: Vec<TrackPoint> = frames.iter().map(TrackPoint::from).collect();
-    let detected = detect::detect(net, &track);
+pub(super) fn detect_maneuvers(net: &RoadNet, track: &[TrackPoint], intentions: &[Intention]) -> (Vec<Detected>, Vec<GroundTruth>) {
+    let detected = detect::detect(net, track);
     let maneuvers = labels::label_maneuvers(&detected, intentions);
     (detected, maneuvers)
 }

@@ -50,7 +50,7 @@ use crate::ego::driver::{Driver, Intention};
 use crate::ego::following::SafeFollowing;
 use crate::error::SimError;
 use crate::driver::DriverProfile;
-use crate::record::EgoFrame;
+use crate::record::{EgoFrame, EgoTrack, TrackWriter};
 use crate::road::network::RoadNet;
 use crate::scenario::{Scenario, STEP_S};
 use crate::sumo::python_env::PythonEnv;
@@ -99,6 +99,8 @@ pub struct RunOutput {
     /// (one per frame). Its tracked frames moved to `drive.inside` (a
     /// copy cost 0.06 s of the run), so `inside.frames` is empty.
     pub inside: InsideTrace,
+    /// Every frame's ego state, when the run kept its streams
+    /// ([`RunOptions::keep_streams`]); else empty (the run file has them).
     pub frames: Vec<EgoFrame>,
     /// Every maneuver the detector found in the ego's track.
     pub detected: Vec<Detected>,
@@ -115,7 +117,7 @@ pub struct RunOutput {
 /// What the drive made after its frames: the recorded frames, the
 /// continuous drive, the inside trace, the intentions and their truth.
 struct Made {
-    pub frames: Vec<EgoFrame>,
+    pub track: EgoTrack,
     pub drive: Episode,
     pub inside: InsideTrace,
     pub intentions: Vec<Intention>,
@@ -166,12 +168,20 @@ fn drive(
     let fixed = Fixed { net, params, controller: Controller::default(), following: SafeFollowing::default(), geo: net.projection != "!" };
     let n_frames = (sc.duration_s / STEP_S).round() as usize;
     let threaded = opts.body_thread && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
-    let Drove { frames, outside, mut tally } = frame::drive_frames(&fixed, &mut sumo, &mut driver, body, front, n_frames, threaded, &mut timers)?;
+    // A caller that wants the frames gets them held; otherwise they go to
+    // disk as the drive runs (an hour's frames are about 35 MB).
+    let track = if opts.keep_streams {
+        TrackWriter::held(n_frames + 1, frame::LOOK_BACK_FRAMES)
+    } else {
+        let dir = prep.routes_file.parent().unwrap_or(&opts.work_dir);
+        TrackWriter::spilled(dir, n_frames + 1, frame::LOOK_BACK_FRAMES)?
+    };
+    let Drove { track, outside, mut tally } = frame::drive_frames(&fixed, &mut sumo, &mut driver, body, front, n_frames, track, threaded, &mut timers)?;
     tally.departed += departed;
     timers.time(Stage::Start, || sumo.close())?;
 
-    let (detected, maneuvers) = timers.time(Stage::Label, || label::detect_maneuvers(net, &frames, &driver.intentions));
-    label::settle_fates(&mut driver.intentions, &maneuvers, frames.len());
+    let (detected, maneuvers) = timers.time(Stage::Label, || label::detect_maneuvers(net, track.points(), &driver.intentions));
+    label::settle_fates(&mut driver.intentions, &maneuvers, track.len());
     let cues = inside::cue_intentions(&driver.intentions, &maneuvers);
     let frame_count = outside.len();
     let (mut inside, events) = if opts.keep_streams {
@@ -191,7 +201,7 @@ fn drive(
     };
     let drive = inside::drive_episode(sc, &mut inside, outside);
     let episode_refs = labels::episode_refs(&sc.name, sc.seed, frame_count, &events.ground_truth);
-    let made = Made { frames, drive, inside, intentions: driver.intentions, detected, maneuvers, events, episode_refs };
+    let made = Made { track, drive, inside, intentions: driver.intentions, detected, maneuvers, events, episode_refs };
 
     if let Some(out) = &opts.out {
         let held = opts.keep_streams;
@@ -213,7 +223,7 @@ fn drive(
         scenario: sc.clone(),
         profile,
         inside: made.inside,
-        frames: made.frames,
+        frames: made.track.into_held(),
         detected: made.detected,
         intentions: made.intentions,
         maneuvers: made.maneuvers,

@@ -38,7 +38,7 @@ pub(super) fn write_recording(
         scenario_toml: &toml,
         profile_toml: &profile_toml,
         sumo_version,
-        frames: &made.frames,
+        frames: &made.track,
         drive: &made.drive,
         inside,
         intentions: &made.intentions,

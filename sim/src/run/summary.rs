@@ -60,7 +60,7 @@ pub(super) struct Clock {
 /// Counts the drive: maneuvers by kind, intentions by fate, the detector's
 /// check of the labels.
 pub(super) fn summarize(sc: &Scenario, made: &Made, tally: Tally, clock: Clock, out: Option<String>) -> Summary {
-    let simulated_s = (made.frames.len() - 1) as f64 * STEP_S;
+    let simulated_s = (made.track.len() - 1) as f64 * STEP_S;
     let gt = &made.events.ground_truth;
     let count = |m: Maneuver| gt.iter().filter(|g| g.maneuver == m).count();
     let label_starts: Vec<(Maneuver, f64)> = made.maneuvers.iter().map(|g| (g.maneuver, g.start_s)).collect();
