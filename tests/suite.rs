@@ -84,11 +84,12 @@ fn drives_that_once_collided_stay_clear() {
     let o = run(&["suite", "run", suite.to_str().unwrap(), "--jobs", "2", "--junit", junit.to_str().unwrap()]);
     assert!(o.status.success(), "traffic suite failed:\n{}\n{}", stdout(&o), stderr(&o));
     let xml = std::fs::read_to_string(&junit).unwrap();
-    for seed in [4, 41, 1, 5, 10, 13, 15, 21, 27, 34] {
+    let seeds = [4, 41, 1, 5, 10, 13, 15, 21, 27, 34, 1001];
+    for seed in seeds {
         assert!(xml.contains(&format!("classname=\"traffic.default-s{seed}\"")), "{xml}");
     }
     assert!(xml.contains("name=\"ego_collisions &lt;= 0\"") && !xml.contains("<failure"), "{xml}");
-    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), 10, "{xml}");
+    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), seeds.len(), "{xml}");
 }
 
 #[test]

@@ -9,3 +9,4 @@ pub mod controller;
 pub mod driver;
 pub mod following;
 pub mod stepper;
+pub mod yielding;

@@ -17,6 +17,7 @@ use crate::ego::beside::{Beside, Seen, Side};
 use crate::ego::driver::Driver;
 use crate::ego::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::ego::stepper::{Stepper, StepperStopped};
+use crate::ego::yielding::JunctionYield;
 use crate::error::SimError;
 use crate::record::{EgoFrame, EgoTrack, Neighbour, TrackWriter};
 use crate::road::network::RoadNet;
@@ -29,6 +30,7 @@ pub(super) struct Fixed<'a> {
     pub params: CarParams,
     pub controller: Controller,
     pub following: SafeFollowing,
+    pub junction_yield: JunctionYield,
     /// The network has a geo projection of its own.
     pub geo: bool,
 }
@@ -179,10 +181,8 @@ fn decide(
         if dir > 0 { f.left_leader.as_ref() } else { f.right_leader.as_ref() }
     });
     let entering_cap = leader_watch.entering.cap_ms(&fixed.following, sighting(entering), STEP_S);
-    let cap = match (cap, entering_cap) {
-        (Some(a), Some(b)) => Some(a.min(b)),
-        (a, b) => a.or(b),
-    };
+    let yield_cap = fixed.junction_yield.cap_ms(&advice.junction_foes, st.speed_ms, &fixed.following);
+    let cap = [cap, entering_cap, yield_cap].into_iter().flatten().min_by(f64::total_cmp);
     let mut target_speed = cap.map_or(advice.speed_ms, |c| advice.speed_ms.min(c));
     let p = &fixed.params;
     let front_axle = [st.xy[0] + p.lf_m * st.heading_rad.cos(), st.xy[1] + p.lf_m * st.heading_rad.sin()];

@@ -48,6 +48,7 @@ use crate::ego::body::CarParams;
 use crate::ego::controller::Controller;
 use crate::ego::driver::{Driver, Intention};
 use crate::ego::following::SafeFollowing;
+use crate::ego::yielding::JunctionYield;
 use crate::error::SimError;
 use crate::driver::DriverProfile;
 use crate::record::{EgoFrame, EgoTrack, TrackWriter};
@@ -165,7 +166,7 @@ fn drive(
     let start::Started { mut sumo, body, front, departed } = start::insert_ego(sumo, sc, net, &driver, params)?;
     timers.add(Stage::Start, started.elapsed());
 
-    let fixed = Fixed { net, params, controller: Controller::default(), following: SafeFollowing::default(), geo: net.projection != "!" };
+    let fixed = Fixed { net, params, controller: Controller::default(), following: SafeFollowing::default(), junction_yield: JunctionYield::default(), geo: net.projection != "!" };
     let n_frames = (sc.duration_s / STEP_S).round() as usize;
     let threaded = opts.body_thread && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
     // A caller that wants the frames gets them held; otherwise they go to

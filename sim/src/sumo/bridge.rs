@@ -118,11 +118,35 @@ pub struct StepCounts {
 }
 
 /// What [`Sumo::advice`] reads.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Advice {
     pub speed_ms: f64,
     /// Lane-change state bits toward the left and the right.
     pub lane_change: Option<(i32, i32)>,
+    /// The vehicles whose paths cross or merge with the ego's in the
+    /// junctions ahead (within [`JUNCTION_FOES_WITHIN_M`]), with SUMO's
+    /// right of way between them.
+    pub junction_foes: Vec<JunctionFoe>,
+}
+
+/// How far ahead along its route the ego looks for junction foes (m).
+pub const JUNCTION_FOES_WITHIN_M: f64 = 60.0;
+
+/// A vehicle whose path meets the ego's in a junction ahead
+/// (`vehicle.getJunctionFoes`): the distances of both to the conflict's
+/// start and end along their lanes, and who must yield to whom.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JunctionFoe {
+    pub id: String,
+    pub ego_dist_m: f64,
+    pub foe_dist_m: f64,
+    pub ego_exit_dist_m: f64,
+    pub foe_exit_dist_m: f64,
+    /// The ego must yield to the foe (SUMO's `egoResponse`).
+    pub ego_yields: bool,
+    /// The foe must yield to the ego (`foeResponse`).
+    pub foe_yields: bool,
+    pub foe_speed_ms: f64,
 }
 
 /// `getNeighbors` mode bits: bit 0 is the side (0 left, 1 right), bit 1
@@ -281,9 +305,19 @@ impl Sumo {
                 let s: (i32, i32) = d.vehicle_get_lane_change_state.bind(py).call1((id, dir))?.extract()?;
                 Ok(s.0)
             };
+            type Foe = (String, f64, f64, f64, f64, String, String, bool, bool);
+            let foes: Vec<Foe> = lib.vehicle.bind(py).call_method1("getJunctionFoes", (id, JUNCTION_FOES_WITHIN_M))?.extract()?;
+            let junction_foes = foes
+                .into_iter()
+                .map(|(foe, ego_dist_m, foe_dist_m, ego_exit_dist_m, foe_exit_dist_m, _, _, ego_yields, foe_yields)| {
+                    let foe_speed_ms: f64 = d.vehicle_get_speed.bind(py).call1((foe.as_str(),))?.extract()?;
+                    Ok(JunctionFoe { id: foe, ego_dist_m, foe_dist_m, ego_exit_dist_m, foe_exit_dist_m, ego_yields, foe_yields, foe_speed_ms })
+                })
+                .collect::<PyResult<Vec<_>>>()?;
             Ok(Advice {
                 speed_ms: d.vehicle_get_speed_without_traci.bind(py).call1((id,))?.extract()?,
                 lane_change: if wishes { Some((state(1)?, state(-1)?)) } else { None },
+                junction_foes,
             })
         })
     }
