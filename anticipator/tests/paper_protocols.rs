@@ -95,7 +95,7 @@ fn both_protocols_pick_the_better_candidate_and_summarise_over_folds() {
             Event { features: vec![vec![0.0, (k + 1) as f32]; 5], actual: classes[k] }
         })
         .collect();
-    let folds: Vec<FoldData> = (1..=3).map(|fold| FoldData { fold, train: augmented(30), test: test.clone() }).collect();
+    let folds: Vec<FoldData> = (1..=3).map(|fold| FoldData { fold, train: augmented(30), test: test.clone(), train_drives: None }).collect();
     for protocol in [Protocol::Reference, Protocol::Validation] {
         let row = evaluate(&ToyFitter, Setting::Lane, "published", &folds, protocol, 0.2, 1).unwrap();
         assert_eq!(row.folds, 3);

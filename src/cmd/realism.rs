@@ -141,7 +141,7 @@ fn tstr(a: &RealismArgs, real: &[Episode], synthetic: &[Episode]) -> Result<Pape
             (!f.is_empty()).then_some(Event { features: f, actual: ep.maneuver })
         })
         .collect();
-    let fold = FoldData { fold: 1, train: augmented_training_set(&borrowed), test };
+    let fold = FoldData { fold: 1, train: augmented_training_set(&borrowed), test, train_drives: None };
     let pb = progress::bar(a.epochs as u64, "TSTR");
     let on_epoch = |_fold: usize, epoch: usize, loss: f64| {
         pb.set_position(epoch as u64);

@@ -11,7 +11,7 @@ use crate::episode::Maneuver;
 use crate::rng::SplitMix64;
 use crate::setting::Setting;
 use crate::splits::{Assignment, Split, SplitError, SplitEvent, SPLIT_FORMAT_VERSION};
-use crate::train::data::{augmented_training_set, event_of, Event};
+use crate::train::data::{augmented_with_origin, event_of, Event};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FoldsError {
@@ -55,7 +55,7 @@ pub fn read_published_fold(dir: &Path, setting: Setting, fold: usize) -> Result<
     }
     check_actions(&read.train, setting).map_err(not_of_setting)?;
     let test = events_from_split(&read.test, setting).map_err(not_of_setting)?;
-    Ok(FoldData { fold, train: read.train.sequences, test })
+    Ok(FoldData { fold, train: read.train.sequences, test, train_drives: None })
 }
 
 /// The first `max_folds` published folds of a setting under `data_root`
@@ -75,7 +75,9 @@ pub fn published_folds(data_root: &Path, setting: Setting, max_folds: usize) -> 
 /// `MIN_PREFIX_WINDOWS` windows (the reference's augmentation keeps the
 /// first window too), with the maneuver classes repeated to about the
 /// end_action count (the reference balances classes the same way).
-/// Events of classes outside the setting are left out.
+/// Events of classes outside the setting are left out. Unless the split is
+/// [`random_event_split`]'s, each training sequence's drive goes along, so
+/// the validation events are carved by drive too.
 pub fn grouped_folds(
     episodes: &[crate::Episode],
     setting: Setting,
@@ -85,28 +87,33 @@ pub fn grouped_folds(
     let classes = setting.classes();
     let fold_of: BTreeMap<&str, usize> =
         split.assignments.iter().map(|a| (a.event.event.as_str(), a.fold)).collect();
-    // (fold, class output index, features) per usable event.
-    let mut events: Vec<(usize, u8, Vec<Vec<f32>>)> = Vec::new();
+    let by_drive = split.grouping != RANDOM_GROUPING;
+    // (fold, class output index, features, drive) per usable event.
+    let mut events: Vec<(usize, u8, Vec<Vec<f32>>, &str)> = Vec::new();
     for ep in episodes {
         let Some(k) = classes.iter().position(|&c| c == ep.maneuver) else { continue };
         let Some(&fold) = fold_of.get(ep.id.as_str()) else { continue };
         let feats = crate::features::extract_f32(ep, layout);
         if !feats.is_empty() {
-            events.push((fold, (k + 1) as u8, feats));
+            events.push((fold, (k + 1) as u8, feats, crate::episode::drive_id_of(&ep.id)));
         }
     }
     (0..split.folds)
         .map(|fold| {
             let mut train_events: Vec<(u8, &[Vec<f32>])> = Vec::new();
+            let mut train_event_drives: Vec<&str> = Vec::new();
             let mut test = Vec::new();
-            for (f, label, feats) in &events {
+            for (f, label, feats, drive) in &events {
                 if *f == fold {
                     test.push(Event { features: feats.clone(), actual: classes[usize::from(*label) - 1] });
                 } else {
                     train_events.push((*label, feats));
+                    train_event_drives.push(drive);
                 }
             }
-            FoldData { fold: fold + 1, train: augmented_training_set(&train_events), test }
+            let (origins, train): (Vec<usize>, Vec<_>) = augmented_with_origin(&train_events).into_iter().unzip();
+            let train_drives = by_drive.then(|| origins.iter().map(|&o| train_event_drives[o].to_string()).collect());
+            FoldData { fold: fold + 1, train, test, train_drives }
         })
         .collect()
 }
@@ -172,6 +179,39 @@ mod tests {
         assert!(drive_folds("2014_d1").len() > 1, "a drive is spread over folds");
         assert!(random_event_split(&events[..3], 5, 1).is_err());
         assert!(random_event_split(&events, 1, 1).is_err());
+    }
+
+    fn episode(id: &str, maneuver: Maneuver) -> crate::Episode {
+        crate::Episode {
+            id: id.into(),
+            source: crate::Source::Synthetic { scenario: "t".into(), seed: 0 },
+            maneuver,
+            frame_rate_hz: 25.0,
+            first_tracked_frame: 0,
+            maneuver_start_frame: 150,
+            inside: vec![crate::InsideFrame::default(); 151],
+            outside: vec![crate::OutsideFrame::default(); 151],
+        }
+    }
+
+    #[test]
+    fn drive_grouped_folds_name_each_training_sequences_drive_and_random_ones_do_not() {
+        let classes = [Maneuver::EndAction, Maneuver::LChange, Maneuver::RChange];
+        let eps: Vec<crate::Episode> = (0..12).map(|i| episode(&format!("2014_d{}_{i}_150", i / 2), classes[i % 3])).collect();
+        let events: Vec<SplitEvent> = eps.iter().map(|e| SplitEvent::new(&e.id, e.maneuver)).collect();
+        let by_drive = crate::splits::grouped_stratified_split(&events, 3).unwrap();
+        let folds = grouped_folds(&eps, Setting::Lane, &by_drive);
+        assert_eq!(folds.len(), 3);
+        for f in &folds {
+            let drives = f.train_drives.as_ref().expect("drive-grouped folds carry drives");
+            assert_eq!(drives.len(), f.train.len());
+            assert!(!f.train.is_empty() && !f.test.is_empty());
+            let test_drives: std::collections::BTreeSet<&str> =
+                by_drive.assignments.iter().filter(|a| a.fold + 1 == f.fold).map(|a| a.event.drive.as_str()).collect();
+            assert!(drives.iter().all(|d| !test_drives.contains(d.as_str())), "fold {}: a test drive trains", f.fold);
+        }
+        let random = random_event_split(&events, 3, 1).unwrap();
+        assert!(grouped_folds(&eps, Setting::Lane, &random).iter().all(|f| f.train_drives.is_none()));
     }
 
     #[test]

@@ -12,7 +12,8 @@
 //! - [`Protocol::Reference`]: candidate and threshold picked by F1 on the
 //!   test fold itself, as the paper did (optimistic);
 //! - [`Protocol::Validation`]: the fitter trains on the training fold minus
-//!   a validation split ([`carve_validation`], whole events held out);
+//!   a validation split ([`carve_validation`], whole events held out; on
+//!   drive-grouped folds [`carve_validation_by_drive`], whole drives);
 //!   candidate and threshold are picked on the validation events, and the
 //!   test fold is scored once with them. The honest figure.
 //!
@@ -32,7 +33,7 @@ use crate::horizon_metrics::{horizon_scores, HorizonScore, HORIZONS_S};
 use crate::scoring::{reference_threshold_grid, score, sweep_threshold, Report, ScoreError, SweepPoint};
 use crate::sequence_model::SequenceModel;
 use crate::setting::Setting;
-use crate::train::data::{carve_validation, Event, LabelledSequence};
+use crate::train::data::{carve_validation, carve_validation_by_drive, Event, LabelledSequence};
 use report::{FoldScore, PaperRow};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -77,6 +78,11 @@ pub struct FoldData {
     pub fold: usize,
     pub train: Vec<LabelledSequence>,
     pub test: Vec<Event>,
+    /// The drive of each training sequence, where the folds are grouped by
+    /// drive: validation then holds out whole drives as the test fold does
+    /// ([`carve_validation_by_drive`]); `None` (the published folds, the
+    /// random event-level split) holds out whole events.
+    pub train_drives: Option<Vec<String>>,
 }
 
 
@@ -200,7 +206,12 @@ pub fn evaluate_shared(
     let mut curves = Vec::with_capacity(folds.len());
     for fold in folds {
         let (train, validation): (Vec<LabelledSequence>, Option<Vec<Event>>) = if validating {
-            let (rest, val) = carve_validation(&fold.train, setting, opts.validation_fraction, opts.seed.wrapping_add(fold.fold as u64));
+            let seed = opts.seed.wrapping_add(fold.fold as u64);
+            let (rest, val) = match &fold.train_drives {
+                Some(drives) => carve_validation_by_drive(&fold.train, drives, setting, opts.validation_fraction, seed)
+                    .map_err(|e| PaperError::Fit(format!("fold {}: validation split: {e}", fold.fold)))?,
+                None => carve_validation(&fold.train, setting, opts.validation_fraction, seed),
+            };
             (rest, Some(val))
         } else {
             (fold.train.clone(), None)
