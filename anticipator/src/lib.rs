@@ -3,6 +3,7 @@
 
 pub mod atomic_file;
 pub mod baselines;
+pub mod blend;
 pub mod causality;
 pub mod dataset;
 pub mod episode;

@@ -80,6 +80,12 @@ pub trait SequenceModel {
     fn lookahead_windows(&self) -> usize {
         0
     }
+    /// An owned copy, for a fitter that keeps a candidate after handing it
+    /// over (a blend's members, [`crate::blend`]); `None` for a model
+    /// that does not offer one.
+    fn boxed_clone(&self) -> Option<Box<dyn SequenceModel>> {
+        None
+    }
     /// A stream before its first window.
     fn zero_state(&self) -> StepState;
     /// One window of a stream: the output probabilities after it, from the

@@ -230,6 +230,10 @@ impl Model {
 }
 
 impl SequenceModel for Model {
+    fn boxed_clone(&self) -> Option<Box<dyn SequenceModel>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn name(&self) -> &str {
         &self.card.name
     }

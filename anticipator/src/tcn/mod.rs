@@ -188,6 +188,10 @@ pub(crate) fn softmax(v: &mut [f32]) {
 }
 
 impl SequenceModel for TcnModel {
+    fn boxed_clone(&self) -> Option<Box<dyn SequenceModel>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn name(&self) -> &str {
         &self.name
     }
