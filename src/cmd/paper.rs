@@ -40,7 +40,8 @@ pub struct PaperArgs {
     /// Redraw the figures (and paper.md) from DIR/paper.json, without training
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
     pub plots_from: Option<PathBuf>,
-    /// Models, comma-separated (also tcn, tcn+: the causal convolution)
+    /// Models, comma-separated (also tcn, tcn+: the causal convolution;
+    /// blend: f-rnn-el and tcn+ averaged)
     #[arg(long, value_delimiter = ',', default_value = "s-rnn,f-rnn-ul,f-rnn-el,f-rnn-el+")]
     pub models: Vec<PaperModel>,
     /// Published settings, comma-separated
@@ -251,7 +252,7 @@ fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Fa
         // With early stopping the folds measured stopped near half the epochs.
         let epochs = if a.patience > 0 { epochs.div_ceil(2) } else { epochs };
         let cost_ms_per_step = DEEP_MS_PER_STEP_EPOCH * (epochs * members.max(1)) as f64;
-        out.push(Family { fitter: model.fitter(a.epochs, a.seed, a.threads, on_epoch), baseline: false, epochs, cost_ms_per_step });
+        out.push(Family { fitter: model.fitter(a.epochs, a.seed, a.threads, (a.patience > 0).then_some(a.patience), on_epoch), baseline: false, epochs, cost_ms_per_step });
     }
     if !a.no_baselines {
         let config = anticipator::baselines::BaselineConfig { seed: a.seed, ..Default::default() };

@@ -6,6 +6,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use anticipator::model::ModelKind;
+use anticipator::paper::blend_fitter::BlendFitter;
 use anticipator::paper::rnn_fitter::RnnFitter;
 use anticipator::paper::Fitter;
 use anticipator::setting::Setting;
@@ -19,7 +20,14 @@ pub enum PaperModel {
     Tcn,
     /// Its ensemble of three seeds.
     TcnPlus,
+    /// F-RNN-EL and `tcn+` averaged per window, each member's checkpoint
+    /// and the weights picked on the validation events.
+    Blend,
 }
+
+/// The members of `blend`, in training order (F-RNN-EL first, so its
+/// early stop is the one it has alone).
+const BLEND_MEMBERS: [PaperModel; 2] = [PaperModel::Rnn(ModelKind::FRnnEl), PaperModel::TcnPlus];
 
 /// The TCN's hyper-parameter grid, `(hidden units, learning rate)`: each
 /// point's checkpoints are candidates picked on the validation events.
@@ -34,6 +42,7 @@ impl PaperModel {
             PaperModel::Rnn(k) => k.name(),
             PaperModel::Tcn => "tcn",
             PaperModel::TcnPlus => "tcn+",
+            PaperModel::Blend => "blend",
         }
     }
 
@@ -58,10 +67,18 @@ impl PaperModel {
                 let members = if self == PaperModel::TcnPlus { TCN_PLUS_MEMBERS } else { 1 };
                 (epochs.unwrap_or(TcnConfig::new(Setting::All).epochs), members * TCN_GRID.len())
             }
+            PaperModel::Blend => {
+                // In the first member's epochs, the others' work added as runs.
+                let costs: Vec<(usize, usize)> = BLEND_MEMBERS.iter().map(|m| m.cost_epochs(epochs, seed, threads)).collect();
+                let first = costs.first().map_or(1, |c| c.0.max(1));
+                (first, costs.iter().map(|&(e, r)| (e * r).div_ceil(first)).sum())
+            }
         }
     }
 
-    pub fn fitter<'a>(self, epochs: Option<usize>, seed: u64, threads: usize, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Box<dyn Fitter + 'a> {
+    /// `patience` is the report's early stop, which a blend applies to each
+    /// member on its own.
+    pub fn fitter<'a>(self, epochs: Option<usize>, seed: u64, threads: usize, patience: Option<usize>, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Box<dyn Fitter + 'a> {
         match self {
             PaperModel::Rnn(kind) => {
                 let cfg = super::train::config(kind, Setting::All, epochs, None, seed, threads);
@@ -76,6 +93,11 @@ impl PaperModel {
                     .collect();
                 Box::new(TcnFitter { name: self.name().to_string(), grid })
             }
+            PaperModel::Blend => Box::new(BlendFitter {
+                name: self.name().to_string(),
+                members: BLEND_MEMBERS.iter().map(|m| m.fitter(epochs, seed, threads, patience, on_epoch)).collect(),
+                patience,
+            }),
         }
     }
 }
@@ -93,8 +115,9 @@ impl FromStr for PaperModel {
         match s {
             "tcn" => Ok(PaperModel::Tcn),
             "tcn+" => Ok(PaperModel::TcnPlus),
+            "blend" => Ok(PaperModel::Blend),
             _ => s.parse::<ModelKind>().map(PaperModel::Rnn).map_err(|_| {
-                format!("unknown model {s:?}: expected s-rnn, f-rnn-ul, f-rnn-el, f-rnn-el+, tcn or tcn+")
+                format!("unknown model {s:?}: expected s-rnn, f-rnn-ul, f-rnn-el, f-rnn-el+, tcn, tcn+ or blend")
             }),
         }
     }
@@ -106,9 +129,9 @@ mod tests {
 
     #[test]
     fn names_parse_back() {
-        for m in [PaperModel::Rnn(ModelKind::FRnnEl), PaperModel::Rnn(ModelKind::SRnn), PaperModel::Tcn, PaperModel::TcnPlus] {
+        for m in [PaperModel::Rnn(ModelKind::FRnnEl), PaperModel::Rnn(ModelKind::SRnn), PaperModel::Tcn, PaperModel::TcnPlus, PaperModel::Blend] {
             assert_eq!(m.name().parse::<PaperModel>(), Ok(m));
         }
-        assert!("gru".parse::<PaperModel>().unwrap_err().contains("tcn or tcn+"));
+        assert!("gru".parse::<PaperModel>().unwrap_err().contains("tcn, tcn+ or blend"));
     }
 }

@@ -21,6 +21,7 @@
 //! fold minus its validation events, see there), and may stop a fold's
 //! training early when the validation events stop improving.
 
+pub mod blend_fitter;
 pub mod figures;
 pub mod folds;
 pub mod report;
@@ -95,8 +96,23 @@ pub enum Flow {
     Stop,
 }
 
+/// The sink's answer to a candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    pub flow: Flow,
+    /// The candidate's best macro F1 over the threshold grid on the
+    /// validation events (`None` when the protocol has none): what a
+    /// fitter that combines candidates (a blend) picks its members by, so
+    /// it never sees the test fold.
+    pub validation_f1: Option<f64>,
+}
+
+impl Verdict {
+    pub const CONTINUE: Verdict = Verdict { flow: Flow::Continue, validation_f1: None };
+}
+
 /// Receives candidates: a label and the model.
-pub type CandidateSink<'a> = dyn FnMut(&str, &dyn SequenceModel) -> Result<Flow, PaperError> + 'a;
+pub type CandidateSink<'a> = dyn FnMut(&str, &dyn SequenceModel) -> Result<Verdict, PaperError> + 'a;
 
 /// A model family that can be trained on a fold.
 pub trait Fitter {
@@ -220,7 +236,7 @@ pub fn evaluate_shared(
         let mut curve: Vec<CandidateScore> = Vec::new();
         let mut since_gain = 0usize;
         let mut best_validation_f1 = f64::NEG_INFINITY;
-        let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<Flow, PaperError> {
+        let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<Verdict, PaperError> {
             // The anticipator runs online: a candidate that reads ahead is
             // refused, not scored on windows it would not have.
             match fold.test.first() {
@@ -250,17 +266,18 @@ pub fn evaluate_shared(
                     *slot = Some(Best { candidate: label.to_string(), selection_f1: sel_f1, threshold, test, test_curve, horizons });
                 }
             }
-            let Some(v) = &val_sweep else { return Ok(Flow::Continue) };
+            let Some(v) = &val_sweep else { return Ok(Verdict::CONTINUE) };
             if v.best.f1_macro > best_validation_f1 {
                 best_validation_f1 = v.best.f1_macro;
                 since_gain = 0;
             } else {
                 since_gain += 1;
             }
-            Ok(match opts.patience {
+            let flow = match opts.patience {
                 Some(p) if since_gain >= p => Flow::Stop,
                 _ => Flow::Continue,
-            })
+            };
+            Ok(Verdict { flow, validation_f1: Some(v.best.f1_macro) })
         };
         fitter.fit(setting, &train, fold.fold, &mut sink)?;
         for (rows, b) in per_fold.iter_mut().zip(best) {

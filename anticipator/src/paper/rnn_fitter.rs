@@ -34,7 +34,7 @@ impl Fitter for RnnFitter<'_> {
         // The training loop stops on a callback error; a stop the sink
         // asked for is told apart from a real error by this flag.
         let stopped = Cell::new(false);
-        let mut on_checkpoint = |c: Checkpoint| match sink(&format!("epoch {}", c.epoch), c.model) {
+        let mut on_checkpoint = |c: Checkpoint| match sink(&format!("epoch {}", c.epoch), c.model).map(|v| v.flow) {
             Ok(Flow::Continue) => Ok(()),
             Ok(Flow::Stop) => {
                 stopped.set(true);

@@ -180,10 +180,10 @@ fn the_fitter_hands_every_grid_point_checkpoint_as_a_candidate() {
         .fit(Setting::AllNewFeatures, &seqs, 1, &mut |label, model| {
             assert_eq!(model.setting(), Setting::AllNewFeatures, "the fold's setting, not the grid's");
             labels.push(label.to_string());
-            Ok(crate::paper::Flow::Continue)
+            Ok(crate::paper::Verdict::CONTINUE)
         })
         .expect("fits");
     assert_eq!(labels, ["hidden 4 lr 0.005 epoch 1", "hidden 4 lr 0.005 epoch 2", "hidden 8 lr 0.005 epoch 1", "hidden 8 lr 0.005 epoch 2"]);
     let empty = super::fitter::TcnFitter { name: "tcn".into(), grid: vec![] };
-    assert!(empty.fit(Setting::All, &seqs, 1, &mut |_, _| Ok(crate::paper::Flow::Continue)).unwrap_err().to_string().contains("empty hyper-parameter grid"));
+    assert!(empty.fit(Setting::All, &seqs, 1, &mut |_, _| Ok(crate::paper::Verdict::CONTINUE)).unwrap_err().to_string().contains("empty hyper-parameter grid"));
 }
