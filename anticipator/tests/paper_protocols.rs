@@ -116,3 +116,30 @@ fn standard_error_is_the_sample_std_over_root_n() {
     assert!((m.se - (1.666_666_666_666_666_7f64 / 4.0).sqrt()).abs() < 1e-12);
     assert_eq!(MeanSe::of(&[0.7]).se, 0.0);
 }
+
+fn point(threshold: f32, f1_macro: f64, fpp: f64) -> anticipator::scoring::SweepPoint {
+    anticipator::scoring::SweepPoint { threshold, pr_macro: 0.0, re_macro: 0.0, f1_macro, pr_micro: 0.0, re_micro: 0.0, f1_micro: 0.0, ttm_s: 0.0, fpp }
+}
+
+#[test]
+fn a_bound_on_fpp_picks_the_best_f1_within_it_else_the_lowest_fpp() {
+    use anticipator::paper::constrained_pick;
+    let curve = [point(0.2, 0.80, 0.40), point(0.4, 0.74, 0.20), point(0.6, 0.74, 0.10), point(0.8, 0.60, 0.05)];
+    assert_eq!(constrained_pick(&curve, 0.20).unwrap().threshold, 0.4, "best F1 within the bound, ties to the lower threshold");
+    assert_eq!(constrained_pick(&curve, 1.0).unwrap().threshold, 0.2, "no bound in effect: the best F1");
+    assert_eq!(constrained_pick(&curve, 0.01).unwrap().threshold, 0.8, "none within: the lowest fpp");
+    assert!(constrained_pick(&[], 0.2).is_none());
+}
+
+#[test]
+fn a_bounded_validation_row_is_named_for_its_bound() {
+    use anticipator::paper::{evaluate_shared, EvalOptions};
+    let classes = Setting::Lane.classes();
+    let test: Vec<Event> = (0..9).map(|e| Event { features: vec![vec![0.0, (e % 3 + 1) as f32]; 5], actual: classes[e % 3] }).collect();
+    let folds: Vec<FoldData> = (1..=2).map(|fold| FoldData { fold, train: augmented(30), test: test.clone(), train_drives: None }).collect();
+    let opts = EvalOptions { validation_fraction: 0.2, seed: 1, patience: None, max_fpp: Some(0.2) };
+    let e = evaluate_shared(&ToyFitter, Setting::Lane, "published", &folds, &[Protocol::Reference, Protocol::Validation], &opts, &mut |_| {}).unwrap();
+    assert_eq!(e.rows[0].model, "toy");
+    assert_eq!(e.rows[1].model, "toy (val fpp <= 0.20)");
+    assert!(e.rows[1].per_fold.iter().all(|f| f.candidate == "right"));
+}

@@ -19,7 +19,7 @@ use anticipator::paper::folds::{grouped_folds, published_folds, random_event_spl
 use anticipator::paper::pretrain::{pretrain, pretrained_name, FineTuneFitter, PretrainInfo, PRETRAINED_SUFFIX};
 use anticipator::paper::report::{horizon_markdown, markdown_table, paired_markdown, PairedDiff, PaperRow};
 use anticipator::paper::rnn_fitter::RnnFitter;
-use anticipator::paper::{evaluate_shared, EvalOptions, FoldData, Fitter, Protocol};
+use anticipator::paper::{evaluate_shared, row_model_name, EvalOptions, FoldData, Fitter, Protocol};
 use anticipator::setting::Setting;
 use anticipator::splits::{grouped_stratified_split, Split, SplitEvent};
 use anyhow::{bail, Context, Result};
@@ -76,6 +76,12 @@ pub struct PaperArgs {
     /// the test fold
     #[arg(long, default_value_t = 3)]
     pub patience: usize,
+    /// Under the validation protocol, pick each candidate's threshold as
+    /// the best F1 among those with fpp <= BOUND on the validation events
+    /// (the lowest fpp if none); the rows are named "<model> (val fpp <=
+    /// BOUND)"
+    #[arg(long, value_name = "BOUND", value_parser = parse_max_fpp)]
+    pub max_fpp: Option<f64>,
     /// Settings of the random event-level split's table (fixed-horizon
     /// metrics beside the later works', which split this way; it leaks
     /// drives), comma-separated
@@ -127,6 +133,13 @@ pub struct PaperArgs {
     pub pretrain_epochs: Option<usize>,
 }
 
+fn parse_max_fpp(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(format!("expected a false-positive rate in [0, 1], got {text:?}")),
+    }
+}
+
 /// Rows saved by an earlier run of the same report, when resuming.
 fn saved_rows(a: &PaperArgs, out: &std::path::Path, epochs: usize) -> Result<Vec<PaperRow>> {
     let path = out.join("paper.json");
@@ -140,7 +153,7 @@ fn saved_rows(a: &PaperArgs, out: &std::path::Path, epochs: usize) -> Result<Vec
     }
     let rows: Vec<PaperRow> =
         serde_json::from_value(v["rows"].clone()).with_context(|| format!("{}: `rows` is not a list of paper rows", path.display()))?;
-    if a.pretrain_synthetic.is_some() && rows.iter().any(|r| r.model.ends_with(PRETRAINED_SUFFIX)) {
+    if a.pretrain_synthetic.is_some() && rows.iter().any(|r| r.model.contains(PRETRAINED_SUFFIX)) {
         let (saved, want) = (&v["meta"]["pretrain"], pretrain_key(a, epochs));
         if saved["synthetic"] != want["synthetic"] || saved["epochs"] != want["epochs"] {
             bail!("{}: its pre-trained rows come from {} ({} epochs); this run pre-trains on {} ({} epochs), so it cannot resume it", path.display(), saved["synthetic"], saved["epochs"], want["synthetic"], want["epochs"]);
@@ -410,6 +423,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             "seed": a.seed,
             "epochs": epochs_per_run,
             "patience": a.patience,
+            "max_fpp": a.max_fpp,
             "validation_fraction": a.validation_fraction,
             "threads": a.threads,
             "elapsed_s": started.elapsed().as_secs_f64(),
@@ -482,13 +496,13 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let pretrain_units = if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.iter().filter_map(|m| m.rnn()).count() } else { 0 };
     bar.set_length(units.iter().map(|(u, f)| u.fold_cost * f.len() as u64).sum::<u64>().max(1));
 
-    let opts = EvalOptions { validation_fraction: a.validation_fraction, seed: a.seed, patience: (a.patience > 0).then_some(a.patience) };
+    let opts = EvalOptions { validation_fraction: a.validation_fraction, seed: a.seed, patience: (a.patience > 0).then_some(a.patience), max_fpp: a.max_fpp };
     let mut rows: Vec<PaperRow> = Vec::new();
     let mut done = 0u64;
     for (unit, folds) in &units {
         let f = &unit.family.fitter;
         let name = f.name();
-        let saved: Option<Vec<PaperRow>> = unit.protocols.iter().map(|&p| saved_row(unit.table, unit.setting, &name, p)).collect();
+        let saved: Option<Vec<PaperRow>> = unit.protocols.iter().map(|&p| saved_row(unit.table, unit.setting, &row_model_name(&name, p, &opts), p)).collect();
         unit_base.set(done);
         unit_fold_cost.set(unit.fold_cost);
         unit_epochs.set(unit.family.epochs.max(1));
@@ -532,7 +546,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             for kind in a.models.iter().filter_map(|m| m.rnn()) {
                 let name = pretrained_name(kind.name());
                 bar.set_message(format!("{table} {setting} {name}"));
-                let row = match saved_row(table, *setting, &name, Protocol::Validation) {
+                let row = match saved_row(table, *setting, &row_model_name(&name, Protocol::Validation, &opts), Protocol::Validation) {
                     Some(row) => row,
                     None => {
                         let pretrain_epochs = a.pretrain_epochs.or(a.epochs);

@@ -153,13 +153,47 @@ pub struct EvalOptions {
     /// a gain in validation F1 (`None`: every candidate). Decided on the
     /// validation events only, never the test fold.
     pub patience: Option<usize>,
+    /// Under [`Protocol::Validation`], pick each candidate's threshold as
+    /// the best macro F1 among the thresholds whose false-positive rate on
+    /// the validation events is at most this ([`constrained_pick`]);
+    /// `None`: the best F1 at any fpp. The row's name says so
+    /// ([`row_model_name`]).
+    pub max_fpp: Option<f64>,
+}
+
+/// The row name of `fitter_name` under `protocol` and `opts`: a bound on
+/// the validation fpp makes another validation row (the reference
+/// protocol ignores it).
+pub fn row_model_name(fitter_name: &str, protocol: Protocol, opts: &EvalOptions) -> String {
+    match (protocol, opts.max_fpp) {
+        (Protocol::Validation, Some(bound)) => format!("{fitter_name} (val fpp <= {bound:.2})"),
+        _ => fitter_name.to_string(),
+    }
+}
+
+/// The point of a threshold sweep a bound on fpp picks: the highest macro F1
+/// among points with `fpp <= max_fpp` (ties to the earlier point, the lower
+/// threshold); when none meets the bound, the lowest fpp (ties to the
+/// higher F1). `None` for an empty curve.
+pub fn constrained_pick(curve: &[SweepPoint], max_fpp: f64) -> Option<&SweepPoint> {
+    let best_within = curve.iter().filter(|p| p.fpp <= max_fpp).fold(None::<&SweepPoint>, |b, p| match b {
+        Some(b) if b.f1_macro >= p.f1_macro => Some(b),
+        _ => Some(p),
+    });
+    best_within.or_else(|| {
+        curve.iter().fold(None::<&SweepPoint>, |b, p| match b {
+            Some(b) if (b.fpp, -b.f1_macro) <= (p.fpp, -p.f1_macro) => Some(b),
+            _ => Some(p),
+        })
+    })
 }
 
 /// One candidate's scores, for the selection curves in `paper.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CandidateScore {
     pub candidate: String,
-    /// Best macro F1 over the threshold grid on the validation events.
+    /// Best macro F1 over the threshold grid on the validation events
+    /// (among the thresholds within `max_fpp`, when bounded).
     pub validation_f1: Option<f64>,
     /// Best macro F1 over the threshold grid on the test fold.
     pub test_f1: f64,
@@ -187,7 +221,7 @@ pub fn evaluate(
     validation_fraction: f64,
     seed: u64,
 ) -> Result<PaperRow, PaperError> {
-    let opts = EvalOptions { validation_fraction, seed, patience: None };
+    let opts = EvalOptions { validation_fraction, seed, patience: None, max_fpp: None };
     let mut e = evaluate_shared(fitter, setting, table, folds, &[protocol], &opts, &mut |_| {})?;
     e.rows.pop().ok_or(PaperError::NoFolds)
 }
@@ -249,14 +283,19 @@ pub fn evaluate_shared(
                 Some(val) => Some(sweep_threshold(&probs_of(model, val, "validation")?, classes, &grid)?),
                 None => None,
             };
+            // The validation protocol's pick for this candidate: (F1, threshold).
+            let val_pick = val_sweep.as_ref().map(|s| match opts.max_fpp.and_then(|bound| constrained_pick(&s.curve, bound)) {
+                Some(p) => (p.f1_macro, p.threshold),
+                None => (s.best.f1_macro, s.best.threshold),
+            });
             curve.push(CandidateScore {
                 candidate: label.to_string(),
-                validation_f1: val_sweep.as_ref().map(|s| s.best.f1_macro),
+                validation_f1: val_pick.map(|p| p.0),
                 test_f1: test_sweep.best.f1_macro,
             });
             for (slot, &protocol) in best.iter_mut().zip(protocols) {
-                let (sel_f1, threshold) = match (protocol, &val_sweep) {
-                    (Protocol::Validation, Some(s)) => (s.best.f1_macro, s.best.threshold),
+                let (sel_f1, threshold) = match (protocol, val_pick) {
+                    (Protocol::Validation, Some(pick)) => pick,
                     _ => (test_sweep.best.f1_macro, test_sweep.best.threshold),
                 };
                 if slot.as_ref().is_none_or(|b| sel_f1 > b.selection_f1) {
@@ -266,9 +305,9 @@ pub fn evaluate_shared(
                     *slot = Some(Best { candidate: label.to_string(), selection_f1: sel_f1, threshold, test, test_curve, horizons });
                 }
             }
-            let Some(v) = &val_sweep else { return Ok(Verdict::CONTINUE) };
-            if v.best.f1_macro > best_validation_f1 {
-                best_validation_f1 = v.best.f1_macro;
+            let Some((val_f1, _)) = val_pick else { return Ok(Verdict::CONTINUE) };
+            if val_f1 > best_validation_f1 {
+                best_validation_f1 = val_f1;
                 since_gain = 0;
             } else {
                 since_gain += 1;
@@ -277,7 +316,7 @@ pub fn evaluate_shared(
                 Some(p) if since_gain >= p => Flow::Stop,
                 _ => Flow::Continue,
             };
-            Ok(Verdict { flow, validation_f1: Some(v.best.f1_macro) })
+            Ok(Verdict { flow, validation_f1: Some(val_f1) })
         };
         fitter.fit(setting, &train, fold.fold, &mut sink)?;
         for (rows, b) in per_fold.iter_mut().zip(best) {
@@ -306,7 +345,7 @@ pub fn evaluate_shared(
     let rows = protocols
         .iter()
         .zip(per_fold)
-        .map(|(&protocol, scores)| PaperRow::from_folds(table, setting.name(), &fitter.name(), protocol, scores))
+        .map(|(&protocol, scores)| PaperRow::from_folds(table, setting.name(), &row_model_name(&fitter.name(), protocol, opts), protocol, scores))
         .collect();
     Ok(Evaluated { rows, curves, elapsed_s: started.elapsed().as_secs_f64(), shared: validating && protocols.len() > 1 })
 }
