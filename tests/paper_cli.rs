@@ -111,3 +111,33 @@ fn paper_adds_a_synthetic_pretrained_row_and_its_paired_difference() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("no .mcap episodes") && stderr(&o).contains("empty"), "{}", stderr(&o));
 }
+
+#[test]
+fn paper_blends_on_the_grouped_table_under_an_fpp_bound() {
+    let Some(data) = require::real_data() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "paper", "--data", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(),
+        "--models", "blend", "--settings", "lane", "--epochs", "25", "--max-folds", "1", "--max-fpp", "0.2",
+        "--no-published", "--no-baselines", "--no-random",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("paper.json")).unwrap()).unwrap();
+    assert_eq!(json["meta"]["max_fpp"], 0.2);
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["table"], "grouped");
+    assert_eq!(rows[0]["model"], "blend (val fpp <= 0.20)");
+    let candidate = rows[0]["per_fold"][0]["candidate"].as_str().unwrap();
+    assert!(["f-rnn-el epoch", "tcn+ hidden", "blend "].iter().any(|p| candidate.starts_with(p)), "{candidate}");
+    // Every member checkpoint and the three blends were candidates.
+    let curve = json["meta"]["timing"][0]["curves"][0].as_array().unwrap();
+    let labels: Vec<&str> = curve.iter().map(|c| c["candidate"].as_str().unwrap()).collect();
+    assert_eq!(labels.iter().filter(|l| l.starts_with("blend ")).count(), 3, "{labels:?}");
+    assert!(labels.iter().any(|l| l.starts_with("f-rnn-el epoch")) && labels.iter().any(|l| l.starts_with("tcn+ hidden")), "{labels:?}");
+
+    let bad = run(&["paper", "--data", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--max-fpp", "1.5"]);
+    assert!(!bad.status.success());
+    assert!(stderr(&bad).contains("false-positive rate in [0, 1]"), "{}", stderr(&bad));
+}
