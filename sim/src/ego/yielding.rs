@@ -42,19 +42,22 @@ impl JunctionYield {
     /// it must yield at, or none.
     pub fn cap_ms(&self, foes: &[JunctionFoe], ego_speed_ms: f64, following: &SafeFollowing) -> Option<f64> {
         foes.iter()
-            .filter(|f| self.must_wait_for(f, ego_speed_ms))
+            .filter(|f| self.must_wait_for(f, ego_speed_ms, following.margin_m))
             .map(|f| following.safe_speed_ms(f.ego_dist_m, 0.0))
             .min_by(f64::total_cmp)
     }
 
-    fn must_wait_for(&self, f: &JunctionFoe, ego_speed_ms: f64) -> bool {
+    /// `stop_short_m`: the gap the ego stops short of the conflict by (the
+    /// safe-following margin); a conflict nearer than that is one it can
+    /// no longer stop for.
+    fn must_wait_for(&self, f: &JunctionFoe, ego_speed_ms: f64, stop_short_m: f64) -> bool {
         // Only the foe with the right of way over the ego; where both or
         // neither must yield, waiting could hold both for ever.
         if !f.ego_yields || f.foe_yields || f.foe_exit_dist_m <= 0.0 || f.ego_dist_m <= 0.0 {
             return false;
         }
         let stop_m = ego_speed_ms * ego_speed_ms / (2.0 * self.max_decel_ms2);
-        if stop_m >= f.ego_dist_m - following_margin_m() {
+        if stop_m >= f.ego_dist_m - stop_short_m {
             return false;
         }
         let foe_arrives_s = self.time_to_cover_s(f.foe_dist_m.max(0.0), f.foe_speed_ms.max(0.0));
@@ -67,12 +70,6 @@ impl JunctionYield {
         let a = self.foe_accel_ms2;
         ((v_ms * v_ms + 2.0 * a * d_m).sqrt() - v_ms) / a
     }
-}
-
-/// The gap the ego stops short of the conflict by (the safe-following
-/// margin): a conflict nearer than that is one it can no longer stop for.
-fn following_margin_m() -> f64 {
-    SafeFollowing::default().margin_m
 }
 
 #[cfg(test)]
