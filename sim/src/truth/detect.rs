@@ -51,6 +51,9 @@ const MAX_HEADING_OFF_RAD: f64 = 1.0;
 /// A crossing the car undoes within this long is a match flicker, no
 /// lane change.
 const FLICKER_S: f64 = 1.0;
+/// A lane crossed in a turn's junction and undone within this long after
+/// the turn is the turn swinging wide or cutting in, no lane change.
+const TURN_SWING_S: f64 = 4.0;
 
 /// One frame of the ego's motion, as `/ego/state` records it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -179,6 +182,7 @@ pub fn detect(net: &RoadNet, track: &[TrackPoint]) -> Vec<Detected> {
         last_normal = Some((k, pl.lane));
     }
     drop_flickers(&mut out, track);
+    drop_turn_swings(&mut out, track);
     out.sort_by_key(|d| d.start_frame);
     out
 }
@@ -320,6 +324,40 @@ fn drop_flickers(events: &mut Vec<Detected>, track: &[TrackPoint]) {
                 gone[x] = true;
                 gone[y] = true;
             }
+        }
+    }
+    let mut k = 0;
+    events.retain(|_| {
+        k += 1;
+        !gone[k - 1]
+    });
+}
+
+/// A turn too tight for the car to hold its lane (the town network's
+/// 7 m right turn onto `30`, at 3 m/s) leaves it on the next lane over at
+/// the junction's exit, and it moves back within seconds: the crossing in
+/// the junction and the move back are the turn's, not two lane changes
+/// (town, dense traffic, seeds 41 and 44).
+fn drop_turn_swings(events: &mut Vec<Detected>, track: &[TrackPoint]) {
+    let is_change = |m: Maneuver| matches!(m, Maneuver::LChange | Maneuver::RChange);
+    let mut gone = vec![false; events.len()];
+    for t in events.iter().filter(|e| matches!(e.maneuver, Maneuver::LTurn | Maneuver::RTurn)) {
+        let across = (0..events.len()).find(|&x| {
+            let c = &events[x];
+            !gone[x] && is_change(c.maneuver) && (t.start_frame..=t.key_frame).contains(&c.key_frame)
+        });
+        let Some(x) = across else { continue };
+        let back = (0..events.len()).find(|&y| {
+            let c = &events[y];
+            !gone[y]
+                && is_change(c.maneuver)
+                && c.maneuver != events[x].maneuver
+                && c.key_frame > t.key_frame
+                && track[c.key_frame].time_s - track[t.key_frame].time_s < TURN_SWING_S
+        });
+        if let Some(y) = back {
+            gone[x] = true;
+            gone[y] = true;
         }
     }
     let mut k = 0;

@@ -194,6 +194,31 @@ fn a_turn_through_a_junction_is_a_turn_and_a_straight_junction_is_nothing() {
     assert!(d[0].key_frame > d[0].start_frame);
 }
 
+/// Along the right lane's path, onto the left lane over the turn's arc
+/// (s 290-313) and back onto the right lane from `back_s` over 20 m; none
+/// if `back_s` is past the end.
+fn swing_in_the_turn(back_s: f64) -> impl Fn(f64) -> f64 {
+    move |s| {
+        let over = 3.2 * ((s - 290.0) / 23.0).clamp(0.0, 1.0);
+        let tau = ((s - back_s) / 20.0).clamp(0.0, 1.0);
+        over * (1.0 - 0.5 * (1.0 - (std::f64::consts::PI * tau).cos()))
+    }
+}
+
+#[test]
+fn a_lane_crossed_in_a_turn_and_regained_just_after_is_the_turns() {
+    let track = drive(&right_lane_path(), 8.0, swing_in_the_turn(318.0));
+    let d = detect(&road(), &track);
+    let kinds: Vec<Maneuver> = d.iter().map(|x| x.maneuver).collect();
+    assert_eq!(kinds, vec![Maneuver::LTurn], "{d:?}");
+    // Regained much later, the move back is a lane change of its own, and
+    // so is the crossing in the junction.
+    let track = drive(&right_lane_path(), 8.0, swing_in_the_turn(400.0));
+    let kinds: Vec<Maneuver> = detect(&road(), &track).iter().map(|x| x.maneuver).collect();
+    assert_eq!(kinds.iter().filter(|m| **m == Maneuver::LTurn).count(), 1, "{kinds:?}");
+    assert!(kinds.contains(&Maneuver::LChange) && kinds.contains(&Maneuver::RChange), "{kinds:?}");
+}
+
 #[test]
 fn a_bend_of_one_road_is_no_turn() {
     let mut bend = vec![[0.0, 500.0]];
