@@ -79,6 +79,60 @@ fn scripted_maneuvers_are_labelled_within_0_2_s() {
     }
 }
 
+/// A one-lane signalised grid, no traffic: the ego drives north from A
+/// stop on `C0C1` straight through `C1`, whose light is red for it from the
+/// start until 27 s (then amber for the crossing street, and green for the
+/// ego at 30 s: the plan netconvert writes for this layout, offset 30 s).
+const RED_LIGHT: &str = r#"
+name = "red-light"
+seed = 1
+duration_s = 45
+[network]
+kind = "grid"
+grid_size = 5
+grid_block_m = 300
+grid_lanes = 1
+grid_speed_kmh = 50
+grid_traffic_lights = true
+[traffic]
+random_trips_per_hour = 0
+[ego]
+route = ["C0C1"]
+start_lane = 0
+start_pos_m = 10
+start_speed_kmh = 45
+policy = "script"
+[ego.speed_wander]
+sd_ms = 2.5
+tau_s = 5.0
+"#;
+
+/// SUMO's target does not stop a `moveToXY` ego at a red light: b4c's
+/// driver does. And a wandering driver's speed moves on a free road, and
+/// picks up briskly, not by SUMO's one-step ramp (0.24 m/s^2).
+#[test]
+fn the_ego_waits_at_a_red_light_and_keeps_a_speed_of_its_own() {
+    let Some(env) = sumo_env() else { return };
+    let _lock = SUMO_LOCK.lock().unwrap_or_else(|p| p.into_inner());
+    let work = tempfile::tempdir().expect("tempdir");
+    let sc = Scenario::parse(RED_LIGHT, "red-light.toml").expect("scenario");
+    let r = run::run(&env, &sc, &RunOptions::new(work.path())).expect("run");
+    let entered_s = r.frames.iter().find(|f| f.lane_id.starts_with(":C1")).map(|f| f.time_s).expect("the ego crosses C1");
+    assert!(entered_s >= 29.5, "entered C1 at {entered_s} s, on red");
+    let stood = r.frames.iter().filter(|f| f.lane_id.starts_with("C0C1") && f.speed_ms < 0.2).count();
+    assert!(stood >= 100, "stood {stood} frames before the light");
+    assert!(r.summary.collisions.is_empty(), "{:?}", r.summary.collisions);
+    // Before the light: the desired speed drifts.
+    let free: Vec<f64> = r.frames.iter().filter(|f| f.time_s < 8.0).map(|f| f.speed_ms).collect();
+    let mean = free.iter().sum::<f64>() / free.len() as f64;
+    let sd = (free.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / free.len() as f64).sqrt();
+    assert!(sd > 0.2, "speed sd {sd} m/s over the first 8 s");
+    // After it: from a stop at a driver's pace.
+    let after: Vec<&sim::record::EgoFrame> = r.frames.iter().filter(|f| f.time_s > entered_s && f.time_s < entered_s + 4.0).collect();
+    let gained = after.last().map_or(0.0, |f| f.speed_ms) - after.first().map_or(0.0, |f| f.speed_ms);
+    assert!(gained / 4.0 > 0.8, "{gained} m/s gained in 4 s from the light");
+}
+
 #[test]
 fn simulated_runs() {
     let Some(env) = sumo_env() else { return };

@@ -1,12 +1,15 @@
 //! The ego car: its rapier body, the controller that steers it, the
-//! stepper that runs the body on a thread of its own, the safe-following
-//! cap on SUMO's target speed, the room beside it for a lane change, and the driver's decisions (route, lane
-//! changes, turns) that the body carries out.
+//! stepper that runs the body on a thread of its own, the drift of the
+//! driver's desired speed, the safe-following cap on SUMO's target speed,
+//! the room beside it for a lane change, and the driver's decisions (route,
+//! lane changes, turns) that the body carries out.
 
 pub mod beside;
 pub mod body;
 pub mod controller;
+pub mod cruise;
 pub mod driver;
 pub mod following;
+pub mod signals;
 pub mod stepper;
 pub mod yielding;

@@ -11,6 +11,11 @@ use crate::scenario::Scenario;
 
 /// The ego's SUMO type: the body's size, no dawdling.
 pub const EGO_TYPE: &str = "ego";
+/// The ego type's acceleration (m/s^2): SUMO's free target is the ego's
+/// speed plus one step of it.
+pub const EGO_ACCEL_MS2: f64 = 3.0;
+/// The ego type's top speed (m/s).
+pub const EGO_MAX_SPEED_MS: f64 = 50.0;
 
 fn reachable(net: &RoadNet, from: usize) -> Vec<bool> {
     let mut seen = vec![false; net.edges.len()];
@@ -36,7 +41,7 @@ pub fn routes_xml(sc: &Scenario, net: &RoadNet, car_length_m: f64, car_width_m: 
     let mut s = String::from("<routes>\n");
     let _ = writeln!(
         s,
-        "  <vType id=\"{EGO_TYPE}\" length=\"{car_length_m}\" width=\"{car_width_m}\" accel=\"3.0\" decel=\"6.0\" sigma=\"0\" actionStepLength=\"0.04\" maxSpeed=\"50\" color=\"0,128,255\"/>"
+        "  <vType id=\"{EGO_TYPE}\" length=\"{car_length_m}\" width=\"{car_width_m}\" accel=\"{EGO_ACCEL_MS2:.1}\" decel=\"6.0\" sigma=\"0\" actionStepLength=\"0.04\" maxSpeed=\"{EGO_MAX_SPEED_MS:.0}\" color=\"0,128,255\"/>"
     );
     let _ = writeln!(s, "  <vType id=\"car\" accel=\"2.6\" decel=\"4.5\" sigma=\"0.5\" speedDev=\"0.1\"/>");
     let edge = |id: &str| {

@@ -13,10 +13,12 @@ use super::stage::{Stage, Timers};
 use super::{removed, EGO_ID, EGO_MATCH_THRESHOLD_M, MAKE_ROOM_MS};
 use crate::ego::body::{CarParams, EgoBody, EgoState};
 use crate::ego::controller::{Controller, Reference};
+use crate::ego::cruise::{sumo_allows, Cruise};
 use crate::ego::beside::{Beside, Seen, Side};
 use crate::ego::driver::Driver;
 use crate::ego::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::ego::stepper::{Stepper, StepperStopped};
+use crate::ego::signals::SignalStop;
 use crate::ego::yielding::JunctionYield;
 use crate::error::SimError;
 use crate::record::{EgoFrame, EgoTrack, Neighbour, TrackWriter};
@@ -31,6 +33,7 @@ pub(super) struct Fixed<'a> {
     pub controller: Controller,
     pub following: SafeFollowing,
     pub junction_yield: JunctionYield,
+    pub signal_stop: SignalStop,
     /// The network has a geo projection of its own.
     pub geo: bool,
 }
@@ -99,6 +102,7 @@ pub(super) fn drive_frames(
     n_frames: usize,
     track: TrackWriter,
     threaded: bool,
+    mut cruise: Option<Cruise>,
     timers: &mut Timers,
 ) -> Result<Drove, SimError> {
     let mut drove = Driving { track, outside: Vec::with_capacity(n_frames + 1), tally: Tally::default() };
@@ -120,8 +124,11 @@ pub(super) fn drive_frames(
             if k == n_frames || driver.route_ended {
                 break;
             }
+            if let Some(c) = cruise.as_mut() {
+                timers.time(Stage::SumoRead, || wander(sumo, c, fixed.net, driver)).map_err(|e| removed(t, e))?;
+            }
             let advice = timers.time(Stage::SumoRead, || sumo_read(sumo, driver, &st, &fixed.params)).map_err(|e| removed(t, e))?;
-            target_speed = timers.time(Stage::Driver, || decide(fixed, driver, &mut leader_watch, &drove.track, &st, t, advice));
+            target_speed = timers.time(Stage::Driver, || decide(fixed, driver, &mut leader_watch, &drove.track, &st, t, advice, cruise.as_ref()));
             send_route(sumo, driver, fixed.net).map_err(|e| removed(t, e))?;
             let next = timers.time(Stage::Physics, || physics(fixed, &mut stepper, ahead.take(), driver, &st, t, target_speed))?;
             commanded_front = timers.time(Stage::Couple, || couple(sumo, fixed, driver, &next)).map_err(|e| removed(t, e))?;
@@ -135,6 +142,13 @@ pub(super) fn drive_frames(
     Ok(Drove { track: track.finish()?, outside, tally })
 }
 
+/// The driver's desired speed drifts a frame on (see [`Cruise`]), on the
+/// limit of the lane the driver is on or last left.
+fn wander(sumo: &mut Sumo, cruise: &mut Cruise, net: &RoadNet, driver: &Driver) -> Result<(), SumoError> {
+    cruise.step(STEP_S);
+    sumo.set_speed_factor(EGO_ID, cruise.speed_factor(net.lanes[driver.lane].speed_ms))
+}
+
 /// `sumo_read`: SUMO's target speed for its ego and, on a lane (not in a
 /// junction), its lane-change wishes.
 fn sumo_read(sumo: &mut Sumo, driver: &Driver, st: &EgoState, params: &CarParams) -> Result<Advice, SumoError> {
@@ -142,9 +156,12 @@ fn sumo_read(sumo: &mut Sumo, driver: &Driver, st: &EgoState, params: &CarParams
     sumo.advice(EGO_ID, on_lane)
 }
 
-/// `driver`: SUMO's target speed capped by the safe speed for the leader
-/// the last frame saw, then the driver's decisions; returns the target
-/// speed the body follows (lowered while the driver makes room).
+/// `driver`: SUMO's target speed (or, for a driver keeping a speed of
+/// their own, their free acceleration where SUMO's target is free) capped
+/// by the safe speed for the leader the last frame saw, then the driver's
+/// decisions; returns the target speed the body follows (lowered while
+/// the driver makes room).
+#[allow(clippy::too_many_arguments)]
 fn decide(
     fixed: &Fixed<'_>,
     driver: &mut Driver,
@@ -153,6 +170,7 @@ fn decide(
     st: &EgoState,
     t: f64,
     advice: Advice,
+    cruise: Option<&Cruise>,
 ) -> f64 {
     let last = track.back(0);
     let before = track.back(LOOK_BACK_FRAMES);
@@ -182,8 +200,22 @@ fn decide(
     });
     let entering_cap = leader_watch.entering.cap_ms(&fixed.following, sighting(entering), STEP_S);
     let yield_cap = fixed.junction_yield.cap_ms(&advice.junction_foes, st.speed_ms, &fixed.following);
-    let cap = [cap, entering_cap, yield_cap].into_iter().flatten().min_by(f64::total_cmp);
-    let mut target_speed = cap.map_or(advice.speed_ms, |c| advice.speed_ms.min(c));
+    let signal_cap = fixed.signal_stop.cap_ms(advice.next_signal, st.speed_ms);
+    let cap = [cap, entering_cap, yield_cap, signal_cap].into_iter().flatten().min_by(f64::total_cmp);
+    let wanted = match cruise {
+        Some(c) => {
+            let desired_ms = c.desired_ms(fixed.net.lanes[driver.lane].speed_ms);
+            let own_ms2 = c.free_accel_ms2(st.speed_ms, desired_ms);
+            if sumo_allows(advice.speed_ms, advice.ego_speed_ms, own_ms2, STEP_S) {
+                // The controller's speed gain turns this back into the acceleration.
+                st.speed_ms + own_ms2 / fixed.controller.gain_speed
+            } else {
+                advice.speed_ms
+            }
+        }
+        None => advice.speed_ms,
+    };
+    let mut target_speed = cap.map_or(wanted, |c| wanted.min(c));
     let p = &fixed.params;
     let front_axle = [st.xy[0] + p.lf_m * st.heading_rad.cos(), st.xy[1] + p.lf_m * st.heading_rad.sin()];
     let s_front = driver.path.project(front_axle).s;

@@ -124,6 +124,12 @@ impl RoadKind {
 /// fits in a block and a scripted turn comes within its slot.
 const BLOCK_DRIVE_S: f64 = 22.0;
 const BLOCK_M: (f64, f64) = (250.0, 800.0);
+/// Share of street drives (not the fast roads) whose junctions are
+/// signalised: real turns often wait. Of the known-speed turn windows a
+/// quarter are under 5 km/h (29 % of left turns, 24 % of right turns), and
+/// half the left-turn events average under 12 km/h over their 6 s; through
+/// priority junctions alone no generated turn fell below 22 km/h.
+const SIGNALISED_SHARE: f64 = 0.7;
 /// Fastest street a drive scripts turns on: the real turns are on streets.
 const TURN_MAX_SPEED_KMH: f64 = 70.0;
 /// Share of real events whose speed is unknown over the whole event (the
@@ -311,6 +317,7 @@ fn draw_road(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &mut S
     sc.network.grid_size = kind.grid_size();
     sc.ego.start_lane = rng.below(lanes as usize) as u32;
     sc.ego.start_speed_kmh = (0.9 * speed_kmh).round();
+    sc.network.grid_traffic_lights = kind != RoadKind::Fast && rng.uniform() < SIGNALISED_SHARE;
 }
 
 /// A script making `needs` of each maneuver (plus straight stretches for

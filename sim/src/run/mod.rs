@@ -46,8 +46,10 @@ use crate::driver::{InsideStream, InsideTrace};
 use crate::head::HeadPose;
 use crate::ego::body::CarParams;
 use crate::ego::controller::Controller;
+use crate::ego::cruise::Cruise;
 use crate::ego::driver::{Driver, Intention};
 use crate::ego::following::SafeFollowing;
+use crate::ego::signals::SignalStop;
 use crate::ego::yielding::JunctionYield;
 use crate::error::SimError;
 use crate::driver::DriverProfile;
@@ -160,13 +162,14 @@ fn drive(
 ) -> Result<RunOutput, SimError> {
     let net = &prep.net;
     let started = Instant::now();
-    let sumo = start::start_sumo(env, opts, prep)?;
+    let mut sumo = start::start_sumo(env, opts, prep)?;
+    start::start_signals(&mut sumo, sc)?;
     let sumo_version = sumo.version_label().to_string();
     let mut driver = Driver::new(&sc.ego, net, prep.route.clone(), prep.start_lane, sc.seed);
     let start::Started { mut sumo, body, front, departed } = start::insert_ego(sumo, sc, net, &driver, params)?;
     timers.add(Stage::Start, started.elapsed());
 
-    let fixed = Fixed { net, params, controller: Controller::default(), following: SafeFollowing::default(), junction_yield: JunctionYield::default(), geo: net.projection != "!" };
+    let fixed = Fixed { net, params, controller: Controller::default(), following: SafeFollowing::default(), junction_yield: JunctionYield::default(), signal_stop: SignalStop::default(), geo: net.projection != "!" };
     let n_frames = (sc.duration_s / STEP_S).round() as usize;
     let threaded = opts.body_thread && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
     // A caller that wants the frames gets them held; otherwise they go to
@@ -177,7 +180,11 @@ fn drive(
         let dir = prep.routes_file.parent().unwrap_or(&opts.work_dir);
         TrackWriter::spilled(dir, n_frames + 1, frame::LOOK_BACK_FRAMES)?
     };
-    let Drove { track, outside, mut tally } = frame::drive_frames(&fixed, &mut sumo, &mut driver, body, front, n_frames, track, threaded, &mut timers)?;
+    let cruise = match sc.ego.speed_wander {
+        Some(w) => Some(Cruise::new(w, sumo.vehicle_speed_factor(EGO_ID)?, sc.seed)),
+        None => None,
+    };
+    let Drove { track, outside, mut tally } = frame::drive_frames(&fixed, &mut sumo, &mut driver, body, front, n_frames, track, threaded, cruise, &mut timers)?;
     tally.departed += departed;
     timers.time(Stage::Start, || sumo.close())?;
 

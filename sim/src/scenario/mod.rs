@@ -14,6 +14,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Deserializer, Serialize};
 
+use crate::ego::cruise::WanderSpec;
+
 /// `scenarios/default.toml`, run when no scenario is given.
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/default.toml");
 
@@ -153,6 +155,17 @@ pub struct TrafficSpec {
     pub random_trips_per_hour: f64,
     /// Flows between two edges.
     pub flows: Vec<FlowSpec>,
+    /// Each signal starts its plan at a point of its cycle drawn from the
+    /// drive's seed. With the plans of the network file alone, drives of
+    /// one rhythm (a scripted drive's blocks and slots) met the same
+    /// lights in the same phase: six seeds of a city drive, three turns
+    /// each, and not one red light.
+    #[serde(skip_serializing_if = "is_false")]
+    pub signals_random_start: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl Default for TrafficSpec {
@@ -160,6 +173,7 @@ impl Default for TrafficSpec {
         TrafficSpec {
             random_trips_per_hour: 600.0,
             flows: Vec::new(),
+            signals_random_start: false,
         }
     }
 }
@@ -202,6 +216,10 @@ pub struct EgoSpec {
     /// Scripted maneuvers (used by the `script` policy, and on top of the
     /// `sumo` policy's own).
     pub script: Vec<ScriptStep>,
+    /// How the driver's desired speed drifts (`sd_ms`, `tau_s`, `smooth_s`);
+    /// absent: SUMO's steady desired speed.
+    #[serde(deserialize_with = "de_wander", skip_serializing_if = "Option::is_none")]
+    pub speed_wander: Option<WanderSpec>,
 }
 
 impl Default for EgoSpec {
@@ -216,6 +234,7 @@ impl Default for EgoSpec {
             lane_change_s: 4.0,
             turn_share: 0.6,
             script: Vec::new(),
+            speed_wander: None,
         }
     }
 }
@@ -511,6 +530,11 @@ fn de_lane_change<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 fn de_share<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     ranged(d, 0.0, 1.0, "turn_share")
 }
+fn de_wander<'de, D: Deserializer<'de>>(d: D) -> Result<Option<WanderSpec>, D::Error> {
+    let w = WanderSpec::deserialize(d)?;
+    w.check().map_err(serde::de::Error::custom)?;
+    Ok(Some(w))
+}
 fn de_lanes<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
     ranged_u32(d, 1, 6, "a lane count")
 }
@@ -581,6 +605,26 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!((e.line, e.column), (3, 1), "{e}");
+    }
+
+    #[test]
+    fn a_speed_wander_and_random_signals_parse_round_trip_and_are_checked() {
+        let text = "[traffic]\nsignals_random_start = true\n[ego.speed_wander]\nsd_ms = 2.5\ntau_s = 5\n";
+        let sc = Scenario::parse(text, "w.toml").unwrap();
+        assert!(sc.traffic.signals_random_start);
+        let w = sc.ego.speed_wander.expect("wander");
+        assert_eq!((w.sd_ms, w.tau_s, w.smooth_s, w.response_s), (2.5, 5.0, 0.7, 1.2));
+        assert_eq!(Scenario::parse(&sc.to_toml(), "again.toml").unwrap(), sc);
+        // Absent, they stay out of the canonical text (older datasets' scenarios read the same).
+        let plain = Scenario::default_scenario().to_toml();
+        assert!(!plain.contains("speed_wander") && !plain.contains("signals_random_start"), "{plain}");
+        let e = Scenario::parse("name = \"x\"\n[ego.speed_wander]\nsd_ms = -1\ntau_s = 5\n", "bad.toml").unwrap_err();
+        assert_eq!(e.line, 2, "{e}");
+        assert!(e.message.contains("sd_ms"), "{e}");
+        let e = Scenario::parse("[ego.speed_wander]\nsd_ms = 1\n", "short.toml").unwrap_err();
+        assert!(e.message.contains("tau_s"), "{e}");
+        let e = Scenario::parse("[ego.speed_wander]\nsd_ms = 1\ntau_s = 5\nfree_accel_ms2 = 9\n", "fast.toml").unwrap_err();
+        assert!(e.message.contains("free_accel_ms2"), "{e}");
     }
 
     #[test]

@@ -121,12 +121,27 @@ pub struct StepCounts {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Advice {
     pub speed_ms: f64,
+    /// The ego's speed as SUMO has it (from where `moveToXY` put it).
+    pub ego_speed_ms: f64,
+    /// The next signal on the route: distance to its stop line (m) and the
+    /// state of the ego's link there.
+    pub next_signal: Option<SignalAhead>,
     /// Lane-change state bits toward the left and the right.
     pub lane_change: Option<(i32, i32)>,
     /// The vehicles whose paths cross or merge with the ego's in the
     /// junctions ahead (within [`JUNCTION_FOES_WITHIN_M`]), with SUMO's
     /// right of way between them.
     pub junction_foes: Vec<JunctionFoe>,
+}
+
+/// The next signal on the ego's route, as SUMO reports it (`getNextTLS`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SignalAhead {
+    /// From the ego's front to the stop line (m).
+    pub distance_m: f64,
+    /// SUMO's link state letter: `G`/`g` green (major, minor), `y`/`Y`
+    /// amber, `u` red-amber, `r`/`R` red, `s` stop then go, `o`/`O` off.
+    pub state: char,
 }
 
 /// How far ahead along its route the ego looks for junction foes (m).
@@ -314,8 +329,15 @@ impl Sumo {
                     Ok(JunctionFoe { id: foe, ego_dist_m, foe_dist_m, ego_exit_dist_m, foe_exit_dist_m, ego_yields, foe_yields, foe_speed_ms })
                 })
                 .collect::<PyResult<Vec<_>>>()?;
+            let signals: Vec<(String, i32, f64, String)> = d.vehicle_get_next_tls.bind(py).call1((id,))?.extract()?;
+            let next_signal = signals
+                .into_iter()
+                .next()
+                .and_then(|(_, _, distance_m, state)| state.chars().next().map(|state| SignalAhead { distance_m, state }));
             Ok(Advice {
                 speed_ms: d.vehicle_get_speed_without_traci.bind(py).call1((id,))?.extract()?,
+                ego_speed_ms: d.vehicle_get_speed.bind(py).call1((id,))?.extract()?,
+                next_signal,
                 lane_change: if wishes { Some((state(1)?, state(-1)?)) } else { None },
                 junction_foes,
             })
@@ -488,6 +510,52 @@ impl Sumo {
                 .bind(py)
                 .call1((id, edge_id, lane_index, pos.x, pos.y, angle, keep_route, match_threshold_m))
                 .map(drop)
+        })
+    }
+
+    /// The factor on lane speed limits that makes a vehicle's desired speed.
+    pub fn vehicle_speed_factor(&mut self, id: &str) -> Result<f64, SumoError> {
+        self.with(|py, lib| lib.vehicle.bind(py).call_method1("getSpeedFactor", (id,))?.extract())
+    }
+
+    /// Set that factor (called every frame by a wandering driver, hence
+    /// the direct binding).
+    pub fn set_speed_factor(&mut self, id: &str, factor: f64) -> Result<(), SumoError> {
+        self.with(|py, lib| lib.direct.vehicle_set_speed_factor.bind(py).call1((id, factor)).map(drop))
+    }
+
+    /// The signals' ids, each with the durations (s) of its current
+    /// program's phases.
+    pub fn signal_programs(&mut self) -> Result<Vec<(String, Vec<f64>)>, SumoError> {
+        self.with(|py, lib| {
+            let tl = lib.module.bind(py).getattr("trafficlight")?;
+            let ids: Vec<String> = tl.call_method0("getIDList")?.extract()?;
+            ids.into_iter()
+                .map(|id| {
+                    let program: String = tl.call_method1("getProgram", (id.as_str(),))?.extract()?;
+                    let logics = tl.call_method1("getAllProgramLogics", (id.as_str(),))?;
+                    let mut durations = Vec::new();
+                    for logic in logics.try_iter()? {
+                        let logic = logic?;
+                        let logic_id: String = logic.getattr("programID")?.extract()?;
+                        if logic_id == program {
+                            for phase in logic.getattr("phases")?.try_iter()? {
+                                durations.push(phase?.getattr("duration")?.extract()?);
+                            }
+                        }
+                    }
+                    Ok((id, durations))
+                })
+                .collect()
+        })
+    }
+
+    /// Put signal `id` in phase `index` with `remaining_s` of it left.
+    pub fn set_signal_phase(&mut self, id: &str, index: usize, remaining_s: f64) -> Result<(), SumoError> {
+        self.with(|py, lib| {
+            let tl = lib.module.bind(py).getattr("trafficlight")?;
+            tl.call_method1("setPhase", (id, index))?;
+            tl.call_method1("setPhaseDuration", (id, remaining_s)).map(drop)
         })
     }
 

@@ -60,6 +60,8 @@ pub(crate) struct Direct {
     pub vehicle_get_speed: Py<PyAny>,
     pub vehicle_get_lane_change_state: Py<PyAny>,
     pub vehicle_move_to_xy: Py<PyAny>,
+    pub vehicle_set_speed_factor: Py<PyAny>,
+    pub vehicle_get_next_tls: Py<PyAny>,
     pub simulation_get_departed_number: Py<PyAny>,
     pub simulation_get_colliding_vehicles_number: Py<PyAny>,
 }
@@ -223,6 +225,8 @@ fn import(py: Python<'_>, env: &PythonEnv) -> Result<Libsumo, SumoError> {
         vehicle_get_speed: c("vehicle_getSpeed")?,
         vehicle_get_lane_change_state: c("vehicle_getLaneChangeState")?,
         vehicle_move_to_xy: c("vehicle_moveToXY")?,
+        vehicle_set_speed_factor: c("vehicle_setSpeedFactor")?,
+        vehicle_get_next_tls: c("vehicle_getNextTLS")?,
         simulation_get_departed_number: c("simulation_getDepartedNumber")?,
         simulation_get_colliding_vehicles_number: c("simulation_getCollidingVehiclesNumber")?,
     };

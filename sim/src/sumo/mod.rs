@@ -14,7 +14,7 @@ mod preflight;
 mod tools;
 pub mod python_env;
 
-pub use bridge::{Advice, Collision, JunctionFoe, JUNCTION_FOES_WITHIN_M, LonLat, Nearby, Neighbourhood, Preflight, StepCounts, Sumo, VehicleSpec, XY};
+pub use bridge::{Advice, Collision, JunctionFoe, JUNCTION_FOES_WITHIN_M, LonLat, Nearby, Neighbourhood, Preflight, SignalAhead, StepCounts, Sumo, VehicleSpec, XY};
 pub use error::SumoError;
 pub(crate) use error::one_line;
 pub use interpreter::LIBSUMO_VERSION;
