@@ -23,11 +23,30 @@ pub enum PaperModel {
     /// F-RNN-EL and `tcn+` averaged per window, each member's checkpoint
     /// and the weights picked on the validation events.
     Blend,
+    /// `blend` with F-RNN-EL at [`BLEND_PLUS_SEEDS`] seeds, each seed's
+    /// checkpoint picked on the validation events, the seeds weighed as
+    /// one family beside `tcn+`.
+    BlendPlus,
 }
 
-/// The members of `blend`, in training order (F-RNN-EL first, so its
-/// early stop is the one it has alone).
+/// The member families of `blend`, in training order (F-RNN-EL first, so
+/// its early stop is the one it has alone).
 const BLEND_MEMBERS: [PaperModel; 2] = [PaperModel::Rnn(ModelKind::FRnnEl), PaperModel::TcnPlus];
+
+/// F-RNN-EL seeds in `blend+`: its member `k` is seeded `seed + k *
+/// SEED_STRIDE`, so member 0 is the F-RNN-EL row of the same `--seed` and
+/// the members of `--seed 1` and `--seed 2` never share a seed.
+const BLEND_PLUS_SEEDS: usize = 3;
+const SEED_STRIDE: u64 = 1000;
+
+/// The seeds a family of `blend+` trains at: F-RNN-EL at several, `tcn+`
+/// (an ensemble of seeds already) at one.
+fn family_seeds(model: PaperModel, seed: u64) -> Vec<u64> {
+    match model {
+        PaperModel::Rnn(_) => (0..BLEND_PLUS_SEEDS as u64).map(|k| seed.wrapping_add(k * SEED_STRIDE)).collect(),
+        _ => vec![seed],
+    }
+}
 
 /// The TCN's hyper-parameter grid, `(hidden units, learning rate)`: each
 /// point's checkpoints are candidates picked on the validation events.
@@ -43,6 +62,7 @@ impl PaperModel {
             PaperModel::Tcn => "tcn",
             PaperModel::TcnPlus => "tcn+",
             PaperModel::Blend => "blend",
+            PaperModel::BlendPlus => "blend+",
         }
     }
 
@@ -67,9 +87,16 @@ impl PaperModel {
                 let members = if self == PaperModel::TcnPlus { TCN_PLUS_MEMBERS } else { 1 };
                 (epochs.unwrap_or(TcnConfig::new(Setting::All).epochs), members * TCN_GRID.len())
             }
-            PaperModel::Blend => {
+            PaperModel::Blend | PaperModel::BlendPlus => {
                 // In the first member's epochs, the others' work added as runs.
-                let costs: Vec<(usize, usize)> = BLEND_MEMBERS.iter().map(|m| m.cost_epochs(epochs, seed, threads)).collect();
+                let seeds = |m: PaperModel| if self == PaperModel::BlendPlus { family_seeds(m, seed).len() } else { 1 };
+                let costs: Vec<(usize, usize)> = BLEND_MEMBERS
+                    .iter()
+                    .map(|&m| {
+                        let (e, r) = m.cost_epochs(epochs, seed, threads);
+                        (e, r * seeds(m))
+                    })
+                    .collect();
                 let first = costs.first().map_or(1, |c| c.0.max(1));
                 (first, costs.iter().map(|&(e, r)| (e * r).div_ceil(first)).sum())
             }
@@ -95,7 +122,15 @@ impl PaperModel {
             }
             PaperModel::Blend => Box::new(BlendFitter {
                 name: self.name().to_string(),
-                members: BLEND_MEMBERS.iter().map(|m| m.fitter(epochs, seed, threads, patience, on_epoch)).collect(),
+                families: BLEND_MEMBERS.iter().map(|m| vec![m.fitter(epochs, seed, threads, patience, on_epoch)]).collect(),
+                patience,
+            }),
+            PaperModel::BlendPlus => Box::new(BlendFitter {
+                name: self.name().to_string(),
+                families: BLEND_MEMBERS
+                    .iter()
+                    .map(|&m| family_seeds(m, seed).into_iter().map(|s| m.fitter(epochs, s, threads, patience, on_epoch)).collect())
+                    .collect(),
                 patience,
             }),
         }
@@ -116,8 +151,9 @@ impl FromStr for PaperModel {
             "tcn" => Ok(PaperModel::Tcn),
             "tcn+" => Ok(PaperModel::TcnPlus),
             "blend" => Ok(PaperModel::Blend),
+            "blend+" => Ok(PaperModel::BlendPlus),
             _ => s.parse::<ModelKind>().map(PaperModel::Rnn).map_err(|_| {
-                format!("unknown model {s:?}: expected s-rnn, f-rnn-ul, f-rnn-el, f-rnn-el+, tcn, tcn+ or blend")
+                format!("unknown model {s:?}: expected s-rnn, f-rnn-ul, f-rnn-el, f-rnn-el+, tcn, tcn+, blend or blend+")
             }),
         }
     }
@@ -129,9 +165,19 @@ mod tests {
 
     #[test]
     fn names_parse_back() {
-        for m in [PaperModel::Rnn(ModelKind::FRnnEl), PaperModel::Rnn(ModelKind::SRnn), PaperModel::Tcn, PaperModel::TcnPlus, PaperModel::Blend] {
+        for m in [PaperModel::Rnn(ModelKind::FRnnEl), PaperModel::Rnn(ModelKind::SRnn), PaperModel::Tcn, PaperModel::TcnPlus, PaperModel::Blend, PaperModel::BlendPlus] {
             assert_eq!(m.name().parse::<PaperModel>(), Ok(m));
         }
-        assert!("gru".parse::<PaperModel>().unwrap_err().contains("tcn, tcn+ or blend"));
+        assert!("gru".parse::<PaperModel>().unwrap_err().contains("tcn, tcn+, blend or blend+"));
+    }
+
+    #[test]
+    fn blend_plus_seeds_f_rnn_el_apart_from_other_runs_and_tcn_plus_once() {
+        assert_eq!(family_seeds(PaperModel::Rnn(ModelKind::FRnnEl), 1), [1, 1001, 2001]);
+        assert_eq!(family_seeds(PaperModel::Rnn(ModelKind::FRnnEl), 2), [2, 1002, 2002]);
+        assert_eq!(family_seeds(PaperModel::TcnPlus, 2), [2]);
+        let (_, blend_runs) = PaperModel::Blend.cost_epochs(Some(10), 1, 1);
+        let (_, plus_runs) = PaperModel::BlendPlus.cost_epochs(Some(10), 1, 1);
+        assert!(plus_runs > blend_runs, "{plus_runs} runs against {blend_runs}");
     }
 }

@@ -2,8 +2,11 @@
 //! it would alone, its checkpoints handed to the harness as candidates
 //! too; the member's candidate with the best validation F1 is kept, and the
 //! blends of the kept members under a few weightings are the last
-//! candidates. Everything is picked on the validation events, never on the
-//! test fold: members by the F1 the harness reports for them
+//! candidates. Members come in families (one model at several seeds, say):
+//! a weighting weighs families, each split evenly among its members, so a
+//! family's seeds average out its run-to-run variance without outweighing
+//! the other families. Everything is picked on the validation events, never
+//! on the test fold: members by the F1 the harness reports for them
 //! ([`super::Verdict::validation_f1`]), the blend's weights and threshold
 //! by the harness like any candidate.
 
@@ -16,8 +19,9 @@ use crate::train::data::LabelledSequence;
 pub struct BlendFitter<'a> {
     /// The row's name.
     pub name: String,
-    /// The member families, trained in order.
-    pub members: Vec<Box<dyn Fitter + 'a>>,
+    /// The families' members, trained in order (family by family); a
+    /// family is one or more members weighed as one.
+    pub families: Vec<Vec<Box<dyn Fitter + 'a>>>,
     /// Stop a member's training after this many of its own candidates in a
     /// row without a gain in validation F1, as the harness does for a
     /// model alone (the harness's own count runs across members, so a
@@ -25,12 +29,18 @@ pub struct BlendFitter<'a> {
     pub patience: Option<usize>,
 }
 
-/// The member weightings tried: equal, then each member counted twice.
-pub fn weightings(members: usize) -> Vec<Vec<f32>> {
-    let mut out = vec![vec![1.0; members]];
-    if members > 1 {
-        for k in 0..members {
-            out.push((0..members).map(|j| if j == k { 2.0 } else { 1.0 }).collect());
+/// The weightings tried, one weight per member (families in order, each
+/// family's members in order): families equal, then each family counted
+/// twice; a family's weight is split evenly among its members.
+pub fn weightings(family_sizes: &[usize]) -> Vec<Vec<f32>> {
+    let per_member = |family_weights: &[f32]| -> Vec<f32> {
+        family_sizes.iter().zip(family_weights).flat_map(|(&n, &w)| std::iter::repeat_n(w / n.max(1) as f32, n)).collect()
+    };
+    let families = family_sizes.len();
+    let mut out = vec![per_member(&vec![1.0; families])];
+    if families > 1 {
+        for k in 0..families {
+            out.push(per_member(&(0..families).map(|j| if j == k { 2.0 } else { 1.0 }).collect::<Vec<f32>>()));
         }
     }
     out
@@ -49,11 +59,12 @@ impl Fitter for BlendFitter<'_> {
     }
 
     fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError> {
-        if self.members.is_empty() {
-            return Err(PaperError::Fit(format!("{}: a blend without members", self.name)));
+        let family_sizes: Vec<usize> = self.families.iter().map(Vec::len).collect();
+        if family_sizes.is_empty() || family_sizes.contains(&0) {
+            return Err(PaperError::Fit(format!("{}: a blend without members (family sizes {family_sizes:?})", self.name)));
         }
-        let mut kept: Vec<Kept> = Vec::with_capacity(self.members.len());
-        for member in &self.members {
+        let mut kept: Vec<Kept> = Vec::with_capacity(family_sizes.iter().sum());
+        for member in self.families.iter().flatten() {
             let member_name = member.name();
             let mut best: Option<Kept> = None;
             let mut since_gain = 0usize;
@@ -80,7 +91,7 @@ impl Fitter for BlendFitter<'_> {
             kept.push(best.ok_or(PaperError::NoCandidate { fold })?);
         }
         let chosen: Vec<&str> = kept.iter().map(|k| k.label.as_str()).collect();
-        for weights in weightings(kept.len()) {
+        for weights in weightings(&family_sizes) {
             let members = kept
                 .iter()
                 .zip(&weights)
@@ -148,7 +159,7 @@ mod tests {
     }
 
     fn blend(members: Vec<Member>, patience: Option<usize>) -> BlendFitter<'static> {
-        BlendFitter { name: "blend".into(), members: members.into_iter().map(|m| Box::new(m) as Box<dyn Fitter>).collect(), patience }
+        BlendFitter { name: "blend".into(), families: members.into_iter().map(|m| vec![Box::new(m) as Box<dyn Fitter>]).collect(), patience }
     }
 
     /// The validation F1 the harness would report: a's peaks at epoch 2,
@@ -196,8 +207,32 @@ mod tests {
     }
 
     #[test]
-    fn weightings_are_equal_then_each_member_doubled() {
-        assert_eq!(weightings(1), [vec![1.0]]);
-        assert_eq!(weightings(2), [vec![1.0, 1.0], vec![2.0, 1.0], vec![1.0, 2.0]]);
+    fn weightings_are_families_equal_then_each_family_doubled() {
+        assert_eq!(weightings(&[1]), [vec![1.0]]);
+        assert_eq!(weightings(&[1, 1]), [vec![1.0, 1.0], vec![2.0, 1.0], vec![1.0, 2.0]]);
+        // A family of four seeds weighs as one member: each seed a quarter.
+        assert_eq!(weightings(&[4]), [vec![0.25; 4]]);
+        assert_eq!(weightings(&[2, 1]), [vec![0.5, 0.5, 1.0], vec![1.0, 1.0, 1.0], vec![0.5, 0.5, 2.0]]);
+    }
+
+    #[test]
+    fn a_family_of_seeds_is_kept_member_by_member_and_weighed_as_one() {
+        let families = vec![
+            vec![Box::new(Member { name: "a", candidates: 3, keepable: true }) as Box<dyn Fitter>, Box::new(Member { name: "b", candidates: 3, keepable: true })],
+            vec![Box::new(Member { name: "c", candidates: 3, keepable: true }) as Box<dyn Fitter>],
+        ];
+        let f = BlendFitter { name: "blend".into(), families, patience: None };
+        let mut seen = Vec::new();
+        f.fit(Setting::Lane, &[], 1, &mut harness(&mut seen)).unwrap();
+        assert_eq!(
+            seen[9..],
+            [
+                "blend 0.25/0.25/0.50 of a epoch 2 + b epoch 3 + c epoch 1 [blend]",
+                "blend 0.33/0.33/0.33 of a epoch 2 + b epoch 3 + c epoch 1 [blend]",
+                "blend 0.17/0.17/0.67 of a epoch 2 + b epoch 3 + c epoch 1 [blend]",
+            ]
+        );
+        let empty_family = BlendFitter { name: "blend".into(), families: vec![vec![]], patience: None };
+        assert!(empty_family.fit(Setting::Lane, &[], 1, &mut |_, _| Ok(Verdict::CONTINUE)).is_err());
     }
 }
