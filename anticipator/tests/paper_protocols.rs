@@ -109,6 +109,34 @@ fn both_protocols_pick_the_better_candidate_and_summarise_over_folds() {
     assert!(test.iter().any(|e| e.actual == Maneuver::EndAction));
 }
 
+/// The toy's two candidates, the better one only informing the fitter
+/// (as a blend's member checkpoints do).
+struct OnlyWrongMayBePicked;
+
+impl Fitter for OnlyWrongMayBePicked {
+    fn name(&self) -> String {
+        "toy".into()
+    }
+    fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError> {
+        ToyFitter.fit(setting, train, fold, sink)
+    }
+    fn may_pick(&self, candidate: &str) -> bool {
+        candidate == "wrong"
+    }
+}
+
+#[test]
+fn a_candidate_the_fitter_does_not_offer_as_a_pick_is_scored_but_never_picked() {
+    let classes = Setting::Lane.classes();
+    let test: Vec<Event> = (0..9).map(|e| Event { features: vec![vec![0.0, (e % 3 + 1) as f32]; 5], actual: classes[e % 3] }).collect();
+    let folds = vec![FoldData { fold: 1, train: augmented(30), test, train_drives: None }];
+    for protocol in [Protocol::Reference, Protocol::Validation] {
+        let row = evaluate(&OnlyWrongMayBePicked, Setting::Lane, "grouped", &folds, protocol, 0.2, 1).unwrap();
+        assert_eq!(row.per_fold[0].candidate, "wrong", "{protocol:?}");
+        assert!(row.f1.mean < 1.0);
+    }
+}
+
 #[test]
 fn standard_error_is_the_sample_std_over_root_n() {
     let m = MeanSe::of(&[1.0, 2.0, 3.0, 4.0]);

@@ -41,7 +41,8 @@ pub struct PaperArgs {
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
     pub plots_from: Option<PathBuf>,
     /// Models, comma-separated (also tcn, tcn+: the causal convolution;
-    /// blend: f-rnn-el and tcn+ averaged)
+    /// blend: f-rnn-el and tcn+ averaged; blend+: the same with f-rnn-el
+    /// at 3 seeds)
     #[arg(long, value_delimiter = ',', default_value = "s-rnn,f-rnn-ul,f-rnn-el,f-rnn-el+")]
     pub models: Vec<PaperModel>,
     /// Published settings, comma-separated

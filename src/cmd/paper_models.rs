@@ -25,7 +25,8 @@ pub enum PaperModel {
     Blend,
     /// `blend` with F-RNN-EL at [`BLEND_PLUS_SEEDS`] seeds, each seed's
     /// checkpoint picked on the validation events, the seeds weighed as
-    /// one family beside `tcn+`.
+    /// one family beside `tcn+`; the row picks one of its blends (each
+    /// family alone among them), never a lone member checkpoint.
     BlendPlus,
 }
 
@@ -124,6 +125,7 @@ impl PaperModel {
                 name: self.name().to_string(),
                 families: BLEND_MEMBERS.iter().map(|m| vec![m.fitter(epochs, seed, threads, patience, on_epoch)]).collect(),
                 patience,
+                blends_only: false,
             }),
             PaperModel::BlendPlus => Box::new(BlendFitter {
                 name: self.name().to_string(),
@@ -132,6 +134,7 @@ impl PaperModel {
                     .map(|&m| family_seeds(m, seed).into_iter().map(|s| m.fitter(epochs, s, threads, patience, on_epoch)).collect())
                     .collect(),
                 patience,
+                blends_only: true,
             }),
         }
     }

@@ -27,7 +27,17 @@ pub struct BlendFitter<'a> {
     /// model alone (the harness's own count runs across members, so a
     /// later member would be stopped for not beating an earlier one).
     pub patience: Option<usize>,
+    /// The row's pick is one of the blends, never a member's checkpoint
+    /// (each family alone is then one of the blends): a member hands over
+    /// dozens of checkpoints, and the best of dozens on the same hundred
+    /// validation events is the one that fits them by chance; the blends
+    /// are a handful. Without it every candidate may be picked.
+    pub blends_only: bool,
 }
+
+/// How the blends' labels start; [`Fitter::may_pick`] tells them from the
+/// members' by it (a member's label starts with the member's name).
+const BLEND_LABEL: &str = "blend ";
 
 /// The weightings tried, one weight per member (families in order, each
 /// family's members in order): families equal, then each family counted
@@ -46,6 +56,20 @@ pub fn weightings(family_sizes: &[usize]) -> Vec<Vec<f32>> {
     out
 }
 
+/// [`weightings`], then each family alone (weight 0 for the others), so
+/// that a blend limited to its blends can still pick one family.
+pub fn weightings_with_each_alone(family_sizes: &[usize]) -> Vec<Vec<f32>> {
+    let families = family_sizes.len();
+    let mut out = weightings(family_sizes);
+    if families > 1 {
+        for k in 0..families {
+            let sizes = family_sizes.iter().enumerate();
+            out.push(sizes.flat_map(|(j, &n)| std::iter::repeat_n(if j == k { 1.0 / n.max(1) as f32 } else { 0.0 }, n)).collect());
+        }
+    }
+    out
+}
+
 /// One member's best candidate so far.
 struct Kept {
     label: String,
@@ -58,14 +82,23 @@ impl Fitter for BlendFitter<'_> {
         self.name.clone()
     }
 
+    fn may_pick(&self, candidate: &str) -> bool {
+        !self.blends_only || candidate.starts_with(BLEND_LABEL)
+    }
+
     fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError> {
         let family_sizes: Vec<usize> = self.families.iter().map(Vec::len).collect();
         if family_sizes.is_empty() || family_sizes.contains(&0) {
             return Err(PaperError::Fit(format!("{}: a blend without members (family sizes {family_sizes:?})", self.name)));
         }
         let mut kept: Vec<Kept> = Vec::with_capacity(family_sizes.iter().sum());
-        for member in self.families.iter().flatten() {
-            let member_name = member.name();
+        // A family's members are one model at several seeds: numbered, so
+        // the candidates' labels tell them apart.
+        let numbered = self.families.iter().flat_map(|f| {
+            let several = f.len() > 1;
+            f.iter().enumerate().map(move |(k, m)| (if several { format!("{}[{}]", m.name(), k + 1) } else { m.name() }, m))
+        });
+        for (member_name, member) in numbered {
             let mut best: Option<Kept> = None;
             let mut since_gain = 0usize;
             let mut inner = |label: &str, model: &dyn SequenceModel| -> Result<Verdict, PaperError> {
@@ -90,16 +123,18 @@ impl Fitter for BlendFitter<'_> {
             member.fit(setting, train, fold, &mut inner)?;
             kept.push(best.ok_or(PaperError::NoCandidate { fold })?);
         }
-        let chosen: Vec<&str> = kept.iter().map(|k| k.label.as_str()).collect();
-        for weights in weightings(&family_sizes) {
-            let members = kept
+        let all_weightings = if self.blends_only { weightings_with_each_alone(&family_sizes) } else { weightings(&family_sizes) };
+        for weights in all_weightings {
+            // Members weighted 0 are left out, not stepped for nothing.
+            let weighted: Vec<(&Kept, f32)> = kept.iter().zip(weights).filter(|(_, w)| *w > 0.0).collect();
+            let members = weighted
                 .iter()
-                .zip(&weights)
-                .map(|(k, &w)| k.model.boxed_clone().map(|m| (w, m)).ok_or_else(|| PaperError::Fit(format!("{}: member {} cannot be kept", self.name, k.model.name()))))
+                .map(|(k, w)| k.model.boxed_clone().map(|m| (*w, m)).ok_or_else(|| PaperError::Fit(format!("{}: member {} cannot be kept", self.name, k.model.name()))))
                 .collect::<Result<Vec<_>, _>>()?;
             let blend = Blend::new(&self.name, members).map_err(|e| PaperError::Fit(format!("{}: {e}", self.name)))?;
             let shown: Vec<String> = blend.weights().iter().map(|(_, w)| format!("{w:.2}")).collect();
-            sink(&format!("blend {} of {}", shown.join("/"), chosen.join(" + ")), &blend)?;
+            let chosen: Vec<&str> = weighted.iter().map(|(k, _)| k.label.as_str()).collect();
+            sink(&format!("{BLEND_LABEL}{} of {}", shown.join("/"), chosen.join(" + ")), &blend)?;
         }
         Ok(())
     }
@@ -159,7 +194,7 @@ mod tests {
     }
 
     fn blend(members: Vec<Member>, patience: Option<usize>) -> BlendFitter<'static> {
-        BlendFitter { name: "blend".into(), families: members.into_iter().map(|m| vec![Box::new(m) as Box<dyn Fitter>]).collect(), patience }
+        BlendFitter { name: "blend".into(), families: members.into_iter().map(|m| vec![Box::new(m) as Box<dyn Fitter>]).collect(), patience, blends_only: false }
     }
 
     /// The validation F1 the harness would report: a's peaks at epoch 2,
@@ -169,8 +204,8 @@ mod tests {
         move |label, model| {
             seen.push(format!("{label} [{}]", model.name()));
             let f1 = match label {
-                "a epoch 2" => 0.8,
-                "b epoch 3" => 0.7,
+                "a epoch 2" | "a[1] epoch 2" => 0.8,
+                "b epoch 3" | "b[2] epoch 3" => 0.7,
                 l if l.starts_with("blend") => 0.9,
                 _ => 0.5,
             };
@@ -216,23 +251,44 @@ mod tests {
     }
 
     #[test]
+    fn limited_to_its_blends_a_blend_may_pick_each_family_alone_but_no_member_checkpoint() {
+        assert_eq!(weightings_with_each_alone(&[1]), [vec![1.0]]);
+        assert_eq!(weightings_with_each_alone(&[2, 1])[3..], [vec![0.5, 0.5, 0.0], vec![0.0, 0.0, 1.0]]);
+        let mut f = blend(vec![Member { name: "a", candidates: 3, keepable: true }, Member { name: "b", candidates: 3, keepable: true }], None);
+        f.blends_only = true;
+        let mut seen = Vec::new();
+        f.fit(Setting::Lane, &[], 1, &mut harness(&mut seen)).unwrap();
+        assert_eq!(seen[6..], [
+            "blend 0.50/0.50 of a epoch 2 + b epoch 3 [blend]",
+            "blend 0.67/0.33 of a epoch 2 + b epoch 3 [blend]",
+            "blend 0.33/0.67 of a epoch 2 + b epoch 3 [blend]",
+            "blend 1.00 of a epoch 2 [blend]",
+            "blend 1.00 of b epoch 3 [blend]",
+        ]);
+        assert!(seen[6..].iter().all(|l| f.may_pick(l)));
+        assert!(seen[..6].iter().all(|l| !f.may_pick(l)), "{seen:?}");
+        f.blends_only = false;
+        assert!(f.may_pick("a epoch 2"));
+    }
+
+    #[test]
     fn a_family_of_seeds_is_kept_member_by_member_and_weighed_as_one() {
         let families = vec![
             vec![Box::new(Member { name: "a", candidates: 3, keepable: true }) as Box<dyn Fitter>, Box::new(Member { name: "b", candidates: 3, keepable: true })],
             vec![Box::new(Member { name: "c", candidates: 3, keepable: true }) as Box<dyn Fitter>],
         ];
-        let f = BlendFitter { name: "blend".into(), families, patience: None };
+        let f = BlendFitter { name: "blend".into(), families, patience: None, blends_only: false };
         let mut seen = Vec::new();
         f.fit(Setting::Lane, &[], 1, &mut harness(&mut seen)).unwrap();
         assert_eq!(
             seen[9..],
             [
-                "blend 0.25/0.25/0.50 of a epoch 2 + b epoch 3 + c epoch 1 [blend]",
-                "blend 0.33/0.33/0.33 of a epoch 2 + b epoch 3 + c epoch 1 [blend]",
-                "blend 0.17/0.17/0.67 of a epoch 2 + b epoch 3 + c epoch 1 [blend]",
+                "blend 0.25/0.25/0.50 of a[1] epoch 2 + b[2] epoch 3 + c epoch 1 [blend]",
+                "blend 0.33/0.33/0.33 of a[1] epoch 2 + b[2] epoch 3 + c epoch 1 [blend]",
+                "blend 0.17/0.17/0.67 of a[1] epoch 2 + b[2] epoch 3 + c epoch 1 [blend]",
             ]
         );
-        let empty_family = BlendFitter { name: "blend".into(), families: vec![vec![]], patience: None };
+        let empty_family = BlendFitter { name: "blend".into(), families: vec![vec![]], patience: None, blends_only: false };
         assert!(empty_family.fit(Setting::Lane, &[], 1, &mut |_, _| Ok(Verdict::CONTINUE)).is_err());
     }
 }

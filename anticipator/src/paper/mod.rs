@@ -122,6 +122,13 @@ pub trait Fitter {
     /// (ties in selection go to the earlier candidate), until it runs out
     /// or the sink answers [`Flow::Stop`].
     fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError>;
+    /// Whether `candidate` (a label this fitter handed over) may be the
+    /// row's pick. A fitter whose other candidates only inform its own
+    /// choices (a blend's member checkpoints) says no to those: they are
+    /// still scored, reported in the curves and answered with a verdict.
+    fn may_pick(&self, _candidate: &str) -> bool {
+        true
+    }
 }
 
 fn probs_of(model: &dyn SequenceModel, events: &[Event], set: &'static str) -> Result<Vec<(Vec<Vec<f32>>, crate::episode::Maneuver)>, PaperError> {
@@ -293,7 +300,8 @@ pub fn evaluate_shared(
                 validation_f1: val_pick.map(|p| p.0),
                 test_f1: test_sweep.best.f1_macro,
             });
-            for (slot, &protocol) in best.iter_mut().zip(protocols) {
+            let eligible = fitter.may_pick(label);
+            for (slot, &protocol) in best.iter_mut().zip(protocols).filter(|_| eligible) {
                 let (sel_f1, threshold) = match (protocol, val_pick) {
                     (Protocol::Validation, Some(pick)) => pick,
                     _ => (test_sweep.best.f1_macro, test_sweep.best.threshold),
