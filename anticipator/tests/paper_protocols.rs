@@ -165,9 +165,28 @@ fn a_bounded_validation_row_is_named_for_its_bound() {
     let classes = Setting::Lane.classes();
     let test: Vec<Event> = (0..9).map(|e| Event { features: vec![vec![0.0, (e % 3 + 1) as f32]; 5], actual: classes[e % 3] }).collect();
     let folds: Vec<FoldData> = (1..=2).map(|fold| FoldData { fold, train: augmented(30), test: test.clone(), train_drives: None }).collect();
-    let opts = EvalOptions { validation_fraction: 0.2, seed: 1, patience: None, max_fpp: Some(0.2) };
+    let opts = EvalOptions { validation_fraction: 0.2, seed: 1, patience: None, max_fpp: Some(0.2), min_ttm_s: None };
     let e = evaluate_shared(&ToyFitter, Setting::Lane, "published", &folds, &[Protocol::Reference, Protocol::Validation], &opts, &mut |_| {}).unwrap();
     assert_eq!(e.rows[0].model, "toy");
     assert_eq!(e.rows[1].model, "toy (val fpp <= 0.20)");
     assert!(e.rows[1].per_fold.iter().all(|f| f.candidate == "right"));
+    let both = EvalOptions { min_ttm_s: Some(3.0), ..opts };
+    assert_eq!(anticipator::paper::row_model_name("toy", Protocol::Validation, &both), "toy (val fpp <= 0.20, ttm >= 3.0 s)");
+    let ttm_only = EvalOptions { max_fpp: None, ..both };
+    assert_eq!(anticipator::paper::row_model_name("toy", Protocol::Validation, &ttm_only), "toy (val ttm >= 3.0 s)");
+    assert_eq!(anticipator::paper::row_model_name("toy", Protocol::Reference, &ttm_only), "toy");
+}
+
+#[test]
+fn bounds_on_fpp_and_ttm_pick_the_best_f1_within_both_else_by_fpp_alone() {
+    use anticipator::paper::bounded_pick;
+    let with_ttm = |threshold, f1, fpp, ttm_s| anticipator::scoring::SweepPoint { ttm_s, ..point(threshold, f1, fpp) };
+    let curve = [with_ttm(0.2, 0.80, 0.40, 3.6), with_ttm(0.4, 0.78, 0.18, 2.9), with_ttm(0.6, 0.74, 0.15, 3.1), with_ttm(0.8, 0.60, 0.05, 2.0)];
+    assert_eq!(bounded_pick(&curve, Some(0.2), Some(3.0)).unwrap().threshold, 0.6, "the TTM bound rules out 0.4");
+    assert_eq!(bounded_pick(&curve, Some(0.2), None).unwrap().threshold, 0.4);
+    assert_eq!(bounded_pick(&curve, None, Some(3.0)).unwrap().threshold, 0.2);
+    assert_eq!(bounded_pick(&curve, None, None).unwrap().threshold, 0.2);
+    assert_eq!(bounded_pick(&curve, Some(0.2), Some(4.0)).unwrap().threshold, 0.4, "none within both: fpp alone decides");
+    assert_eq!(bounded_pick(&curve, None, Some(4.0)).unwrap().threshold, 0.2, "none within: the best F1");
+    assert!(bounded_pick(&[], Some(0.2), Some(3.0)).is_none());
 }

@@ -83,6 +83,12 @@ pub struct PaperArgs {
     /// BOUND)"
     #[arg(long, value_name = "BOUND", value_parser = parse_max_fpp)]
     pub max_fpp: Option<f64>,
+    /// Under the validation protocol, also keep only thresholds whose TTM
+    /// on the validation events is at least SECONDS (with --max-fpp: when
+    /// no threshold meets both, the fpp bound alone decides); the rows are
+    /// named "<model> (val ... ttm >= SECONDS s)"
+    #[arg(long, value_name = "SECONDS", value_parser = parse_min_ttm)]
+    pub min_ttm: Option<f64>,
     /// Settings of the random event-level split's table (fixed-horizon
     /// metrics beside the later works', which split this way; it leaks
     /// drives), comma-separated
@@ -138,6 +144,13 @@ fn parse_max_fpp(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
         _ => Err(format!("expected a false-positive rate in [0, 1], got {text:?}")),
+    }
+}
+
+fn parse_min_ttm(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("expected a time-to-maneuver in seconds, at least 0, got {text:?}")),
     }
 }
 
@@ -425,6 +438,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             "epochs": epochs_per_run,
             "patience": a.patience,
             "max_fpp": a.max_fpp,
+            "min_ttm_s": a.min_ttm,
             "validation_fraction": a.validation_fraction,
             "threads": a.threads,
             "elapsed_s": started.elapsed().as_secs_f64(),
@@ -497,7 +511,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let pretrain_units = if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.iter().filter_map(|m| m.rnn()).count() } else { 0 };
     bar.set_length(units.iter().map(|(u, f)| u.fold_cost * f.len() as u64).sum::<u64>().max(1));
 
-    let opts = EvalOptions { validation_fraction: a.validation_fraction, seed: a.seed, patience: (a.patience > 0).then_some(a.patience), max_fpp: a.max_fpp };
+    let opts = EvalOptions { validation_fraction: a.validation_fraction, seed: a.seed, patience: (a.patience > 0).then_some(a.patience), max_fpp: a.max_fpp, min_ttm_s: a.min_ttm };
     let mut rows: Vec<PaperRow> = Vec::new();
     let mut done = 0u64;
     for (unit, folds) in &units {

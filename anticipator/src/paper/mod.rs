@@ -166,16 +166,48 @@ pub struct EvalOptions {
     /// `None`: the best F1 at any fpp. The row's name says so
     /// ([`row_model_name`]).
     pub max_fpp: Option<f64>,
+    /// Under [`Protocol::Validation`], also keep only the thresholds whose
+    /// time-to-maneuver on the validation events is at least this many
+    /// seconds ([`bounded_pick`]); the row's name says so.
+    pub min_ttm_s: Option<f64>,
 }
 
 /// The row name of `fitter_name` under `protocol` and `opts`: a bound on
 /// the validation fpp makes another validation row (the reference
 /// protocol ignores it).
 pub fn row_model_name(fitter_name: &str, protocol: Protocol, opts: &EvalOptions) -> String {
-    match (protocol, opts.max_fpp) {
-        (Protocol::Validation, Some(bound)) => format!("{fitter_name} (val fpp <= {bound:.2})"),
+    let mut bounds = Vec::new();
+    if let Some(bound) = opts.max_fpp {
+        bounds.push(format!("fpp <= {bound:.2}"));
+    }
+    if let Some(bound) = opts.min_ttm_s {
+        bounds.push(format!("ttm >= {bound:.1} s"));
+    }
+    match protocol {
+        Protocol::Validation if !bounds.is_empty() => format!("{fitter_name} (val {})", bounds.join(", ")),
         _ => fitter_name.to_string(),
     }
+}
+
+/// The point of a threshold sweep the validation protocol picks under
+/// bounds on fpp and TTM: the highest macro F1 among the points within
+/// both (ties to the earlier point); when none is, the TTM bound is let go
+/// and [`constrained_pick`] decides by fpp alone (a false alarm costs more
+/// than a late warning), or, without an fpp bound, the best F1. `None` for
+/// an empty curve.
+pub fn bounded_pick(curve: &[SweepPoint], max_fpp: Option<f64>, min_ttm_s: Option<f64>) -> Option<&SweepPoint> {
+    let within = |p: &SweepPoint| max_fpp.is_none_or(|b| p.fpp <= b) && min_ttm_s.is_none_or(|b| p.ttm_s >= b);
+    let best_within = curve.iter().filter(|p| within(p)).fold(None::<&SweepPoint>, |b, p| match b {
+        Some(b) if b.f1_macro >= p.f1_macro => Some(b),
+        _ => Some(p),
+    });
+    best_within.or_else(|| match max_fpp {
+        Some(bound) => constrained_pick(curve, bound),
+        None => curve.iter().fold(None::<&SweepPoint>, |b, p| match b {
+            Some(b) if b.f1_macro >= p.f1_macro => Some(b),
+            _ => Some(p),
+        }),
+    })
 }
 
 /// The point of a threshold sweep a bound on fpp picks: the highest macro F1
@@ -228,7 +260,7 @@ pub fn evaluate(
     validation_fraction: f64,
     seed: u64,
 ) -> Result<PaperRow, PaperError> {
-    let opts = EvalOptions { validation_fraction, seed, patience: None, max_fpp: None };
+    let opts = EvalOptions { validation_fraction, seed, patience: None, max_fpp: None, min_ttm_s: None };
     let mut e = evaluate_shared(fitter, setting, table, folds, &[protocol], &opts, &mut |_| {})?;
     e.rows.pop().ok_or(PaperError::NoFolds)
 }
@@ -291,7 +323,8 @@ pub fn evaluate_shared(
                 None => None,
             };
             // The validation protocol's pick for this candidate: (F1, threshold).
-            let val_pick = val_sweep.as_ref().map(|s| match opts.max_fpp.and_then(|bound| constrained_pick(&s.curve, bound)) {
+            let bounded = opts.max_fpp.is_some() || opts.min_ttm_s.is_some();
+            let val_pick = val_sweep.as_ref().map(|s| match bounded.then(|| bounded_pick(&s.curve, opts.max_fpp, opts.min_ttm_s)).flatten() {
                 Some(p) => (p.f1_macro, p.threshold),
                 None => (s.best.f1_macro, s.best.threshold),
             });
