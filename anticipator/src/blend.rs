@@ -85,6 +85,13 @@ impl SequenceModel for Blend {
         self.layout
     }
 
+    /// A copy when every member offers one (a blend of blends keeps its
+    /// members that way).
+    fn boxed_clone(&self) -> Option<Box<dyn SequenceModel>> {
+        let members = self.members.iter().map(|(w, m)| m.boxed_clone().map(|c| (*w, c))).collect::<Option<Vec<_>>>()?;
+        Some(Box::new(Blend { name: self.name.clone(), setting: self.setting, layout: self.layout, members }))
+    }
+
     fn lookahead_windows(&self) -> usize {
         self.members.iter().map(|(_, m)| m.lookahead_windows()).max().unwrap_or(0)
     }

@@ -25,8 +25,9 @@ pub enum PaperModel {
     Blend,
     /// `blend` with F-RNN-EL at [`BLEND_PLUS_SEEDS`] seeds, each seed's
     /// checkpoint picked on the validation events, the seeds weighed as
-    /// one family beside `tcn+`; the row picks one of its blends (each
-    /// family alone among them), never a lone member checkpoint.
+    /// one family beside `tcn+`, each member the average of its
+    /// [`BLEND_PLUS_TOP_K`] best checkpoints; the row picks one of its
+    /// blends (each family alone among them), never a lone checkpoint.
     BlendPlus,
 }
 
@@ -39,6 +40,10 @@ const BLEND_MEMBERS: [PaperModel; 2] = [PaperModel::Rnn(ModelKind::FRnnEl), Pape
 /// the members of `--seed 1` and `--seed 2` never share a seed.
 const BLEND_PLUS_SEEDS: usize = 3;
 const SEED_STRIDE: u64 = 1000;
+
+/// Checkpoints averaged per `blend+` member: its best few on the
+/// validation events rather than its single best.
+const BLEND_PLUS_TOP_K: usize = 3;
 
 /// The seeds a family of `blend+` trains at: F-RNN-EL at several, `tcn+`
 /// (an ensemble of seeds already) at one.
@@ -126,6 +131,7 @@ impl PaperModel {
                 families: BLEND_MEMBERS.iter().map(|m| vec![m.fitter(epochs, seed, threads, patience, on_epoch)]).collect(),
                 patience,
                 blends_only: false,
+                top_k: 1,
             }),
             PaperModel::BlendPlus => Box::new(BlendFitter {
                 name: self.name().to_string(),
@@ -135,6 +141,7 @@ impl PaperModel {
                     .collect(),
                 patience,
                 blends_only: true,
+                top_k: BLEND_PLUS_TOP_K,
             }),
         }
     }

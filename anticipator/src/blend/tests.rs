@@ -96,3 +96,38 @@ fn a_state_of_another_model_is_refused() {
     let mut foreign = leaning("a", 0).zero_state();
     assert!(matches!(b.step(&mut foreign, &windows(1)[0]), Err(StepError::ForeignState { .. })));
 }
+
+/// A [`Leaning`] that offers a copy of itself, as the trained models do.
+#[derive(Clone)]
+struct Keepable(&'static str, usize);
+
+impl SequenceModel for Keepable {
+    fn name(&self) -> &str {
+        self.0
+    }
+    fn setting(&self) -> Setting {
+        Setting::Lane
+    }
+    fn boxed_clone(&self) -> Option<Box<dyn SequenceModel>> {
+        Some(Box::new(self.clone()))
+    }
+    fn zero_state(&self) -> StepState {
+        Leaning { name: self.0, setting: Setting::Lane, shift: self.1, lookahead: 0 }.zero_state()
+    }
+    fn step<'s>(&self, state: &'s mut StepState, window: &[f32]) -> Result<&'s [f32], StepError> {
+        Leaning { name: self.0, setting: Setting::Lane, shift: self.1, lookahead: 0 }.step(state, window)
+    }
+}
+
+#[test]
+fn a_blend_copies_itself_only_when_every_member_does() {
+    let inner = Blend::new("inner", vec![(1.0, Box::new(Keepable("a", 0)) as Box<dyn SequenceModel>), (1.0, Box::new(Keepable("b", 1)))]).unwrap();
+    let copy = inner.boxed_clone().expect("every member offers a copy");
+    let xs = windows(6);
+    assert_eq!(copy.sequence(&xs).unwrap(), inner.sequence(&xs).unwrap());
+    // A blend of blends (a member averaging its best checkpoints) is kept the same way.
+    let outer = Blend::new("outer", vec![(1.0, copy), (1.0, Box::new(Keepable("c", 2)))]).unwrap();
+    assert_eq!(outer.boxed_clone().unwrap().sequence(&xs).unwrap(), outer.sequence(&xs).unwrap());
+    let unkeepable = Blend::new("blend", vec![(1.0, Box::new(Keepable("a", 0)) as Box<dyn SequenceModel>), (1.0, leaning("b", 1))]).unwrap();
+    assert!(unkeepable.boxed_clone().is_none());
+}

@@ -33,6 +33,11 @@ pub struct BlendFitter<'a> {
     /// validation events is the one that fits them by chance; the blends
     /// are a handful. Without it every candidate may be picked.
     pub blends_only: bool,
+    /// Each member is the equal average of its `top_k` checkpoints with
+    /// the best validation F1 (1: its best one alone): neighbouring
+    /// checkpoints disagree where the validation events cannot tell them
+    /// apart, and their average does not bet on one.
+    pub top_k: usize,
 }
 
 /// How the blends' labels start; [`Fitter::may_pick`] tells them from the
@@ -77,6 +82,21 @@ struct Kept {
     model: Box<dyn SequenceModel>,
 }
 
+impl BlendFitter<'_> {
+    /// One member from its best checkpoints: the best alone, or their
+    /// equal average; `None` when there are none.
+    fn average(&self, member_name: &str, mut best: Vec<Kept>) -> Option<Result<Kept, PaperError>> {
+        if best.len() <= 1 {
+            return best.pop().map(Ok);
+        }
+        let labels: Vec<&str> = best.iter().map(|k| k.label.strip_prefix(member_name).unwrap_or(&k.label).trim_start()).collect();
+        let label = format!("{member_name} top {} ({})", best.len(), labels.join(" & "));
+        let validation_f1 = best[0].validation_f1;
+        let models: Vec<(f32, Box<dyn SequenceModel>)> = best.into_iter().map(|k| (1.0, k.model)).collect();
+        Some(Blend::new(member_name, models).map(|b| Kept { label, validation_f1, model: Box::new(b) }).map_err(|e| PaperError::Fit(format!("{}: {e}", self.name))))
+    }
+}
+
 impl Fitter for BlendFitter<'_> {
     fn name(&self) -> String {
         self.name.clone()
@@ -98,8 +118,11 @@ impl Fitter for BlendFitter<'_> {
             let several = f.len() > 1;
             f.iter().enumerate().map(move |(k, m)| (if several { format!("{}[{}]", m.name(), k + 1) } else { m.name() }, m))
         });
+        let top_k = self.top_k.max(1);
         for (member_name, member) in numbered {
-            let mut best: Option<Kept> = None;
+            // The member's best checkpoints so far, best first (ties: the
+            // earlier first).
+            let mut best: Vec<Kept> = Vec::with_capacity(top_k + 1);
             let mut since_gain = 0usize;
             let mut inner = |label: &str, model: &dyn SequenceModel| -> Result<Verdict, PaperError> {
                 let label = format!("{member_name} {label}");
@@ -107,9 +130,13 @@ impl Fitter for BlendFitter<'_> {
                 let Some(f1) = verdict.validation_f1 else {
                     return Err(PaperError::Fit(format!("{}: a blend picks its members on validation events; run it under the validation protocol", self.name)));
                 };
-                if best.as_ref().is_none_or(|b| f1 > b.validation_f1) {
+                let rank = best.iter().take_while(|b| b.validation_f1 >= f1).count();
+                if rank < top_k {
                     let model = model.boxed_clone().ok_or_else(|| PaperError::Fit(format!("{}: member {} cannot be kept", self.name, model.name())))?;
-                    best = Some(Kept { label, validation_f1: f1, model });
+                    best.insert(rank, Kept { label, validation_f1: f1, model });
+                    best.truncate(top_k);
+                }
+                if rank == 0 {
                     since_gain = 0;
                 } else {
                     since_gain += 1;
@@ -121,7 +148,7 @@ impl Fitter for BlendFitter<'_> {
                 Ok(Verdict { flow, validation_f1: Some(f1) })
             };
             member.fit(setting, train, fold, &mut inner)?;
-            kept.push(best.ok_or(PaperError::NoCandidate { fold })?);
+            kept.push(self.average(&member_name, best).ok_or(PaperError::NoCandidate { fold })??);
         }
         let all_weightings = if self.blends_only { weightings_with_each_alone(&family_sizes) } else { weightings(&family_sizes) };
         for weights in all_weightings {
@@ -194,7 +221,7 @@ mod tests {
     }
 
     fn blend(members: Vec<Member>, patience: Option<usize>) -> BlendFitter<'static> {
-        BlendFitter { name: "blend".into(), families: members.into_iter().map(|m| vec![Box::new(m) as Box<dyn Fitter>]).collect(), patience, blends_only: false }
+        BlendFitter { name: "blend".into(), families: members.into_iter().map(|m| vec![Box::new(m) as Box<dyn Fitter>]).collect(), patience, blends_only: false, top_k: 1 }
     }
 
     /// The validation F1 the harness would report: a's peaks at epoch 2,
@@ -272,12 +299,23 @@ mod tests {
     }
 
     #[test]
+    fn with_top_k_a_member_is_the_average_of_its_best_checkpoints() {
+        let mut f = blend(vec![Member { name: "a", candidates: 4, keepable: true }, Member { name: "b", candidates: 4, keepable: true }], None);
+        f.top_k = 2;
+        let mut seen = Vec::new();
+        f.fit(Setting::Lane, &[], 1, &mut harness(&mut seen)).unwrap();
+        // a: epoch 2 (0.8) first, then epoch 1 (0.5, the earliest of the ties).
+        assert_eq!(seen[8], "blend 0.50/0.50 of a top 2 (epoch 2 & epoch 1) + b top 2 (epoch 3 & epoch 1) [blend]");
+        assert_eq!(seen.len(), 8 + 3);
+    }
+
+    #[test]
     fn a_family_of_seeds_is_kept_member_by_member_and_weighed_as_one() {
         let families = vec![
             vec![Box::new(Member { name: "a", candidates: 3, keepable: true }) as Box<dyn Fitter>, Box::new(Member { name: "b", candidates: 3, keepable: true })],
             vec![Box::new(Member { name: "c", candidates: 3, keepable: true }) as Box<dyn Fitter>],
         ];
-        let f = BlendFitter { name: "blend".into(), families, patience: None, blends_only: false };
+        let f = BlendFitter { name: "blend".into(), families, patience: None, blends_only: false, top_k: 1 };
         let mut seen = Vec::new();
         f.fit(Setting::Lane, &[], 1, &mut harness(&mut seen)).unwrap();
         assert_eq!(
@@ -288,7 +326,7 @@ mod tests {
                 "blend 0.17/0.17/0.67 of a[1] epoch 2 + b[2] epoch 3 + c epoch 1 [blend]",
             ]
         );
-        let empty_family = BlendFitter { name: "blend".into(), families: vec![vec![]], patience: None, blends_only: false };
+        let empty_family = BlendFitter { name: "blend".into(), families: vec![vec![]], patience: None, blends_only: false, top_k: 1 };
         assert!(empty_family.fit(Setting::Lane, &[], 1, &mut |_, _| Ok(Verdict::CONTINUE)).is_err());
     }
 }
