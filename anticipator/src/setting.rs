@@ -24,6 +24,12 @@ pub enum Setting {
     /// All five classes, head pose plus the raw-track motion features
     /// (ours, beyond the paper: drive-grouped folds only).
     AllMotion,
+    /// The lane classes on the head-pose features of `all_new_features`
+    /// (ours: drive-grouped folds only; the paper's lane folds have the
+    /// face features alone).
+    LaneNewFeatures,
+    /// The lane classes on the features of `all_motion` (ours, likewise).
+    LaneMotion,
 }
 
 const LANE_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LChange, Maneuver::RChange];
@@ -33,18 +39,20 @@ impl Setting {
     /// The feature layout of the setting's published folds.
     pub fn feature_layout(self) -> FeatureLayout {
         match self {
-            Setting::AllNewFeatures => FeatureLayout::HeadPose16,
-            Setting::AllMotion => FeatureLayout::Motion24,
+            Setting::AllNewFeatures | Setting::LaneNewFeatures => FeatureLayout::HeadPose16,
+            Setting::AllMotion | Setting::LaneMotion => FeatureLayout::Motion24,
             Setting::All | Setting::Lane | Setting::Turns => FeatureLayout::Face13,
         }
     }
 
-    pub const ALL: [Setting; 5] = [
+    pub const ALL: [Setting; 7] = [
         Setting::Lane,
         Setting::Turns,
         Setting::All,
         Setting::AllNewFeatures,
         Setting::AllMotion,
+        Setting::LaneNewFeatures,
+        Setting::LaneMotion,
     ];
 
     /// The name of the setting's folder under `folds/`.
@@ -55,13 +63,15 @@ impl Setting {
             Setting::All => "all",
             Setting::AllNewFeatures => "all_new_features",
             Setting::AllMotion => "all_motion",
+            Setting::LaneNewFeatures => "lane_new_features",
+            Setting::LaneMotion => "lane_motion",
         }
     }
 
     /// The classes in output order (output `i + 1` is `classes()[i]`).
     pub const fn classes(self) -> &'static [Maneuver] {
         match self {
-            Setting::Lane => &LANE_CLASSES,
+            Setting::Lane | Setting::LaneNewFeatures | Setting::LaneMotion => &LANE_CLASSES,
             Setting::Turns => &TURN_CLASSES,
             Setting::All | Setting::AllNewFeatures | Setting::AllMotion => &Maneuver::ALL,
         }
@@ -81,7 +91,7 @@ impl fmt::Display for Setting {
 
 /// A setting name that is none of `lane`, `turns`, `all`, `all_new_features`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown setting {0:?}: expected lane, turns, all, all_new_features or all_motion")]
+#[error("unknown setting {0:?}: expected lane, turns, all, all_new_features, all_motion, lane_new_features or lane_motion")]
 pub struct UnknownSetting(pub String);
 
 impl FromStr for Setting {
@@ -118,6 +128,8 @@ mod tests {
             &[EndAction, LTurn, Maneuver::RTurn]
         );
         assert_eq!(Setting::AllNewFeatures.classes(), Setting::All.classes());
+        assert_eq!(Setting::LaneMotion.classes(), Setting::Lane.classes());
+        assert_eq!(Setting::LaneNewFeatures.feature_layout(), Setting::AllNewFeatures.feature_layout());
         assert_eq!(Setting::All.classes(), &Maneuver::ALL);
         assert_eq!(
             "uturn".parse::<Setting>(),
