@@ -25,7 +25,8 @@ const COMMANDS: &[(&str, &[&str])] = &[
         &[
             "--data", "--out", "--plots-from", "--models", "--settings", "--protocols", "--epochs", "--max-folds", "--no-grouped",
             "--no-published", "--split", "--baselines", "--no-baselines", "--no-deep", "--from", "--pretrain-synthetic", "--pretrain-epochs",
-            "--patience", "--random-settings", "--random-models", "--no-random",
+            "--patience", "--random-settings", "--random-models", "--no-random", "--max-fpp", "--min-ttm", "--grouped-models",
+            "--no-grouped-models",
         ],
     ),
     ("bench", &[]),

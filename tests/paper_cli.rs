@@ -83,7 +83,7 @@ fn paper_adds_a_synthetic_pretrained_row_and_its_paired_difference() {
         run(&[
             "paper", "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--models", "f-rnn-el", "--settings", "all",
             "--epochs", "2", "--pretrain-epochs", "2", "--max-folds", "1", "--no-published", "--no-baselines", "--no-random",
-            "--pretrain-synthetic", synthetic.to_str().unwrap(),
+            "--no-grouped-models", "--pretrain-synthetic", synthetic.to_str().unwrap(),
         ])
     };
     let o = paper(&out, &syn);

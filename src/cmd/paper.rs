@@ -45,6 +45,14 @@ pub struct PaperArgs {
     /// at 3 seeds)
     #[arg(long, value_delimiter = ',', default_value = "s-rnn,f-rnn-ul,f-rnn-el,f-rnn-el+")]
     pub models: Vec<PaperModel>,
+    /// Models of the drive-grouped table only, beside --models (those
+    /// already in --models are not repeated): the best honest rows found
+    /// beyond the paper, comma-separated
+    #[arg(long, value_delimiter = ',', default_value = "blend")]
+    pub grouped_models: Vec<PaperModel>,
+    /// Skip --grouped-models
+    #[arg(long)]
+    pub no_grouped_models: bool,
     /// Published settings, comma-separated
     #[arg(long, value_delimiter = ',', default_value = "lane,turns,all,all_new_features")]
     pub settings: Vec<Setting>,
@@ -231,6 +239,8 @@ impl From<ProtocolArg> for Protocol {
 struct Family<'a> {
     fitter: Box<dyn Fitter + 'a>,
     baseline: bool,
+    /// Runs on the drive-grouped table only (`--grouped-models`).
+    grouped_only: bool,
     /// Expected epochs per fold (deep models; 1 for baselines), for the bar.
     epochs: usize,
     /// Estimated milliseconds per training step (window) of a fold.
@@ -239,6 +249,9 @@ struct Family<'a> {
 
 impl Family<'_> {
     fn runs_on(&self, a: &PaperArgs, table: &str, setting: Setting) -> bool {
+        if self.grouped_only {
+            return table == "grouped";
+        }
         if !self.baseline {
             return table != "random" || a.random_models.iter().any(|k| k.name() == self.fitter.name());
         }
@@ -274,18 +287,25 @@ fn baseline_ms_per_step(kind: anticipator::baselines::BaselineKind) -> f64 {
 fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Family<'a>> {
     let mut out: Vec<Family<'a>> = Vec::new();
     let deep = if a.no_deep { &[][..] } else { &a.models[..] };
-    for &model in deep {
+    let grouped_only: Vec<PaperModel> = if a.no_deep || a.no_grouped || a.no_grouped_models {
+        Vec::new()
+    } else {
+        a.grouped_models.iter().copied().filter(|m| !deep.contains(m)).collect()
+    };
+    let tagged = deep.iter().map(|&m| (m, false)).chain(grouped_only.into_iter().map(|m| (m, true)));
+    for (model, grouped_only) in tagged {
         let (epochs, members) = model.cost_epochs(a.epochs, a.seed, a.threads);
         // With early stopping the folds measured stopped near half the epochs.
         let epochs = if a.patience > 0 { epochs.div_ceil(2) } else { epochs };
         let cost_ms_per_step = DEEP_MS_PER_STEP_EPOCH * (epochs * members.max(1)) as f64;
-        out.push(Family { fitter: model.fitter(a.epochs, a.seed, a.threads, (a.patience > 0).then_some(a.patience), on_epoch), baseline: false, epochs, cost_ms_per_step });
+        let fitter = model.fitter(a.epochs, a.seed, a.threads, (a.patience > 0).then_some(a.patience), on_epoch);
+        out.push(Family { fitter, baseline: false, grouped_only, epochs, cost_ms_per_step });
     }
     if !a.no_baselines {
         let config = anticipator::baselines::BaselineConfig { seed: a.seed, ..Default::default() };
         for &kind in &a.baselines {
             let fitter = Box::new(anticipator::baselines::BaselineFitter::new(kind, config.clone()));
-            out.push(Family { fitter, baseline: true, epochs: 1, cost_ms_per_step: baseline_ms_per_step(kind) });
+            out.push(Family { fitter, baseline: true, grouped_only: false, epochs: 1, cost_ms_per_step: baseline_ms_per_step(kind) });
         }
     }
     out
