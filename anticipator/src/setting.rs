@@ -68,6 +68,13 @@ impl Setting {
         }
     }
 
+    /// Whether the paper's data has folds of this setting (`folds/<name>/`);
+    /// ours (`all_motion`, `lane_new_features`, `lane_motion`) exist only
+    /// as drive-grouped folds of our features.
+    pub const fn has_published_folds(self) -> bool {
+        matches!(self, Setting::Lane | Setting::Turns | Setting::All | Setting::AllNewFeatures)
+    }
+
     /// The classes in output order (output `i + 1` is `classes()[i]`).
     pub const fn classes(self) -> &'static [Maneuver] {
         match self {
@@ -129,6 +136,7 @@ mod tests {
         );
         assert_eq!(Setting::AllNewFeatures.classes(), Setting::All.classes());
         assert_eq!(Setting::LaneMotion.classes(), Setting::Lane.classes());
+        assert!(Setting::AllNewFeatures.has_published_folds() && !Setting::LaneMotion.has_published_folds() && !Setting::AllMotion.has_published_folds());
         assert_eq!(Setting::LaneNewFeatures.feature_layout(), Setting::AllNewFeatures.feature_layout());
         assert_eq!(Setting::All.classes(), &Maneuver::ALL);
         assert_eq!(

@@ -53,8 +53,9 @@ pub struct PaperArgs {
     /// Skip --grouped-models
     #[arg(long)]
     pub no_grouped_models: bool,
-    /// Published settings, comma-separated
-    #[arg(long, value_delimiter = ',', default_value = "lane,turns,all,all_new_features")]
+    /// Settings, comma-separated: of the published table (those with
+    /// published folds) and of the drive-grouped table (all)
+    #[arg(long, value_delimiter = ',', default_value = "lane,turns,all,all_new_features,lane_motion")]
     pub settings: Vec<Setting>,
     /// Protocols on the published folds, comma-separated
     #[arg(long, value_delimiter = ',', default_value = "reference,validation")]
@@ -477,7 +478,8 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     };
     let protocols: Vec<Protocol> = a.protocols.iter().map(|&p| p.into()).collect();
     let grouped_settings: Vec<Setting> = if a.no_grouped { Vec::new() } else { a.settings.clone() };
-    let published_settings: Vec<Setting> = if a.no_published { Vec::new() } else { a.settings.clone() };
+    // Our own settings have no published folds: they join the grouped table only.
+    let published_settings: Vec<Setting> = if a.no_published { Vec::new() } else { a.settings.iter().copied().filter(|s| s.has_published_folds()).collect() };
     let random_settings: Vec<Setting> = if a.no_random || a.no_deep { Vec::new() } else { a.random_settings.clone() };
     let saved = saved_rows(&a, &out, epochs_per_run)?;
     if a.resume {
