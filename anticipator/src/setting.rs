@@ -30,6 +30,8 @@ pub enum Setting {
     LaneNewFeatures,
     /// The lane classes on the features of `all_motion` (ours, likewise).
     LaneMotion,
+    /// The turn classes on the features of `all_motion` (ours, likewise).
+    TurnsMotion,
 }
 
 const LANE_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LChange, Maneuver::RChange];
@@ -40,12 +42,12 @@ impl Setting {
     pub fn feature_layout(self) -> FeatureLayout {
         match self {
             Setting::AllNewFeatures | Setting::LaneNewFeatures => FeatureLayout::HeadPose16,
-            Setting::AllMotion | Setting::LaneMotion => FeatureLayout::Motion24,
+            Setting::AllMotion | Setting::LaneMotion | Setting::TurnsMotion => FeatureLayout::Motion24,
             Setting::All | Setting::Lane | Setting::Turns => FeatureLayout::Face13,
         }
     }
 
-    pub const ALL: [Setting; 7] = [
+    pub const ALL: [Setting; 8] = [
         Setting::Lane,
         Setting::Turns,
         Setting::All,
@@ -53,6 +55,7 @@ impl Setting {
         Setting::AllMotion,
         Setting::LaneNewFeatures,
         Setting::LaneMotion,
+        Setting::TurnsMotion,
     ];
 
     /// The name of the setting's folder under `folds/`.
@@ -65,11 +68,13 @@ impl Setting {
             Setting::AllMotion => "all_motion",
             Setting::LaneNewFeatures => "lane_new_features",
             Setting::LaneMotion => "lane_motion",
+            Setting::TurnsMotion => "turns_motion",
         }
     }
 
     /// Whether the paper's data has folds of this setting (`folds/<name>/`);
-    /// ours (`all_motion`, `lane_new_features`, `lane_motion`) exist only
+    /// ours (`all_motion`, `lane_new_features`, `lane_motion`,
+    /// `turns_motion`) exist only
     /// as drive-grouped folds of our features.
     pub const fn has_published_folds(self) -> bool {
         matches!(self, Setting::Lane | Setting::Turns | Setting::All | Setting::AllNewFeatures)
@@ -79,7 +84,7 @@ impl Setting {
     pub const fn classes(self) -> &'static [Maneuver] {
         match self {
             Setting::Lane | Setting::LaneNewFeatures | Setting::LaneMotion => &LANE_CLASSES,
-            Setting::Turns => &TURN_CLASSES,
+            Setting::Turns | Setting::TurnsMotion => &TURN_CLASSES,
             Setting::All | Setting::AllNewFeatures | Setting::AllMotion => &Maneuver::ALL,
         }
     }
@@ -98,7 +103,7 @@ impl fmt::Display for Setting {
 
 /// A setting name that is none of `lane`, `turns`, `all`, `all_new_features`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown setting {0:?}: expected lane, turns, all, all_new_features, all_motion, lane_new_features or lane_motion")]
+#[error("unknown setting {0:?}: expected lane, turns, all, all_new_features, all_motion, lane_new_features, lane_motion or turns_motion")]
 pub struct UnknownSetting(pub String);
 
 impl FromStr for Setting {
