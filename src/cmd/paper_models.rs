@@ -58,6 +58,13 @@ fn family_seeds(model: PaperModel, seed: u64) -> Vec<u64> {
 /// point's checkpoints are candidates picked on the validation events.
 const TCN_GRID: [(usize, f64); 6] = [(16, 1e-3), (16, 5e-3), (32, 1e-3), (32, 5e-3), (64, 1e-3), (64, 5e-3)];
 
+/// TCN epochs that cost one recurrent epoch, for the progress bar: a
+/// `tcn+` grid on `lane`'s drive-grouped folds took 45 s here where the
+/// recurrent rate estimated 678 s, against 12.5 s for 37.7 s for
+/// F-RNN-EL (its prefixes folded into each event, a TCN epoch is about a
+/// fifth of the work).
+const TCN_EPOCHS_PER_RNN_EPOCH: usize = 5;
+
 /// Members of `tcn+`.
 const TCN_PLUS_MEMBERS: usize = 3;
 
@@ -91,7 +98,7 @@ impl PaperModel {
             }
             PaperModel::Tcn | PaperModel::TcnPlus => {
                 let members = if self == PaperModel::TcnPlus { TCN_PLUS_MEMBERS } else { 1 };
-                (epochs.unwrap_or(TcnConfig::new(Setting::All).epochs), members * TCN_GRID.len())
+                (epochs.unwrap_or(TcnConfig::new(Setting::All).epochs), (members * TCN_GRID.len()).div_ceil(TCN_EPOCHS_PER_RNN_EPOCH))
             }
             PaperModel::Blend | PaperModel::BlendPlus => {
                 // In the first member's epochs, the others' work added as runs.
@@ -189,5 +196,7 @@ mod tests {
         let (_, blend_runs) = PaperModel::Blend.cost_epochs(Some(10), 1, 1);
         let (_, plus_runs) = PaperModel::BlendPlus.cost_epochs(Some(10), 1, 1);
         assert!(plus_runs > blend_runs, "{plus_runs} runs against {blend_runs}");
+        // F-RNN-EL's one run plus tcn+'s 18 at a fifth of the cost each.
+        assert_eq!(blend_runs, 1 + 4);
     }
 }
