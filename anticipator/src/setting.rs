@@ -24,6 +24,14 @@ pub enum Setting {
     /// All five classes, head pose plus the raw-track motion features
     /// (ours, beyond the paper: drive-grouped folds only).
     AllMotion,
+    /// The lane classes on the head-pose features of `all_new_features`
+    /// (ours: drive-grouped folds only; the paper's lane folds have the
+    /// face features alone).
+    LaneNewFeatures,
+    /// The lane classes on the features of `all_motion` (ours, likewise).
+    LaneMotion,
+    /// The turn classes on the features of `all_motion` (ours, likewise).
+    TurnsMotion,
 }
 
 const LANE_CLASSES: [Maneuver; 3] = [Maneuver::EndAction, Maneuver::LChange, Maneuver::RChange];
@@ -33,18 +41,21 @@ impl Setting {
     /// The feature layout of the setting's published folds.
     pub fn feature_layout(self) -> FeatureLayout {
         match self {
-            Setting::AllNewFeatures => FeatureLayout::HeadPose16,
-            Setting::AllMotion => FeatureLayout::Motion24,
+            Setting::AllNewFeatures | Setting::LaneNewFeatures => FeatureLayout::HeadPose16,
+            Setting::AllMotion | Setting::LaneMotion | Setting::TurnsMotion => FeatureLayout::Motion24,
             Setting::All | Setting::Lane | Setting::Turns => FeatureLayout::Face13,
         }
     }
 
-    pub const ALL: [Setting; 5] = [
+    pub const ALL: [Setting; 8] = [
         Setting::Lane,
         Setting::Turns,
         Setting::All,
         Setting::AllNewFeatures,
         Setting::AllMotion,
+        Setting::LaneNewFeatures,
+        Setting::LaneMotion,
+        Setting::TurnsMotion,
     ];
 
     /// The name of the setting's folder under `folds/`.
@@ -55,14 +66,25 @@ impl Setting {
             Setting::All => "all",
             Setting::AllNewFeatures => "all_new_features",
             Setting::AllMotion => "all_motion",
+            Setting::LaneNewFeatures => "lane_new_features",
+            Setting::LaneMotion => "lane_motion",
+            Setting::TurnsMotion => "turns_motion",
         }
+    }
+
+    /// Whether the paper's data has folds of this setting (`folds/<name>/`);
+    /// ours (`all_motion`, `lane_new_features`, `lane_motion`,
+    /// `turns_motion`) exist only
+    /// as drive-grouped folds of our features.
+    pub const fn has_published_folds(self) -> bool {
+        matches!(self, Setting::Lane | Setting::Turns | Setting::All | Setting::AllNewFeatures)
     }
 
     /// The classes in output order (output `i + 1` is `classes()[i]`).
     pub const fn classes(self) -> &'static [Maneuver] {
         match self {
-            Setting::Lane => &LANE_CLASSES,
-            Setting::Turns => &TURN_CLASSES,
+            Setting::Lane | Setting::LaneNewFeatures | Setting::LaneMotion => &LANE_CLASSES,
+            Setting::Turns | Setting::TurnsMotion => &TURN_CLASSES,
             Setting::All | Setting::AllNewFeatures | Setting::AllMotion => &Maneuver::ALL,
         }
     }
@@ -81,7 +103,7 @@ impl fmt::Display for Setting {
 
 /// A setting name that is none of `lane`, `turns`, `all`, `all_new_features`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown setting {0:?}: expected lane, turns, all, all_new_features or all_motion")]
+#[error("unknown setting {0:?}: expected lane, turns, all, all_new_features, all_motion, lane_new_features, lane_motion or turns_motion")]
 pub struct UnknownSetting(pub String);
 
 impl FromStr for Setting {
@@ -118,6 +140,9 @@ mod tests {
             &[EndAction, LTurn, Maneuver::RTurn]
         );
         assert_eq!(Setting::AllNewFeatures.classes(), Setting::All.classes());
+        assert_eq!(Setting::LaneMotion.classes(), Setting::Lane.classes());
+        assert!(Setting::AllNewFeatures.has_published_folds() && !Setting::LaneMotion.has_published_folds() && !Setting::AllMotion.has_published_folds());
+        assert_eq!(Setting::LaneNewFeatures.feature_layout(), Setting::AllNewFeatures.feature_layout());
         assert_eq!(Setting::All.classes(), &Maneuver::ALL);
         assert_eq!(
             "uturn".parse::<Setting>(),

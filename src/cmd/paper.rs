@@ -41,11 +41,21 @@ pub struct PaperArgs {
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
     pub plots_from: Option<PathBuf>,
     /// Models, comma-separated (also tcn, tcn+: the causal convolution;
-    /// blend: f-rnn-el and tcn+ averaged)
+    /// blend: f-rnn-el and tcn+ averaged; blend+: the same with f-rnn-el
+    /// at 3 seeds)
     #[arg(long, value_delimiter = ',', default_value = "s-rnn,f-rnn-ul,f-rnn-el,f-rnn-el+")]
     pub models: Vec<PaperModel>,
-    /// Published settings, comma-separated
-    #[arg(long, value_delimiter = ',', default_value = "lane,turns,all,all_new_features")]
+    /// Models of the drive-grouped table only, beside --models (those
+    /// already in --models are not repeated): the best honest rows found
+    /// beyond the paper, comma-separated
+    #[arg(long, value_delimiter = ',', default_value = "blend")]
+    pub grouped_models: Vec<PaperModel>,
+    /// Skip --grouped-models
+    #[arg(long)]
+    pub no_grouped_models: bool,
+    /// Settings, comma-separated: of the published table (those with
+    /// published folds) and of the drive-grouped table (all)
+    #[arg(long, value_delimiter = ',', default_value = "lane,turns,all,all_new_features,lane_motion")]
     pub settings: Vec<Setting>,
     /// Protocols on the published folds, comma-separated
     #[arg(long, value_delimiter = ',', default_value = "reference,validation")]
@@ -82,6 +92,12 @@ pub struct PaperArgs {
     /// BOUND)"
     #[arg(long, value_name = "BOUND", value_parser = parse_max_fpp)]
     pub max_fpp: Option<f64>,
+    /// Under the validation protocol, also keep only thresholds whose TTM
+    /// on the validation events is at least SECONDS (with --max-fpp: when
+    /// no threshold meets both, the fpp bound alone decides); the rows are
+    /// named "<model> (val ... ttm >= SECONDS s)"
+    #[arg(long, value_name = "SECONDS", value_parser = parse_min_ttm)]
+    pub min_ttm: Option<f64>,
     /// Settings of the random event-level split's table (fixed-horizon
     /// metrics beside the later works', which split this way; it leaks
     /// drives), comma-separated
@@ -137,6 +153,13 @@ fn parse_max_fpp(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
         _ => Err(format!("expected a false-positive rate in [0, 1], got {text:?}")),
+    }
+}
+
+fn parse_min_ttm(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("expected a time-to-maneuver in seconds, at least 0, got {text:?}")),
     }
 }
 
@@ -217,6 +240,8 @@ impl From<ProtocolArg> for Protocol {
 struct Family<'a> {
     fitter: Box<dyn Fitter + 'a>,
     baseline: bool,
+    /// Runs on the drive-grouped table only (`--grouped-models`).
+    grouped_only: bool,
     /// Expected epochs per fold (deep models; 1 for baselines), for the bar.
     epochs: usize,
     /// Estimated milliseconds per training step (window) of a fold.
@@ -225,6 +250,9 @@ struct Family<'a> {
 
 impl Family<'_> {
     fn runs_on(&self, a: &PaperArgs, table: &str, setting: Setting) -> bool {
+        if self.grouped_only {
+            return table == "grouped";
+        }
         if !self.baseline {
             return table != "random" || a.random_models.iter().any(|k| k.name() == self.fitter.name());
         }
@@ -260,18 +288,25 @@ fn baseline_ms_per_step(kind: anticipator::baselines::BaselineKind) -> f64 {
 fn fitters<'a>(a: &PaperArgs, on_epoch: &'a dyn Fn(usize, usize, f64)) -> Vec<Family<'a>> {
     let mut out: Vec<Family<'a>> = Vec::new();
     let deep = if a.no_deep { &[][..] } else { &a.models[..] };
-    for &model in deep {
+    let grouped_only: Vec<PaperModel> = if a.no_deep || a.no_grouped || a.no_grouped_models {
+        Vec::new()
+    } else {
+        a.grouped_models.iter().copied().filter(|m| !deep.contains(m)).collect()
+    };
+    let tagged = deep.iter().map(|&m| (m, false)).chain(grouped_only.into_iter().map(|m| (m, true)));
+    for (model, grouped_only) in tagged {
         let (epochs, members) = model.cost_epochs(a.epochs, a.seed, a.threads);
         // With early stopping the folds measured stopped near half the epochs.
         let epochs = if a.patience > 0 { epochs.div_ceil(2) } else { epochs };
         let cost_ms_per_step = DEEP_MS_PER_STEP_EPOCH * (epochs * members.max(1)) as f64;
-        out.push(Family { fitter: model.fitter(a.epochs, a.seed, a.threads, (a.patience > 0).then_some(a.patience), on_epoch), baseline: false, epochs, cost_ms_per_step });
+        let fitter = model.fitter(a.epochs, a.seed, a.threads, (a.patience > 0).then_some(a.patience), on_epoch);
+        out.push(Family { fitter, baseline: false, grouped_only, epochs, cost_ms_per_step });
     }
     if !a.no_baselines {
         let config = anticipator::baselines::BaselineConfig { seed: a.seed, ..Default::default() };
         for &kind in &a.baselines {
             let fitter = Box::new(anticipator::baselines::BaselineFitter::new(kind, config.clone()));
-            out.push(Family { fitter, baseline: true, epochs: 1, cost_ms_per_step: baseline_ms_per_step(kind) });
+            out.push(Family { fitter, baseline: true, grouped_only: false, epochs: 1, cost_ms_per_step: baseline_ms_per_step(kind) });
         }
     }
     out
@@ -424,6 +459,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             "epochs": epochs_per_run,
             "patience": a.patience,
             "max_fpp": a.max_fpp,
+            "min_ttm_s": a.min_ttm,
             "validation_fraction": a.validation_fraction,
             "threads": a.threads,
             "elapsed_s": started.elapsed().as_secs_f64(),
@@ -442,7 +478,8 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     };
     let protocols: Vec<Protocol> = a.protocols.iter().map(|&p| p.into()).collect();
     let grouped_settings: Vec<Setting> = if a.no_grouped { Vec::new() } else { a.settings.clone() };
-    let published_settings: Vec<Setting> = if a.no_published { Vec::new() } else { a.settings.clone() };
+    // Our own settings have no published folds: they join the grouped table only.
+    let published_settings: Vec<Setting> = if a.no_published { Vec::new() } else { a.settings.iter().copied().filter(|s| s.has_published_folds()).collect() };
     let random_settings: Vec<Setting> = if a.no_random || a.no_deep { Vec::new() } else { a.random_settings.clone() };
     let saved = saved_rows(&a, &out, epochs_per_run)?;
     if a.resume {
@@ -496,7 +533,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let pretrain_units = if a.pretrain_synthetic.is_some() && !a.no_deep { grouped_settings.len() * a.models.iter().filter_map(|m| m.rnn()).count() } else { 0 };
     bar.set_length(units.iter().map(|(u, f)| u.fold_cost * f.len() as u64).sum::<u64>().max(1));
 
-    let opts = EvalOptions { validation_fraction: a.validation_fraction, seed: a.seed, patience: (a.patience > 0).then_some(a.patience), max_fpp: a.max_fpp };
+    let opts = EvalOptions { validation_fraction: a.validation_fraction, seed: a.seed, patience: (a.patience > 0).then_some(a.patience), max_fpp: a.max_fpp, min_ttm_s: a.min_ttm };
     let mut rows: Vec<PaperRow> = Vec::new();
     let mut done = 0u64;
     for (unit, folds) in &units {
