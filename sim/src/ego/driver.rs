@@ -692,7 +692,21 @@ impl Driver {
         if now.on_lane {
             let next = self.route.get(self.cur + 1).copied();
             let connected = next.is_some_and(|n| net.connection_to_edge(self.lane, n).is_some());
-            if next.is_some() && !connected && now.to_end < 25.0 && self.lane_change.is_none() {
+            // A next edge that no lane beside this one reaches is out of
+            // one change's reach (`change_for_route` makes one): the road
+            // is taken another way now, not 25 m before the junction. On a
+            // drive of the default generator (seed 389491410) the route,
+            // extended from the left lane, turned left at a grid's edge;
+            // two scripted changes later the car was on the right lane, was
+            // rerouted right a second before the junction, took it at 25
+            // m/s and swung across three lanes (four unlabelled changes).
+            let one_change_short = next.is_some_and(|n| {
+                let edge = &net.edges[net.lanes[self.lane].edge];
+                let idx = net.lanes[self.lane].index as usize;
+                let reaches = |i: usize| edge.lanes.get(i).is_some_and(|&l| net.connection_to_edge(l, n).is_some());
+                reaches(idx + 1) || (idx > 0 && reaches(idx - 1))
+            });
+            if next.is_some() && !connected && (now.to_end < 25.0 || !one_change_short) && self.lane_change.is_none() {
                 let options: Vec<usize> = net
                     .connections_from(self.lane)
                     .filter(|c| c.dir != 't')
