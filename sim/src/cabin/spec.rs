@@ -113,6 +113,29 @@ pub struct TrackerSpec {
     pub likelihood_per_yaw: f64,
     /// Likelihood the tracker writes on frames where it lost the face.
     pub lost_likelihood_mean: f64,
+    /// With a value: the fit goes wrong in pitch and roll now and then
+    /// while the face is turned away (see [`TurnedFitError`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turned_fit_error: Option<TurnedFitError>,
+}
+
+/// Wrong fits of a face turned away from the camera. In the real events a
+/// window's pitch and roll, less the event's at rest, are off by more than
+/// 0.2 rad in 4 % of the windows at rest, 21 % of those 0.1-0.25 rad of
+/// yaw away from it, 35 % at 0.25-0.5 and 40 % beyond, by up to a radian
+/// (the 90th percentile of the deviation 0.45, 0.69 and 0.6-1.1 rad in
+/// those bands): a mixture of good fits and far-off ones, not a spread
+/// that grows with the turn. The tracker's fit is wrong with a share of
+/// the frames that grows with the turn, `wrong_per_rad` per rad of yaw
+/// away from rest up to `max_wrong_share`; a wrong fit holds its pitch
+/// and roll offsets (normal, `offset_sd_rad`) for `duration_s` on average.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TurnedFitError {
+    pub wrong_per_rad: f64,
+    pub max_wrong_share: f64,
+    pub offset_sd_rad: f64,
+    pub duration_s: f64,
 }
 
 impl Default for TrackerSpec {
@@ -137,6 +160,7 @@ impl Default for TrackerSpec {
             likelihood_sd: 0.05,
             likelihood_per_yaw: 0.2,
             lost_likelihood_mean: -1.0,
+            turned_fit_error: None,
         }
     }
 }

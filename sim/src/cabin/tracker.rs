@@ -25,6 +25,9 @@ pub struct TrackerState {
     /// frame), for [`TrackerSpec::shift_velocity_corr`].
     pub shift_px: [f64; 2],
     pub shift_velocity_px: [f64; 2],
+    /// The pitch and roll offsets of a wrong fit while it lasts
+    /// ([`TrackerSpec::turned_fit_error`]).
+    pub wrong_fit_rad: Option<[f64; 2]>,
 }
 
 /// Time over which a drifting common shift returns to the face: the real
@@ -65,6 +68,20 @@ impl Tracker<'_> {
                     state.euler_drift_rad[i] = a * state.euler_drift_rad[i] + k * s.euler_drift_sd_rad[i] * normal(rng);
                 }
             }
+        }
+        // Drawn only for a profile that has it, so one without keeps its stream.
+        if let Some(e) = &s.turned_fit_error {
+            let away_rad = (euler_true_rad[1] - self.rest_yaw_rad).abs();
+            let share = (e.wrong_per_rad * away_rad).clamp(0.0, e.max_wrong_share.min(0.95));
+            let end_p = dt_s / e.duration_s.max(dt_s);
+            let u = rng.uniform();
+            state.wrong_fit_rad = match state.wrong_fit_rad {
+                Some(_) if u < end_p => None,
+                Some(off) => Some(off),
+                // The onset hazard whose stationary share is `share`.
+                None if u < end_p * share / (1.0 - share) => Some([e.offset_sd_rad * normal(rng), e.offset_sd_rad * normal(rng)]),
+                None => None,
+            };
         }
         // Losses start as a hazard, much higher with the face turned away
         // (shoulder checks hide half the landmarks).
@@ -121,9 +138,13 @@ impl Tracker<'_> {
         state.last_box_px = face_box;
         let bias = state.euler_bias_rad.unwrap_or_default();
         let drift = state.euler_drift_rad;
-        let euler = [0, 1, 2].map(|i| {
+        let mut euler = [0, 1, 2].map(|i| {
             s.euler_gain[i] * euler_true_rad[i] + s.euler_offset_rad[i] + bias[i] + drift[i] + s.euler_sd_rad[i] * normal(rng)
         });
+        if let Some([p, r]) = state.wrong_fit_rad {
+            euler[0] += p;
+            euler[2] += r;
+        }
         let likelihood = s.likelihood_mean - s.likelihood_per_yaw * euler_true_rad[1].abs() + s.likelihood_sd * normal(rng);
         let mut frame = reported(InsideFrame {
             face_box_px: face_box,
@@ -219,5 +240,27 @@ mod tests {
         // 0.23 sd at 1.5 s, where independent draws would give 1.41 sd.
         let step = (v.windows(2).map(|w| (w[1] - w[0]).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
         assert!((step / 0.05 - 0.229).abs() < 0.02, "{step}");
+    }
+
+    #[test]
+    fn fits_go_wrong_only_with_the_face_turned_and_in_the_share_of_the_turn() {
+        use crate::cabin::spec::TurnedFitError;
+        let s = TrackerSpec {
+            euler_bias_sd_rad: [0.0; 3],
+            turned_fit_error: Some(TurnedFitError { wrong_per_rad: 0.5, max_wrong_share: 0.4, offset_sd_rad: 0.5, duration_s: 1.0 }),
+            ..spec()
+        };
+        let tracker = Tracker { spec: &s, frame_rate_hz: 25.0, rest_yaw_rad: 0.0 };
+        let points = vec![[100.0, 100.0], [200.0, 150.0]];
+        let wrong_share = |yaw: f64| {
+            let mut state = TrackerState::default();
+            let mut rng = Rng::new(3);
+            let e: Vec<[f64; 3]> = (0..100_000).filter_map(|_| tracker.observe(&mut state, &points, [0.0, yaw, 0.0], &mut rng).head_euler_rad).collect();
+            e.iter().filter(|e| e[0] != 0.0 || e[2] != 0.0).count() as f64 / e.len() as f64
+        };
+        assert_eq!(wrong_share(0.0), 0.0, "no wrong fit at rest");
+        let (half, far) = (wrong_share(0.4), wrong_share(1.5));
+        assert!((half - 0.2).abs() < 0.03, "{half}");
+        assert!((far - 0.4).abs() < 0.04, "capped: {far}");
     }
 }

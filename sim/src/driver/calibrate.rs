@@ -157,6 +157,13 @@ pub struct CalibrationReport {
     pub likelihood: Summary,
     pub lost_likelihood: Summary,
     pub likelihood_per_yaw: f64,
+    /// The share of turned windows whose pitch or roll is far from the
+    /// event's at rest ([`super::pose_error_fit::turned_wrong_share`]).
+    pub pose_turned_wrong_share: f64,
+    /// Median within-event spread of the window means of pitch and roll
+    /// (rad) over the straight events, which the drift is fitted to
+    /// ([`super::pose_error_fit::fit_still_drift`]).
+    pub pose_still_window_sd_rad: [f64; 2],
 }
 
 /// A glance: a run of frames with |yaw deviation| above the threshold.
@@ -491,7 +498,15 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let profile = fit_shift_drift(profile, r.window_motion_sd_px);
     r.shift_drift_share = profile.tracker.shift_drift_share.unwrap_or(1.0);
     // Last: the sweeps are what the fitted cues leave of the real course.
-    let (profile, courses) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
+    let (mut profile, courses) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
+    // After every fit that simulates the profile: these errors draw from
+    // the tracker's stream, which those fits were made on.
+    if let Some(still) = super::pose_error_fit::real_still_spread_rad(episodes) {
+        r.pose_still_window_sd_rad = still.map(|x| round(x, 4));
+        profile = super::pose_error_fit::fit_still_drift(&profile, r.pose_still_window_sd_rad);
+    }
+    r.pose_turned_wrong_share = super::pose_error_fit::real_turned_wrong_share(episodes).map_or(0.0, |x| round(x, 4));
+    profile.tracker.turned_fit_error = super::pose_error_fit::fit_turned_fit_error(&profile, r.pose_turned_wrong_share);
     for (m, c) in courses {
         let fit = match m {
             Maneuver::LChange => &mut r.lchange,

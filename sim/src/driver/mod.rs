@@ -8,6 +8,7 @@
 
 pub mod calibrate;
 pub mod inside;
+pub mod pose_error_fit;
 pub mod population;
 pub mod profile;
 pub mod spread;
