@@ -35,7 +35,7 @@ use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
 
 /// Bumped when the same plan would make different episodes.
-pub const GENERATOR_VERSION: u32 = 3;
+pub const GENERATOR_VERSION: u32 = 4;
 /// `scenarios/generate.toml`, the scenario when none is given.
 pub const GENERATE_SCENARIO: &str = include_str!("../../../scenarios/generate.toml");
 pub const DEFAULT_SHARD_SIZE: usize = 10;
@@ -130,6 +130,13 @@ const BLOCK_M: (f64, f64) = (250.0, 800.0);
 /// half the left-turn events average under 12 km/h over their 6 s; through
 /// priority junctions alone no generated turn fell below 22 km/h.
 const SIGNALISED_SHARE: f64 = 0.7;
+/// Share of a shard's straight events kept from fast-road drives. Half the
+/// real straight events with a known speed average over 97 km/h (10th-90th
+/// percentile 25-118 km/h); kept from whichever drive came first, a
+/// generated set had its median at 60 km/h, and its straight driving
+/// waited at red lights three times as often as the real (10 % of the
+/// known-speed windows under 5 km/h against 3 %).
+const FAST_STRAIGHT_SHARE: f64 = 0.5;
 /// Fastest street a drive scripts turns on: the real turns are on streets.
 const TURN_MAX_SPEED_KMH: f64 = 70.0;
 /// Share of real events whose speed is unknown over the whole event (the
@@ -268,18 +275,25 @@ impl Plan {
     }
 
     /// The scenario of drive `attempt` of `shard`, scripted for `needs`
-    /// (maneuver counts still wanted) with the Brain4Cars mix. The knobs are
+    /// (maneuver counts still wanted; `fast_straights` of its straight
+    /// events wanted from a fast road, see [`FAST_STRAIGHT_SHARE`]) with
+    /// the Brain4Cars mix. The knobs are
     /// not applied here: the run applies them ([`RunOptions::knobs`]); they
     /// are checked once, on a copy, so a bad value fails before any work.
-    fn drive_with(&self, shard: usize, attempt: u64, needs: &BTreeMap<Maneuver, usize>) -> Result<Scenario, GenerateError> {
+    fn drive_with(&self, shard: usize, attempt: u64, needs: &BTreeMap<Maneuver, usize>, fast_straights: usize) -> Result<Scenario, GenerateError> {
         let mut sc = self.scenario.clone();
         sc.seed = self.drive_seed(shard, attempt);
         if self.mix == Mix::Brain4cars {
             let mut rng = SplitMix64::new(sc.seed ^ 0x5C21_7000);
+            let mut needs = needs.clone();
             if sc.network.kind == NetworkKind::Grid {
-                draw_road(&mut rng, needs, &mut sc);
+                draw_road(&mut rng, &needs, fast_straights, &mut sc);
+                // Straight slots only for the straight events this road may give.
+                if let Some(n) = needs.get_mut(&Maneuver::EndAction) {
+                    *n = if is_fast(&sc) { fast_straights.min(*n) } else { n.saturating_sub(fast_straights) };
+                }
             }
-            let (script, duration_s) = draw_script(&mut rng, needs, &sc);
+            let (script, duration_s) = draw_script(&mut rng, &needs, &sc);
             sc.ego.policy = Policy::Script;
             sc.ego.script = script;
             sc.duration_s = duration_s;
@@ -294,7 +308,17 @@ impl Plan {
     }
 
     fn drive(&self, shard: usize, attempt: u64) -> Result<Scenario, GenerateError> {
-        self.drive_with(shard, attempt, &self.quotas())
+        self.drive_with(shard, attempt, &self.quotas(), self.fast_straight_quota())
+    }
+
+    /// Straight events a full shard keeps from fast-road drives: a share
+    /// of its straight quota on a drawn grid road, none on other networks.
+    fn fast_straight_quota(&self) -> usize {
+        if self.mix != Mix::Brain4cars || self.scenario.network.kind != NetworkKind::Grid {
+            return 0;
+        }
+        let q = self.quotas().get(&Maneuver::EndAction).copied().unwrap_or(0);
+        (q as f64 * FAST_STRAIGHT_SHARE).round() as usize
     }
 }
 
@@ -302,9 +326,18 @@ impl Plan {
 /// limit, block length and grid size, and the ego's start lane and speed
 /// on it. A kind that can make none of the maneuvers still wanted in
 /// `needs` is not drawn.
-fn draw_road(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &mut Scenario) {
-    let useful = |k: RoadKind| needs.iter().any(|(&m, &n)| n > 0 && m != Maneuver::EndAction && k.allows(m)) || needs.iter().all(|(&m, &n)| n == 0 || m == Maneuver::EndAction);
-    let weights: Vec<f64> = ROAD_KIND_WEIGHTS.iter().map(|&(k, w)| if useful(k) { w } else { 0.0 }).collect();
+fn draw_road(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, fast_straights: usize, sc: &mut Scenario) {
+    let straights = needs.get(&Maneuver::EndAction).copied().unwrap_or(0);
+    let fast_straights = fast_straights.min(straights);
+    let useful = |k: RoadKind| {
+        let own_straights = if k == RoadKind::Fast { fast_straights } else { straights - fast_straights };
+        own_straights > 0 || needs.iter().any(|(&m, &n)| n > 0 && m != Maneuver::EndAction && k.allows(m))
+    };
+    let mut weights: Vec<f64> = ROAD_KIND_WEIGHTS.iter().map(|&(k, w)| if useful(k) { w } else { 0.0 }).collect();
+    // Nothing wanted (the plan's first check): any kind.
+    if weights.iter().all(|&w| w == 0.0) {
+        weights = ROAD_KIND_WEIGHTS.iter().map(|&(_, w)| w).collect();
+    }
     let kind = ROAD_KIND_WEIGHTS[rng.categorical(&weights)].0;
     let lanes = rng.categorical(&kind.lane_weights()) as u32 + 1;
     let (lo, hi) = kind.speed_kmh();
@@ -318,6 +351,12 @@ fn draw_road(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &mut S
     sc.ego.start_lane = rng.below(lanes as usize) as u32;
     sc.ego.start_speed_kmh = (0.9 * speed_kmh).round();
     sc.network.grid_traffic_lights = kind != RoadKind::Fast && rng.uniform() < SIGNALISED_SHARE;
+}
+
+/// A drawn fast road (see [`RoadKind::speed_kmh`]): no street is above
+/// [`TURN_MAX_SPEED_KMH`].
+fn is_fast(sc: &Scenario) -> bool {
+    sc.network.kind == NetworkKind::Grid && sc.network.grid_speed_kmh > TURN_MAX_SPEED_KMH
 }
 
 /// A script making `needs` of each maneuver (plus straight stretches for
@@ -443,6 +482,8 @@ fn run_options(work_dir: &Path, plan: &Plan) -> RunOptions {
 /// drives. Runs SUMO: one drive, or more while a class quota is unmet.
 pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Path) -> Result<(Vec<Episode>, Check), GenerateError> {
     let quotas = plan.quotas();
+    let fast_quota = plan.fast_straight_quota();
+    let mut fast_kept = 0;
     // The population's track starts make the real mix of sequence lengths.
     let population = run::resolve_population(&plan.scenario)?;
     let mut kept: Vec<Episode> = Vec::new();
@@ -450,20 +491,32 @@ pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Pat
     for attempt in 0..MAX_DRIVES_PER_SHARD {
         let have = counts(&kept);
         let needs: BTreeMap<Maneuver, usize> = quotas.iter().map(|(&m, &q)| (m, q.saturating_sub(have.get(&m).copied().unwrap_or(0)))).collect();
-        let sc = plan.drive_with(shard, attempt, &needs)?;
+        let sc = plan.drive_with(shard, attempt, &needs, fast_quota - fast_kept)?;
+        let fast = is_fast(&sc);
         let out = run::run(env, &sc, &run_options(work_dir, plan))?;
         check += out.summary.check;
+        report_failed_check(work_dir, shard, &sc, &out.summary.check);
         let mut eps = out.episodes;
         eps.sort_by_key(|e| e.maneuver_start_frame_in_drive());
         for ep in eps {
             let take = match plan.mix {
                 Mix::Brain4cars => {
                     let c = counts(&kept).get(&ep.maneuver).copied().unwrap_or(0);
-                    c < quotas.get(&ep.maneuver).copied().unwrap_or(0)
+                    let q = quotas.get(&ep.maneuver).copied().unwrap_or(0);
+                    if ep.maneuver != Maneuver::EndAction {
+                        c < q
+                    } else if fast {
+                        fast_kept < fast_quota
+                    } else {
+                        c - fast_kept < q - fast_quota
+                    }
                 }
                 Mix::Scenario => kept.len() < plan.shard_size,
             };
             if take {
+                if fast && ep.maneuver == Maneuver::EndAction {
+                    fast_kept += 1;
+                }
                 let mut ep = ep;
                 if plan.mix == Mix::Brain4cars {
                     drop_speed(&mut ep, sc.seed);
@@ -484,6 +537,25 @@ pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Pat
         Mix::Scenario => format!("{} episodes", plan.shard_size),
     };
     Err(GenerateError::Shortfall { shard, drives: MAX_DRIVES_PER_SHARD, got: show(&counts(&kept)), want })
+}
+
+/// A drive whose ground truth fails its check: said on stderr, with its
+/// scenario kept in `work_dir/check-failed/` so that `b4c run` can replay it.
+fn report_failed_check(work_dir: &Path, shard: usize, sc: &Scenario, c: &Check) {
+    if c.unlabelled_maneuvers == 0 && c.straight_overlaps == 0 {
+        return;
+    }
+    let dir = work_dir.join("check-failed");
+    let path = dir.join(format!("{}.toml", sc.seed));
+    let kept = std::fs::create_dir_all(&dir).and_then(|_| std::fs::write(&path, sc.to_toml()));
+    let place = match kept {
+        Ok(()) => format!("its scenario: {}", path.display()),
+        Err(e) => format!("its scenario could not be kept: {e}"),
+    };
+    eprintln!(
+        "warning: shard {shard}, drive seed {}: {} unlabelled maneuvers, {} straight overlaps; {place}",
+        sc.seed, c.unlabelled_maneuvers, c.straight_overlaps
+    );
 }
 
 /// Where an episode started in its drive, for ordering a drive's episodes
@@ -593,7 +665,13 @@ mod tests {
         // A drive that only lacks lane changes gets lanes to change on.
         let needs: BTreeMap<Maneuver, usize> = [(Maneuver::LChange, 1), (Maneuver::RChange, 1)].into_iter().collect();
         for a in 0..50 {
-            assert!(p.drive_with(3, a, &needs).unwrap().network.grid_lanes >= 2);
+            assert!(p.drive_with(3, a, &needs, 0).unwrap().network.grid_lanes >= 2);
+        }
+        // Straight events wanted from a fast road only: a fast road; from streets only: a street.
+        let straight: BTreeMap<Maneuver, usize> = [(Maneuver::EndAction, 2)].into_iter().collect();
+        for a in 0..50 {
+            assert!(is_fast(&p.drive_with(3, a, &straight, 2).unwrap()));
+            assert!(!is_fast(&p.drive_with(3, a, &straight, 0).unwrap()));
         }
     }
 
