@@ -761,19 +761,25 @@ fn fit_distraction(mut profile: DriverProfile, rate_per_min: f64, peak_rad: f64)
 }
 
 
-/// The window slope ([`motion_per_yaw`]) of `profile`'s simulated inside
-/// stream: a drive with a maneuver of each kind in turn every 15 s, each
-/// decided 6 s ahead (their cues, plus the distraction glances), one seed.
-fn pivot_slope(profile: &DriverProfile) -> f64 {
+/// `profile`'s simulated inside frames over a drive of `frames` with a
+/// maneuver of each kind in turn every 15 s, each decided 6 s ahead (their
+/// cues, plus the distraction glances): what the fits by simulation read.
+pub(super) fn cue_drive_frames(profile: &DriverProfile, frames: usize, seed: u64) -> Vec<InsideFrame> {
     const KINDS: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
-    let duration_s = FIT_SIM_FRAMES as f64 / profile.camera.frame_rate_hz;
+    let duration_s = frames as f64 / profile.camera.frame_rate_hz;
     let intentions: Vec<CueIntention> = (1..)
         .map(|k| k as f64 * 15.0)
         .take_while(|t| t + 6.0 < duration_s)
         .enumerate()
         .map(|(k, t)| CueIntention { maneuver: KINDS[k % 4], intention_time_s: t, maneuver_start_s: t + 6.0 })
         .collect();
-    motion_per_yaw(&window_turns(&simulate_inside(FIT_SIM_FRAMES, &intentions, profile, 0xCA1B).frames))
+    simulate_inside(frames, &intentions, profile, seed).frames
+}
+
+/// The window slope ([`motion_per_yaw`]) of `profile`'s simulated cue drive
+/// ([`cue_drive_frames`]), one seed.
+fn pivot_slope(profile: &DriverProfile) -> f64 {
+    motion_per_yaw(&window_turns(&cue_drive_frames(profile, FIT_SIM_FRAMES, 0xCA1B)))
 }
 
 /// The pivot behind the eyes at which `profile`'s simulated inside stream

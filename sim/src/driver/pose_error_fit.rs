@@ -14,7 +14,6 @@ use anticipator::{Episode, InsideFrame, Maneuver};
 
 use crate::cabin::spec::TurnedFitError;
 use crate::driver::{simulate_inside, DriverProfile};
-use crate::head::CueIntention;
 
 /// Within this of the event's median yaw a window is at rest (rad).
 const REST_WITHIN_RAD: f64 = 0.1;
@@ -93,20 +92,11 @@ pub fn real_turned_wrong_share(episodes: &[Episode]) -> Option<f64> {
     turned_wrong_share(real_pieces(episodes))
 }
 
-/// [`turned_wrong_share`] of `profile`'s simulated stream: a maneuver of
-/// each kind in turn every 15 s, decided 6 s ahead, cut into event-long
-/// pieces.
+/// [`turned_wrong_share`] of `profile`'s simulated cue drive
+/// ([`super::calibrate::cue_drive_frames`]), cut into event-long pieces.
 fn simulated_turned_wrong_share(profile: &DriverProfile) -> Option<f64> {
-    const KINDS: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
-    let duration_s = SIM_FRAMES as f64 / profile.camera.frame_rate_hz;
-    let intentions: Vec<CueIntention> = (1..)
-        .map(|k| k as f64 * 15.0)
-        .take_while(|t| t + 6.0 < duration_s)
-        .enumerate()
-        .map(|(k, t)| CueIntention { maneuver: KINDS[k % 4], intention_time_s: t, maneuver_start_s: t + 6.0 })
-        .collect();
-    let trace = simulate_inside(SIM_FRAMES, &intentions, profile, 0x9170);
-    turned_wrong_share(trace.frames.chunks(PIECE_FRAMES))
+    let frames = super::calibrate::cue_drive_frames(profile, SIM_FRAMES, 0x9170);
+    turned_wrong_share(frames.chunks(PIECE_FRAMES))
 }
 
 /// The wrong fits at which `profile`'s simulated stream shows `target`'s
