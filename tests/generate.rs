@@ -153,9 +153,12 @@ fn generation_is_deterministic_resumable_and_verified() {
     // Every episode is an event; the default validation share of the
     // drives is held out; each training event comes with its prefixes,
     // classes balanced by repetition (fewer prefixes where the drawn track
-    // start left an event fewer than 7 windows).
-    assert_eq!((s["events"].as_u64(), s["train_events"].as_u64(), s["validation_events"].as_u64()), (Some(20), Some(16), Some(4)), "{s}");
-    assert_eq!((s["episodes_without_windows"].as_u64(), s["train_sequences"].as_u64()), (Some(0), Some(102)), "{s}");
+    // start left an event fewer than 7 windows). The figures are this
+    // seed's drives: a shard takes its fast-road straight episodes from a
+    // drive of their own, so the drives, and which events validation holds
+    // out with them, follow the generator.
+    assert_eq!((s["events"].as_u64(), s["train_events"].as_u64(), s["validation_events"].as_u64()), (Some(20), Some(17), Some(3)), "{s}");
+    assert_eq!((s["episodes_without_windows"].as_u64(), s["train_sequences"].as_u64()), (Some(0), Some(92)), "{s}");
     assert!(s["validation"]["f1"].as_f64().is_some_and(|f| (0.0..=1.0).contains(&f)), "{s}");
     assert!(model.is_file());
 }
