@@ -138,6 +138,11 @@ pub struct CalibrationReport {
     /// simulated drive has the real window slope.
     pub pivot_behind_m: f64,
     pub yaw_rate_p99_rad_s: f64,
+    /// Per glance its fastest frame's |mean horizontal motion| (px a
+    /// frame): the real events', which the head's rate limit is fitted to
+    /// ([`super::head_speed_fit`]), and the fitted profile's simulated ones.
+    pub glance_speed_px: Summary,
+    pub simulated_glance_speed_px: Summary,
     /// Glances' rise: from leaving the median by a third of the glance
     /// threshold to 90 % of the peak (s), and their peak size (rad).
     pub glance_rise_s: Summary,
@@ -181,7 +186,7 @@ pub(super) fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
 }
 
 /// [`yaw_deviation`] of a run of frames.
-fn frame_yaw_deviation(frames: &[InsideFrame]) -> Vec<Option<f64>> {
+pub(super) fn frame_yaw_deviation(frames: &[InsideFrame]) -> Vec<Option<f64>> {
     let mut yaws: Vec<f64> = frames.iter().filter_map(|f| f.head_euler_rad.map(|e| e[1])).collect();
     if yaws.is_empty() {
         return vec![None; frames.len()];
@@ -491,6 +496,13 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
     let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
     r.pivot_behind_m = profile.face.pivot_behind_m;
+    // After the pivot, which sets the pixels a radian of yaw sweeps; the
+    // distraction is fitted again since how far a short glance gets
+    // depends on the head's speed.
+    r.glance_speed_px = super::head_speed_fit::real_glance_speeds_px(episodes);
+    let profile = super::head_speed_fit::fit_head_speed(profile, &r.glance_speed_px);
+    r.simulated_glance_speed_px = super::head_speed_fit::simulated_glance_speeds_px(&profile);
+    let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
     r.window_motion_sd_px = window_motion_sd(straight.iter().map(|ep| {
         let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
         &ep.inside[ep.first_tracked_frame.min(last)..=last]
@@ -916,6 +928,22 @@ fn round_dist(d: DurationDist) -> DurationDist {
     DurationDist { mean_s: round(d.mean_s, 3), sd_s: round(d.sd_s, 3), min_s: round(d.min_s, 3), max_s: round(d.max_s, 3) }
 }
 
+/// The head's natural frequency: the one whose step response (of the
+/// median glance size) rises in the median real rise time, for the
+/// profile's rate limit. Unchanged with fewer than 20 real glances.
+fn fit_natural_frequency(mut p: DriverProfile, r: &CalibrationReport) -> DriverProfile {
+    if r.glance_rise_s.n >= 20 && r.glance_rise_s.median > 0.0 {
+        let rise = |w: f64| step_rise_s(&p.head, w, r.glance_peak_abs_rad.median);
+        let (mut lo, mut hi) = (1.0f64, 30.0f64);
+        for _ in 0..40 {
+            let mid = (lo * hi).sqrt();
+            if rise(mid) > r.glance_rise_s.median { lo = mid } else { hi = mid }
+        }
+        p.head.natural_frequency_rad_s = round((lo * hi).sqrt(), 2);
+    }
+    p
+}
+
 /// The fitted numbers written into a copy of `base`.
 fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     let mut p = base.clone();
@@ -966,17 +994,9 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     p.tracker.loss_rate_turned_per_min = round(r.loss_turned_per_min, 3);
     p.tracker.loss_duration = round_dist(dist(&r.loss_duration_s, base.tracker.loss_duration, 0.04));
     p.head.max_rate_rad_s = round(r.yaw_rate_p99_rad_s.clamp(1.0, 6.0), 3);
-    // The head's natural frequency: the one whose step response (of the
-    // median glance size) rises in the median real rise time.
-    if r.glance_rise_s.n >= 20 && r.glance_rise_s.median > 0.0 {
-        let rise = |w: f64| step_rise_s(&p.head, w, r.glance_peak_abs_rad.median);
-        let (mut lo, mut hi) = (1.0f64, 30.0f64);
-        for _ in 0..40 {
-            let mid = (lo * hi).sqrt();
-            if rise(mid) > r.glance_rise_s.median { lo = mid } else { hi = mid }
-        }
-        p.head.natural_frequency_rad_s = round((lo * hi).sqrt(), 2);
-    }
+    // A first guess from the rise time, refitted to the landmarks' speed
+    // in glances ([`super::head_speed_fit`]) once the face's geometry is.
+    let mut p = fit_natural_frequency(p, r);
 
     // Cues: lead times, fixations, omission, target yaws.
     for (fit, spec) in [(&r.lchange, &mut p.cues.lchange), (&r.rchange, &mut p.cues.rchange), (&r.lturn, &mut p.cues.lturn), (&r.rturn, &mut p.cues.rturn)] {
