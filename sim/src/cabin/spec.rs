@@ -103,6 +103,14 @@ pub struct TrackerSpec {
     /// (a generic mesh fitted to one driver's face, seated their way):
     /// drawn once per inside stream, per angle (pitch, yaw, roll).
     pub euler_bias_sd_rad: [f64; 3],
+    /// With values: the drive's bias is one of these (pitch, yaw, roll),
+    /// drawn at random, plus a normal of `pool_smoothing` times
+    /// `euler_bias_sd_rad` (a smoothed bootstrap), in place of independent
+    /// normals. The real drives' rest poses go together and are skewed
+    /// (pitch with yaw +0.23, roll's median 0.04 rad below its mean), which
+    /// a random forest read from the events' mean pose.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub euler_bias_pool_rad: Vec<[f64; 3]>,
     /// Slow drift of the estimate's error (expression, lighting), an
     /// Ornstein-Uhlenbeck process per angle with this stationary spread.
     pub euler_drift_sd_rad: [f64; 3],
@@ -154,6 +162,7 @@ impl Default for TrackerSpec {
             euler_gain: [1.0, 1.0, 1.0],
             euler_offset_rad: [0.0, 0.0, 0.0],
             euler_bias_sd_rad: [0.0, 0.0, 0.0],
+            euler_bias_pool_rad: Vec::new(),
             euler_drift_sd_rad: [0.0, 0.0, 0.0],
             euler_drift_time_constant_s: 1.5,
             likelihood_mean: 0.8,

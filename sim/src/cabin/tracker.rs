@@ -34,6 +34,21 @@ pub struct TrackerState {
 /// face box wanders within an event by tens of pixels, not without bound.
 pub const SHIFT_RETURN_S: f64 = 2.0;
 
+/// The share of the bias spread added to a drawn pool entry: Silverman's
+/// rule for a pool of a few hundred drives (1.06 n^(-1/5) at n = 230).
+pub const BIAS_POOL_SMOOTHING: f64 = 0.35;
+
+/// A drive's pose-estimate bias: from the pool when there is one, else
+/// independent normals.
+fn draw_bias(s: &TrackerSpec, rng: &mut Rng) -> [f64; 3] {
+    if s.euler_bias_pool_rad.is_empty() {
+        return [0, 1, 2].map(|i| s.euler_bias_sd_rad[i] * normal(rng));
+    }
+    let n = s.euler_bias_pool_rad.len();
+    let pick = s.euler_bias_pool_rad[((rng.uniform() * n as f64) as usize).min(n - 1)];
+    [0, 1, 2].map(|i| pick[i] + BIAS_POOL_SMOOTHING * s.euler_bias_sd_rad[i] * normal(rng))
+}
+
 pub struct Tracker<'p> {
     pub spec: &'p TrackerSpec,
     pub frame_rate_hz: f64,
@@ -57,7 +72,7 @@ impl Tracker<'_> {
         // The estimate's error moves on whether or not the face is found.
         match state.euler_bias_rad {
             None => {
-                state.euler_bias_rad = Some([0, 1, 2].map(|i| s.euler_bias_sd_rad[i] * normal(rng)));
+                state.euler_bias_rad = Some(draw_bias(s, rng));
                 state.euler_drift_rad = [0, 1, 2].map(|i| s.euler_drift_sd_rad[i] * normal(rng));
             }
             Some(_) => {
@@ -228,6 +243,28 @@ mod tests {
         let firsts: Vec<f64> = (0..400).map(|seed| pitches(&s, seed, 1)[0]).collect();
         let sd = (firsts.iter().map(|x| x * x).sum::<f64>() / firsts.len() as f64).sqrt();
         assert!((sd - 0.1).abs() < 0.015, "bias sd {sd}");
+    }
+
+    #[test]
+    fn a_pooled_bias_is_a_pool_entry_plus_a_little_and_keeps_its_angles_together() {
+        // Two drives' rest poses with pitch and roll opposed: independent
+        // normals could not make that, the pool must.
+        let s = TrackerSpec { euler_bias_pool_rad: vec![[0.2, 0.0, -0.1], [-0.2, 0.0, 0.1]], ..spec() };
+        let tracker = Tracker { spec: &s, frame_rate_hz: 25.0, rest_yaw_rad: 0.0 };
+        let points = vec![[100.0, 100.0], [200.0, 150.0]];
+        let (mut near_a, mut near_b) = (0, 0);
+        for seed in 0..200 {
+            let mut state = TrackerState::default();
+            let e = tracker.observe(&mut state, &points, [0.0; 3], &mut Rng::new(seed)).head_euler_rad.unwrap_or_default();
+            // Smoothing sd: 0.35 x (0.1, 0, 0.05) rad.
+            if (e[0] - 0.2).abs() < 0.15 && (e[2] + 0.1).abs() < 0.08 {
+                near_a += 1;
+            } else if (e[0] + 0.2).abs() < 0.15 && (e[2] - 0.1).abs() < 0.08 {
+                near_b += 1;
+            }
+        }
+        assert_eq!(near_a + near_b, 200, "{near_a} + {near_b}");
+        assert!(near_a > 70 && near_b > 70, "{near_a} and {near_b}");
     }
 
     #[test]

@@ -128,6 +128,9 @@ pub struct CalibrationReport {
     pub shift_drift_share: f64,
     /// Spread over straight-driving events of each event's median pose.
     pub euler_event_sd_rad: [f64; 3],
+    /// Each straight event's median pose less the events' median
+    /// ([`rest_pose_pool`]).
+    pub rest_pose_pool_rad: Vec<[f64; 3]>,
     /// Mean over straight-driving events of the spread of the 0.8 s
     /// window means of the pose within the event.
     pub euler_window_sd_rad: [f64; 3],
@@ -374,6 +377,36 @@ fn jitter_by_yaw(frames: &[(f64, f64)], rest_yaw_rad: f64) -> (f64, f64) {
 /// Per angle: the spread over events of each event's median pose, and the
 /// mean within-event spread of its 0.8 s window means (the head-pose
 /// feature's time scale).
+/// Each straight event's median pose (pitch, yaw, roll), less the median
+/// over the events per angle: the drives' biases as the tracker draws
+/// them ([`crate::cabin::spec::TrackerSpec::euler_bias_pool_rad`]).
+/// Events with fewer tracked frames than a window give none.
+fn rest_pose_pool(eps: &[&Episode]) -> Vec<[f64; 3]> {
+    let mut pool: Vec<[f64; 3]> = Vec::new();
+    for ep in eps {
+        let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
+        let frames = &ep.inside[ep.first_tracked_frame.min(last)..=last];
+        let poses: Vec<[f64; 3]> = frames.iter().filter_map(|f| f.head_euler_rad).collect();
+        if poses.len() < WINDOW_FRAMES {
+            continue;
+        }
+        pool.push([0, 1, 2].map(|k| {
+            let mut v: Vec<f64> = poses.iter().map(|p| p[k]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        }));
+    }
+    if pool.is_empty() {
+        return pool;
+    }
+    let centre = [0, 1, 2].map(|k| {
+        let mut v: Vec<f64> = pool.iter().map(|p| p[k]).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    });
+    pool.iter().map(|p| [0, 1, 2].map(|k| round(p[k] - centre[k], 4))).collect()
+}
+
 fn pose_spreads(eps: &[&Episode]) -> ([f64; 3], [f64; 3]) {
     let mut medians: [Vec<f64>; 3] = Default::default();
     let mut within: [Vec<f64>; 3] = Default::default();
@@ -624,6 +657,7 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
     r.shape_jitter_px = sd0 / 2f64.sqrt();
     r.steady_dx_lag1_corr = correlation(&lag_pairs);
     let (event_sd, window_sd) = pose_spreads(straight);
+    r.rest_pose_pool_rad = rest_pose_pool(straight);
     r.euler_event_sd_rad = event_sd;
     r.euler_window_sd_rad = window_sd;
     r.window_dx_per_yaw_px = motion_per_yaw(&turns);
@@ -979,6 +1013,7 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     // A bias per drive: the spread of straight events' median pose (the
     // median ignores glances, which the model makes on top).
     p.tracker.euler_bias_sd_rad = r.euler_event_sd_rad.map(|x| round(x, 4));
+    p.tracker.euler_bias_pool_rad = r.rest_pose_pool_rad.clone();
     // Pitch and roll wander within an event that the head model lacks
     // (yaw's comes from glances and sway): an OU drift whose window-mean
     // spread over a 6 s event matches the real one.

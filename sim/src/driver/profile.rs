@@ -231,6 +231,9 @@ impl DriverProfile {
         all.extend(r.euler_drift_sd_rad);
         all.push(r.euler_drift_time_constant_s);
         finite_all("tracker", &all)?;
+        if r.euler_bias_pool_rad.iter().flatten().any(|x| !(x.is_finite() && x.abs() <= std::f64::consts::PI)) {
+            return bad("tracker.euler_bias_pool_rad", "every entry must be a finite angle in [-pi, pi]");
+        }
         if [r.landmark_jitter_px, r.shape_jitter_px, r.shape_jitter_per_rad_px, r.loss_rate_per_min, r.loss_rate_turned_per_min, r.likelihood_sd].iter().any(|x| *x < 0.0)
             || r.euler_sd_rad.iter().chain(&r.euler_bias_sd_rad).chain(&r.euler_drift_sd_rad).any(|x| *x < 0.0)
         {
@@ -314,6 +317,19 @@ mod tests {
         assert_eq!(p.validate(), Ok(()));
         let text = p.to_toml().unwrap();
         assert_eq!(DriverProfile::from_toml_str(&text, "x").unwrap(), p);
+    }
+
+    #[test]
+    fn a_bias_pool_round_trips_and_a_pool_angle_out_of_range_is_named_with_its_line() {
+        let mut p = DriverProfile::default();
+        p.tracker.euler_bias_pool_rad = vec![[0.1, -0.2, 0.05], [0.0, 0.3, -0.1]];
+        let text = p.to_toml().unwrap();
+        assert_eq!(DriverProfile::from_toml_str(&text, "x").unwrap(), p);
+        let bad = text.replace("0.3, -0.1", "7.0, -0.1");
+        let e = DriverProfile::from_toml_str(&bad, "x.toml").unwrap_err();
+        assert!(e.message.contains("euler_bias_pool_rad"), "{}", e.message);
+        let line = bad.lines().position(|l| l.contains("euler_bias_pool_rad")).map(|i| i + 1);
+        assert_eq!(Some(e.line), line);
     }
 
     #[test]
