@@ -23,9 +23,12 @@ fn quiet_profile(extra: &[(&str, &str)]) -> DriverProfile {
 
 const FPS: f64 = 25.0;
 /// The yaw must reach half the first cue's amplitude within this long
-/// after the drawn onset (a 10 rad/s second-order head gets there in about
-/// 0.15 s; 0.3 s leaves room for the rate limit and the sway).
-const ONSET_TOLERANCE_S: f64 = 0.3;
+/// after the drawn onset: a damped second-order head of natural frequency
+/// w gets half-way through a step in about 1.7 / w (0.27 s for the fitted
+/// 6.4 rad/s); 0.15 s more leaves room for the rate limit and the sway.
+fn onset_tolerance_s(profile: &DriverProfile) -> f64 {
+    1.7 / profile.head.natural_frequency_rad_s + 0.15
+}
 
 fn check_glance_at_lead_time(kind: Maneuver, expect_left: bool) {
     let profile = quiet_profile(&[]);
@@ -54,7 +57,7 @@ fn check_glance_at_lead_time(kind: Maneuver, expect_left: bool) {
             .unwrap();
         let t_cross = crossing as f64 / FPS;
         assert!(
-            t_cross >= onset.onset_s && t_cross <= onset.onset_s + ONSET_TOLERANCE_S,
+            t_cross >= onset.onset_s && t_cross <= onset.onset_s + onset_tolerance_s(&profile),
             "seed {seed} {kind}: half-way at {t_cross:.2} s, drawn onset {:.2} s",
             onset.onset_s
         );
