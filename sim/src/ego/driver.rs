@@ -224,6 +224,27 @@ struct Now {
     seg: Segment,
 }
 
+/// Edges shorter than this are stubs: a node where lanes are added or
+/// dropped just before a junction, whose lanes each lead one way only
+/// (the random town's `-11.230.22`, 0.2 m long: its right lane turns
+/// right, its middle lanes go straight, its left lane turns left). The
+/// lane chosen before the stub is the turn.
+const STUB_EDGE_M: f64 = 5.0;
+
+/// Whether `lane` leads onto `route[next]`, and through a stub there on
+/// along the route's edge after it (when the route has one yet). A check
+/// of the stub alone passed every lane of the edge before, and the car
+/// found itself on the wrong one on the stub, at the junction (dense
+/// town seed 44 of the ground-truth suite: a right turn forced at 10 m/s
+/// into crossing traffic).
+fn leads_along(net: &RoadNet, lane: usize, route: &[usize], next: usize) -> bool {
+    let Some(&edge) = route.get(next) else { return true };
+    net.connections_from(lane).filter(|c| net.lanes[c.to].edge == edge).any(|c| {
+        let stub = net.lanes[c.to].shape.length() < STUB_EDGE_M;
+        !stub || leads_along(net, c.to, route, next + 1)
+    })
+}
+
 impl Driver {
     pub fn new(spec: &EgoSpec, net: &RoadNet, route: Vec<usize>, start_lane: usize, seed: u64) -> Driver {
         let mut d = Driver {
@@ -519,11 +540,11 @@ impl Driver {
             matches!(self.intentions[i].cause, Cause::SumoStrategic | Cause::SumoSpeedGain | Cause::SumoKeepRight)
         });
         if now.on_lane && (self.pending_change.is_none() || waiting_wish) && self.lane_change.is_none() && now.t - self.last_change_end >= 1.0 {
-            if let Some(&next) = self.route.get(self.cur + 1) {
-                if net.connection_to_edge(self.lane, next).is_none() {
+            if self.route.get(self.cur + 1).is_some() {
+                if !leads_along(net, self.lane, &self.route, self.cur + 1) {
                     let edge = &net.edges[net.lanes[self.lane].edge];
                     let idx = net.lanes[self.lane].index as usize;
-                    let reaches = |i: usize| edge.lanes.get(i).is_some_and(|&l| net.connection_to_edge(l, next).is_some());
+                    let reaches = |i: usize| edge.lanes.get(i).is_some_and(|&l| leads_along(net, l, &self.route, self.cur + 1));
                     let dir = if reaches(idx + 1) {
                         Some(1)
                     } else if idx > 0 && reaches(idx - 1) {
@@ -592,14 +613,13 @@ impl Driver {
     /// speed or to keep right may leave the route's lane while the junction
     /// is far enough to come back.
     fn wish_keeps_route(&self, net: &RoadNet, now: &Now, dir: i32, strategic: bool) -> bool {
-        let Some(&next) = self.route.get(self.cur + 1) else { return true };
-        if net.connection_to_edge(self.lane, next).is_none() {
+        if self.route.get(self.cur + 1).is_none() || !leads_along(net, self.lane, &self.route, self.cur + 1) {
             return true;
         }
         let edge = &net.edges[net.lanes[self.lane].edge];
         let idx = net.lanes[self.lane].index as i64 + i64::from(dir);
         let target = (idx >= 0).then(|| edge.lanes.get(idx as usize).copied()).flatten();
-        let target_reaches = target.is_some_and(|l| net.connection_to_edge(l, next).is_some());
+        let target_reaches = target.is_some_and(|l| leads_along(net, l, &self.route, self.cur + 1));
         target_reaches || (!strategic && now.to_end > ROUTE_LANE_NEAR_M)
     }
 
@@ -616,12 +636,13 @@ impl Driver {
                     Some((l, r)) => (if dir > 0 { l } else { r }) & lca::BLOCKED != 0,
                     None => true,
                 };
-                // Room: the lane change may run on into the next edge when
-                // the target lane leads on along the route.
-                let leads_on = |target: usize| {
-                    self.route.get(self.cur + 1).is_some_and(|&n| net.connection_to_edge(target, n).is_some_and(|c| c.dir == 's'))
-                };
-                let room = now.to_end > now.speed * self.spec.lane_change_s + 5.0 || target.is_some_and(leads_on);
+                // Room: the change ends before the junction; a due change
+                // without it waits for the next edge. One let run on
+                // through a junction where the target lane leads straight
+                // on was seen only after it (generated drive 1595099711:
+                // begun 40 m before a grid junction at 99 km/h, its start
+                // found 2.3 s late, on the far side), so it went unlabelled.
+                let room = now.to_end > now.speed * self.spec.lane_change_s + 5.0;
                 let cause = self.intentions[i].cause;
                 // A wish of SUMO's taken on the edge before may have turned
                 // against the route on this one.
@@ -691,7 +712,7 @@ impl Driver {
     fn keep_on_route(&mut self, net: &RoadNet, now: &Now) {
         if now.on_lane {
             let next = self.route.get(self.cur + 1).copied();
-            let connected = next.is_some_and(|n| net.connection_to_edge(self.lane, n).is_some());
+            let connected = next.is_some() && leads_along(net, self.lane, &self.route, self.cur + 1);
             // A next edge that no lane beside this one reaches is out of
             // one change's reach (`change_for_route` makes one): the road
             // is taken another way now, not 25 m before the junction. On a
@@ -700,12 +721,12 @@ impl Driver {
             // two scripted changes later the car was on the right lane, was
             // rerouted right a second before the junction, took it at 25
             // m/s and swung across three lanes (four unlabelled changes).
-            let one_change_short = next.is_some_and(|n| {
+            let one_change_short = next.is_some() && {
                 let edge = &net.edges[net.lanes[self.lane].edge];
                 let idx = net.lanes[self.lane].index as usize;
-                let reaches = |i: usize| edge.lanes.get(i).is_some_and(|&l| net.connection_to_edge(l, n).is_some());
+                let reaches = |i: usize| edge.lanes.get(i).is_some_and(|&l| leads_along(net, l, &self.route, self.cur + 1));
                 reaches(idx + 1) || (idx > 0 && reaches(idx - 1))
-            });
+            };
             if next.is_some() && !connected && (now.to_end < 25.0 || !one_change_short) && self.lane_change.is_none() {
                 let options: Vec<usize> = net
                     .connections_from(self.lane)
@@ -718,6 +739,17 @@ impl Driver {
                 if let Some(&e) = live.first().or(options.first()) {
                     self.route.truncate(self.cur + 1);
                     self.route.push(e);
+                    // Onto a stub, the way on is the one this lane's stub
+                    // lane takes.
+                    let via_stub = net
+                        .connections_from(self.lane)
+                        .filter(|c| net.lanes[c.to].edge == e && net.lanes[c.to].shape.length() < STUB_EDGE_M)
+                        .flat_map(|c| net.connections_from(c.to))
+                        .find(|c| c.dir != 't')
+                        .map(|c| net.lanes[c.to].edge);
+                    if let Some(after) = via_stub {
+                        self.route.push(after);
+                    }
                     self.extend_route(net);
                     self.route_dirty = true;
                     self.rebuild_path(net);
