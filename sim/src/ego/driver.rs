@@ -124,6 +124,13 @@ const BRAKING_MARGIN_MS: f64 = 1.0;
 
 /// Seconds on a normal lane after a junction before a lane change starts.
 pub const SETTLE_AFTER_JUNCTION_S: f64 = 2.0;
+
+/// Seconds in the new lane after one lane change before the next starts.
+/// Back to back, two changes the same way were one lateral move to the
+/// detector, begun between the two intentions' executions and explained
+/// by neither (town drive 1389841272: a route change, then a scripted
+/// one at 5 m/s, across two lanes in 8 s).
+const SETTLE_AFTER_CHANGE_S: f64 = 2.0;
 /// How far past a junction (m) cars behind that are still in it have come
 /// out into SUMO's view of the lanes beside.
 const FOLLOWERS_SEEN_AFTER_M: f64 = 30.0;
@@ -642,8 +649,15 @@ impl Driver {
                 // on was seen only after it (generated drive 1595099711:
                 // begun 40 m before a grid junction at 99 km/h, its start
                 // found 2.3 s late, on the far side), so it went unlabelled.
-                let room = now.to_end > now.speed * self.spec.lane_change_s + 5.0;
+                // A change the route needs may still run on: its lane ends
+                // at the junction, and waiting leaves the car on a lane
+                // that leads nowhere (town drive 56734303 drove on past the
+                // end of its lane for 80 s).
                 let cause = self.intentions[i].cause;
+                let leads_on = |target: usize| {
+                    self.route.get(self.cur + 1).is_some_and(|&n| net.connection_to_edge(target, n).is_some_and(|c| c.dir == 's'))
+                };
+                let room = now.to_end > now.speed * self.spec.lane_change_s + 5.0 || (cause == Cause::Route && target.is_some_and(leads_on));
                 // A wish of SUMO's taken on the edge before may have turned
                 // against the route on this one.
                 let sumo_wish = matches!(cause, Cause::SumoStrategic | Cause::SumoSpeedGain | Cause::SumoKeepRight);
@@ -675,7 +689,8 @@ impl Driver {
                 // a car just out of it at twice its speed).
                 let into_lane_m = now.s_front - now.seg.s0;
                 let settled = now.t - self.last_junction_exit >= SETTLE_AFTER_JUNCTION_S
-                    && (into_lane_m >= FOLLOWERS_SEEN_AFTER_M || now.t - self.last_junction_exit >= 2.0 * SETTLE_AFTER_JUNCTION_S + 2.0);
+                    && (into_lane_m >= FOLLOWERS_SEEN_AFTER_M || now.t - self.last_junction_exit >= 2.0 * SETTLE_AFTER_JUNCTION_S + 2.0)
+                    && now.t - self.last_change_end >= SETTLE_AFTER_CHANGE_S;
                 match target {
                     Some(target) if room && room_beside && moving && settled && (!blocked || forced) => {
                         let proj = net.lanes[target].shape.project(self.path.at(now.s_front).0);
