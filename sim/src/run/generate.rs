@@ -547,6 +547,12 @@ fn report_failed_check(work_dir: &Path, shard: usize, sc: &Scenario, c: &Check) 
     }
     let dir = work_dir.join("check-failed");
     let path = dir.join(format!("{}.toml", sc.seed));
+    // The network file as loaded is relative to where generate ran; the
+    // kept scenario is read from `dir`, so it names the file absolutely.
+    let mut sc = sc.clone();
+    if let Some(f) = &sc.network.file {
+        sc.network.file = Some(std::fs::canonicalize(f).unwrap_or_else(|_| f.clone()));
+    }
     let kept = std::fs::create_dir_all(&dir).and_then(|_| std::fs::write(&path, sc.to_toml()));
     let place = match kept {
         Ok(()) => format!("its scenario: {}", path.display()),
@@ -606,6 +612,25 @@ mod tests {
 
     fn plan(size: usize) -> Plan {
         Plan::new(Plan::default_scenario(), 7, size, Mix::Brain4cars, Vec::new()).unwrap()
+    }
+
+    #[test]
+    fn a_failed_drive_is_kept_as_a_scenario_that_loads_from_where_it_is_kept() {
+        // Loaded by a relative path, as `b4c generate --scenario` from the
+        // checkout loads it: the kept copy must find the network from its
+        // own directory.
+        let sc = Scenario::load(Path::new("../scenarios/ground-truth/town.toml")).unwrap();
+        assert!(sc.network.file.as_ref().is_some_and(|f| f.is_relative()));
+        let tmp = tempfile::tempdir().unwrap();
+        report_failed_check(tmp.path(), 3, &sc, &Check { unlabelled_maneuvers: 1, ..Check::default() });
+        let kept = tmp.path().join("check-failed").join(format!("{}.toml", sc.seed));
+        let back = Scenario::load(&kept).unwrap();
+        assert_eq!(back.seed, sc.seed);
+        assert!(back.network.file.is_some_and(|f| f.is_file()));
+        // A drive whose check holds keeps nothing.
+        let clean = tempfile::tempdir().unwrap();
+        report_failed_check(clean.path(), 3, &sc, &Check::default());
+        assert!(!clean.path().join("check-failed").exists());
     }
 
     #[test]
