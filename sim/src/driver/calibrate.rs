@@ -754,12 +754,13 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
     r.loss_duration_s = Summary::of(&loss_len);
 }
 
-/// Simulated frames the fits by simulation ([`fit_distraction`],
-/// [`fit_pivot`]) measure on: 40 minutes of driving, one seed each.
-const FIT_SIM_FRAMES: usize = 60_000;
+/// Simulated frames every fit by simulation measures on (the distraction,
+/// the pivot, the head's speed, the pose errors): 40 minutes of driving,
+/// one seed each.
+pub(super) const FIT_SIM_FRAMES: usize = 60_000;
 
-/// The straight events' length the simulated straight drive is cut into.
-const STRAIGHT_EVENT_FRAMES: usize = 150;
+/// The real events' length the simulated drives are cut into.
+pub(super) const STRAIGHT_EVENT_FRAMES: usize = 150;
 
 /// Distraction glances as the real straight events show them, measured on
 /// `profile`'s simulated straight drive (no maneuvers) cut into event-long

@@ -19,12 +19,9 @@
 
 use anticipator::{Episode, InsideFrame};
 
-use super::calibrate::{cue_drive_frames, glances, mean_dx, yaw_deviation, Glance, Summary};
+use super::calibrate::{cue_drive_frames, glances, mean_dx, yaw_deviation, Glance, Summary, FIT_SIM_FRAMES, STRAIGHT_EVENT_FRAMES};
 use crate::driver::DriverProfile;
 
-/// Frames of the simulated drive, and the event length it is cut into.
-const SIM_FRAMES: usize = 60_000;
-const PIECE_FRAMES: usize = 150;
 const SIM_SEED: u64 = 0x5EED_4EAD;
 /// Fewer glances than this fit nothing.
 const MIN_GLANCES: usize = 30;
@@ -57,9 +54,9 @@ pub fn real_glance_speeds_px(episodes: &[Episode]) -> Summary {
 
 /// The same on `profile`'s simulated cue drive cut into event-long pieces.
 pub fn simulated_glance_speeds_px(profile: &DriverProfile) -> Summary {
-    let frames = cue_drive_frames(profile, SIM_FRAMES, SIM_SEED);
+    let frames = cue_drive_frames(profile, FIT_SIM_FRAMES, SIM_SEED);
     let mut speeds = Vec::new();
-    for piece in frames.chunks(PIECE_FRAMES) {
+    for piece in frames.chunks(STRAIGHT_EVENT_FRAMES) {
         let dev = super::calibrate::frame_yaw_deviation(piece);
         speeds.extend(glance_peak_speeds_px(piece, 0, &glances(&dev)));
     }

@@ -13,6 +13,7 @@ use anticipator::features::WINDOW_FRAMES;
 use anticipator::{Episode, InsideFrame, Maneuver};
 
 use crate::cabin::spec::TurnedFitError;
+use super::calibrate::{FIT_SIM_FRAMES, STRAIGHT_EVENT_FRAMES};
 use crate::driver::{simulate_inside, DriverProfile};
 
 /// Within this of the event's median yaw a window is at rest (rad).
@@ -32,9 +33,6 @@ const DURATION_S: f64 = 1.0;
 const MAX_WRONG_SHARE: f64 = 0.45;
 /// Fewer windows or pieces than this fit nothing.
 const MIN_WINDOWS: usize = 30;
-/// Frames of the simulated drive, and the event length it is cut into.
-const SIM_FRAMES: usize = 60_000;
-const PIECE_FRAMES: usize = 150;
 
 /// Mean (pitch, yaw, roll) of each 20-frame window, none where a frame of
 /// it is not tracked.
@@ -95,8 +93,8 @@ pub fn real_turned_wrong_share(episodes: &[Episode]) -> Option<f64> {
 /// [`turned_wrong_share`] of `profile`'s simulated cue drive
 /// ([`super::calibrate::cue_drive_frames`]), cut into event-long pieces.
 fn simulated_turned_wrong_share(profile: &DriverProfile) -> Option<f64> {
-    let frames = super::calibrate::cue_drive_frames(profile, SIM_FRAMES, 0x9170);
-    turned_wrong_share(frames.chunks(PIECE_FRAMES))
+    let frames = super::calibrate::cue_drive_frames(profile, FIT_SIM_FRAMES, 0x9170);
+    turned_wrong_share(frames.chunks(STRAIGHT_EVENT_FRAMES))
 }
 
 /// The wrong fits at which `profile`'s simulated stream shows `target`'s
@@ -162,8 +160,8 @@ pub fn real_still_spread_rad(episodes: &[Episode]) -> Option<[f64; 2]> {
 /// profile makes without drift; a target under that leaves no drift.
 pub fn fit_still_drift(profile: &DriverProfile, target_rad: [f64; 2]) -> DriverProfile {
     let spread = |p: &DriverProfile| {
-        let trace = simulate_inside(SIM_FRAMES, &[], p, 0x57177);
-        window_spread_median_rad(trace.frames.chunks(PIECE_FRAMES))
+        let trace = simulate_inside(FIT_SIM_FRAMES, &[], p, 0x57177);
+        window_spread_median_rad(trace.frames.chunks(STRAIGHT_EVENT_FRAMES))
     };
     let mut p = profile.clone();
     let saved = p.tracker.turned_fit_error.take();
