@@ -16,7 +16,10 @@ use clap::Args;
 use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
 use crate::data_dir;
 use crate::model_arg::{Anticipator, ModelArgs};
-use anticipator::episode_eval::evaluate_episodes;
+use anticipator::atomic_file::write_atomically;
+use anticipator::episode::Maneuver;
+use anticipator::episode_eval::{evaluate_episodes, EpisodeProbs};
+use anticipator::scoring::predict_event;
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -42,10 +45,18 @@ pub struct EvalArgs {
     /// Threshold for episode scoring [default: the model's own]
     #[arg(long)]
     pub threshold: Option<f32>,
+    /// With --episodes, --params or --run: write one JSON line per scored
+    /// episode (its id, actual and predicted class, TTM, the step that
+    /// decided, and each step's probabilities) to FILE
+    #[arg(long, value_name = "FILE")]
+    pub events_out: Option<PathBuf>,
 }
 
 pub fn run(a: EvalArgs) -> Result<ExitCode> {
     let anticipator = a.model.load()?;
+    if a.events_out.is_some() && a.episodes.is_none() && a.params.is_none() && a.run.is_none() {
+        bail!("--events-out needs --episodes, --params or --run (a published fold is scored as a whole)");
+    }
     if a.episodes.is_some() || a.params.is_some() || a.run.is_some() {
         return eval_episodes(&a, &anticipator);
     }
@@ -84,6 +95,7 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
         "ttm_s": at_own.ttm_s, "fpp": at_own.fpp,
         "pr_micro": at_own.pr_micro, "re_micro": at_own.re_micro,
         "best_on_test": {"threshold": best.threshold, "f1": best.f1_macro, "pr": best.pr_macro, "re": best.re_macro},
+        "confusion": confusion_json(&at_own.confusion),
     });
     if let Some(fit) = &anticipator.fit {
         out["fit"] = serde_json::to_value(fit)?;
@@ -112,6 +124,9 @@ fn eval_episodes(a: &EvalArgs, anticipator: &Anticipator) -> Result<ExitCode> {
     };
     let model = anticipator.model.as_ref();
     let eval = evaluate_episodes(model, &episodes, a.threshold.unwrap_or(anticipator.threshold)).with_context(|| format!("scoring {source}"))?;
+    if let Some(path) = &a.events_out {
+        write_events(path, &eval.scored, model.setting().classes(), eval.report.threshold)?;
+    }
     let r = &eval.report;
     let mut out = serde_json::json!({
         "model": anticipator.source,
@@ -126,6 +141,7 @@ fn eval_episodes(a: &EvalArgs, anticipator: &Anticipator) -> Result<ExitCode> {
         "ttm_s": r.ttm_s, "fpp": r.fpp,
         "pr_micro": r.pr_micro, "re_micro": r.re_micro,
         "per_class": r.per_class,
+        "confusion": confusion_json(&r.confusion),
     });
     if let Some(fit) = &anticipator.fit {
         out["fit"] = serde_json::to_value(fit)?;
@@ -133,4 +149,37 @@ fn eval_episodes(a: &EvalArgs, anticipator: &Anticipator) -> Result<ExitCode> {
     }
     println!("{out}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// The confusion matrix keyed by name, `{actual: {predicted: events}}`:
+/// where a class's misses go (straight driving read as a left change, a
+/// right change as straight) is what the per-class figures cannot show.
+fn confusion_json(c: &anticipator::scoring::ConfusionMatrix) -> serde_json::Value {
+    let mut by_actual = serde_json::Map::new();
+    for &actual in &c.classes {
+        let row: serde_json::Map<String, serde_json::Value> =
+            c.classes.iter().map(|&p| (p.name().to_string(), serde_json::json!(c.count(p, actual)))).collect();
+        by_actual.insert(actual.name().to_string(), serde_json::Value::Object(row));
+    }
+    serde_json::Value::Object(by_actual)
+}
+
+/// One line per scored episode, written whole or not at all.
+fn write_events(path: &std::path::Path, scored: &[EpisodeProbs], classes: &[Maneuver], threshold: f32) -> Result<()> {
+    let mut lines = String::new();
+    for e in scored {
+        let event = predict_event(&e.step_probs, classes, threshold).with_context(|| format!("episode {}", e.id))?;
+        let line = serde_json::json!({
+            "id": e.id,
+            "actual": e.actual.name(),
+            "predicted": event.predicted.name(),
+            "ttm_s": event.time_to_maneuver_s,
+            "decided_at_step": event.decided_at_step,
+            "step_probs": e.step_probs,
+        });
+        lines.push_str(&line.to_string());
+        lines.push('\n');
+    }
+    write_atomically(path, lines.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
 }
