@@ -59,6 +59,11 @@ pub struct ClassFit {
     pub with_glance: usize,
     pub lead_time_s: Summary,
     pub fixation_s: Summary,
+    /// The glances toward the side as the cue fit reads them (runs split
+    /// by a dip shorter than [`MERGE_GAP_FRAMES`] as one), and the same on
+    /// the fitted profile's simulated cue drive ([`super::cue_glance_fit`]).
+    pub cue_glances: CueGlancesSeen,
+    pub simulated_cue_glances: CueGlancesSeen,
     /// Peak yaw toward the expected side (driver frame, left positive).
     pub peak_yaw_rad: Summary,
     pub peak_left_rad: Summary,
@@ -159,6 +164,9 @@ pub struct CalibrationReport {
     pub distraction_left_share: f64,
     /// Size of the straight events' glances, |peak deviation| (rad).
     pub distraction_peak_abs_rad: Summary,
+    /// The same four figures on the fitted profile's simulated straight
+    /// drive ([`fit_distraction`]).
+    pub simulated_distraction: DistractionSeen,
     pub loss_per_min: f64,
     pub loss_turned_per_min: f64,
     pub loss_duration_s: Summary,
@@ -237,9 +245,81 @@ pub(super) fn glances(dev: &[Option<f64>]) -> Vec<Glance> {
     out
 }
 
+/// The glances to the side a class looks to (`left_expected`; every
+/// glance for the turns, which look both ways).
+pub(super) fn toward(g: &[Glance], left_expected: Option<bool>) -> Vec<&Glance> {
+    g.iter().filter(|g| left_expected.is_none_or(|left| (g.peak_rad > 0.0) == left)).collect()
+}
+
+/// Two glances to one side with fewer frames than this between them read
+/// as one to the cue fit: the real tracker's yaw dips under the threshold
+/// for a frame or two inside a glance (half the real road looks between
+/// two glances before a right change were 0.08 s or less), which no head
+/// turns back in.
+pub const MERGE_GAP_FRAMES: usize = 5;
+
+/// `g` (glances to one side, in time order) with the glances split by a
+/// dip shorter than [`MERGE_GAP_FRAMES`] joined.
+pub(super) fn merge_dips(g: &[Glance]) -> Vec<Glance> {
+    let mut out: Vec<Glance> = Vec::new();
+    for &x in g {
+        match out.last_mut() {
+            Some(last) if x.start.saturating_sub(last.end) < MERGE_GAP_FRAMES && (x.peak_rad > 0.0) == (last.peak_rad > 0.0) => {
+                last.end = x.end;
+                if x.peak_rad.abs() > last.peak_rad.abs() {
+                    last.peak_rad = x.peak_rad;
+                }
+            }
+            _ => out.push(x),
+        }
+    }
+    out
+}
+
+/// A class's cue glances as the cue fit reads them, dips merged
+/// ([`merge_dips`]): durations, road time between consecutive ones, and
+/// glances per event with one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct CueGlancesSeen {
+    pub fixation_s: Summary,
+    pub gap_s: Summary,
+    pub glances_per_event: f64,
+}
+
+impl CueGlancesSeen {
+    /// From each event's glances toward the class's side.
+    pub(super) fn of(events: &[Vec<Glance>], fps: f64) -> CueGlancesSeen {
+        let (mut durations, mut gaps, mut with) = (Vec::new(), Vec::new(), 0usize);
+        for g in events {
+            let m = merge_dips(g);
+            if m.is_empty() {
+                continue;
+            }
+            with += 1;
+            durations.extend(m.iter().map(|g| (g.end - g.start) as f64 / fps));
+            gaps.extend(m.windows(2).map(|w| w[1].start.saturating_sub(w[0].end) as f64 / fps));
+        }
+        CueGlancesSeen {
+            fixation_s: Summary::of(&durations),
+            gap_s: Summary::of(&gaps),
+            glances_per_event: if with > 0 { durations.len() as f64 / with as f64 } else { 0.0 },
+        }
+    }
+}
+
+/// The side a class's cues look to, as [`fit_class`] reads them.
+pub(super) fn expected_side(m: Maneuver) -> Option<bool> {
+    match m {
+        Maneuver::LChange => Some(true),
+        Maneuver::RChange => Some(false),
+        _ => None,
+    }
+}
+
 fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
     let mut lead = Vec::new();
     let mut fix = Vec::new();
+    let mut cue_events: Vec<Vec<Glance>> = Vec::new();
     let mut peak = Vec::new();
     let mut peak_l = Vec::new();
     let mut peak_r = Vec::new();
@@ -264,10 +344,7 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
         if let Some(p) = g.iter().filter(|g| g.peak_rad < 0.0).map(|g| g.peak_rad).reduce(f64::min) {
             peak_r.push(p);
         }
-        let toward: Vec<&Glance> = g
-            .iter()
-            .filter(|g| left_expected.is_none_or(|left| (g.peak_rad > 0.0) == left))
-            .collect();
+        let toward = toward(&g, left_expected);
         let Some(first) = toward.first() else { continue };
         with += 1;
         lead.push((n - first.start) as f64 / FPS);
@@ -276,12 +353,15 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
             peak.push(b.peak_rad);
         }
         fix.extend(toward.iter().map(|g| (g.end - g.start) as f64 / FPS));
+        cue_events.push(toward.into_iter().copied().collect());
     }
     ClassFit {
         events: eps.len(),
         with_glance: with,
         lead_time_s: Summary::of(&lead),
         fixation_s: Summary::of(&fix),
+        cue_glances: CueGlancesSeen::of(&cue_events, FPS),
+        simulated_cue_glances: CueGlancesSeen::default(),
         peak_yaw_rad: Summary::of(&peak),
         peak_left_rad: Summary::of(&peak_l),
         peak_right_rad: Summary::of(&peak_r),
@@ -518,15 +598,21 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     fit_face(episodes, &straight, &mut r)?;
     fit_glance_rise(episodes, &mut r);
     // Glances before each maneuver class.
-    r.lchange = fit_class(&of(Maneuver::LChange), Some(true));
-    r.rchange = fit_class(&of(Maneuver::RChange), Some(false));
-    r.lturn = fit_class(&of(Maneuver::LTurn), None);
-    r.rturn = fit_class(&of(Maneuver::RTurn), None);
+    r.lchange = fit_class(&of(Maneuver::LChange), expected_side(Maneuver::LChange));
+    r.rchange = fit_class(&of(Maneuver::RChange), expected_side(Maneuver::RChange));
+    r.lturn = fit_class(&of(Maneuver::LTurn), expected_side(Maneuver::LTurn));
+    r.rturn = fit_class(&of(Maneuver::RTurn), expected_side(Maneuver::RTurn));
 
     fit_distraction_and_losses(episodes, base, &mut r);
 
     let profile = apply(base, &r);
-    let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
+    let straight_glances = DistractionSeen {
+        rate_per_min: r.distraction_per_min,
+        peak_median_rad: r.distraction_peak_abs_rad.median,
+        duration_median_s: r.distraction_duration_s.median,
+        left_share: r.distraction_left_share,
+    };
+    let profile = fit_distraction(profile, &straight_glances);
     let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
     r.pivot_behind_m = profile.face.pivot_behind_m;
     // After the pivot, which sets the pixels a radian of yaw sweeps; the
@@ -535,7 +621,13 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     r.glance_speed_px = super::head_speed_fit::real_glance_speeds_px(episodes);
     let profile = super::head_speed_fit::fit_head_speed(profile, &r.glance_speed_px);
     r.simulated_glance_speed_px = super::head_speed_fit::simulated_glance_speeds_px(&profile);
-    let profile = fit_distraction(profile, r.distraction_per_min, r.distraction_peak_abs_rad.median);
+    // After the head's speed, whose rise and fall the durations read hold.
+    let real_cues = [&r.lchange, &r.rchange, &r.lturn, &r.rturn].map(|c| c.cue_glances);
+    let profile = super::cue_glance_fit::fit_cue_glances(profile, &real_cues);
+    let [l, rc, lt, rt] = super::cue_glance_fit::simulated_cue_glances(&profile);
+    (r.lchange.simulated_cue_glances, r.rchange.simulated_cue_glances, r.lturn.simulated_cue_glances, r.rturn.simulated_cue_glances) = (l, rc, lt, rt);
+    let profile = fit_distraction(profile, &straight_glances);
+    r.simulated_distraction = simulated_distraction(&profile);
     r.window_motion_sd_px = window_motion_sd(straight.iter().map(|ep| {
         let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
         &ep.inside[ep.first_tracked_frame.min(last)..=last]
@@ -767,60 +859,133 @@ pub(super) const STRAIGHT_EVENT_FRAMES: usize = 150;
 /// pieces: the same detector ([`glances`] on each piece's deviation from
 /// its median) gives the rate per minute of road time and the median
 /// |peak|.
-fn simulated_distraction(profile: &DriverProfile) -> (f64, f64) {
+fn simulated_distraction(profile: &DriverProfile) -> DistractionSeen {
     let trace = simulate_inside(FIT_SIM_FRAMES, &[], profile, 0xD157);
-    let (mut peaks, mut road_s) = (Vec::new(), 0.0);
-    for piece in trace.frames.chunks(STRAIGHT_EVENT_FRAMES) {
-        let g = glances(&frame_yaw_deviation(piece));
-        // As for the real events: the piece's time less its glances'.
-        let away_s: f64 = g.iter().map(|g| (g.end - g.start) as f64 / FPS).sum();
-        road_s += piece.len() as f64 / FPS - away_s;
-        peaks.extend(g.iter().map(|g| g.peak_rad.abs()));
-    }
-    let rate = if road_s > 0.0 { peaks.len() as f64 / road_s * 60.0 } else { 0.0 };
-    (rate, Summary::of(&peaks).median)
+    let pieces: Vec<Vec<Glance>> = trace.frames.chunks(STRAIGHT_EVENT_FRAMES).map(|piece| glances(&frame_yaw_deviation(piece))).collect();
+    let lengths = trace.frames.chunks(STRAIGHT_EVENT_FRAMES).map(<[InsideFrame]>::len);
+    DistractionSeen::of(pieces.iter().map(Vec::as_slice).zip(lengths))
 }
 
-/// The distraction rate and glance size at which the simulated straight
-/// drive shows the real events' rate and median glance ([`simulated_distraction`]):
-/// glances below the detector's threshold are not seen in either, so the
-/// process's own rate is above the detected one, and the targets' shared
-/// directions (made for the cues) overstate a glance on a straight road.
-/// Proportional steps on both; unchanged without usable targets.
-fn fit_distraction(mut profile: DriverProfile, rate_per_min: f64, peak_rad: f64) -> DriverProfile {
-    if !(rate_per_min.is_finite() && rate_per_min > 0.0 && peak_rad.is_finite() && peak_rad > GLANCE_THRESHOLD_RAD) {
+/// Straight driving's glances as the detector reads them: what the real
+/// straight events give and the distraction fit matches.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct DistractionSeen {
+    /// Glances per minute of road time (an event's time less its glances').
+    pub rate_per_min: f64,
+    pub peak_median_rad: f64,
+    /// Median time from onset to the fall under the threshold.
+    pub duration_median_s: f64,
+    /// Share of glances to the left.
+    pub left_share: f64,
+}
+
+impl DistractionSeen {
+    /// From each event's (or piece's) glances and its length in frames.
+    pub(super) fn of<'a>(events: impl Iterator<Item = (&'a [Glance], usize)>) -> DistractionSeen {
+        let (mut peaks, mut durations, mut road_s, mut left) = (Vec::new(), Vec::new(), 0.0, 0usize);
+        for (g, frames) in events {
+            let away_s: f64 = g.iter().map(|g| (g.end - g.start) as f64 / FPS).sum();
+            road_s += frames as f64 / FPS - away_s;
+            peaks.extend(g.iter().map(|g| g.peak_rad.abs()));
+            durations.extend(g.iter().map(|g| (g.end - g.start) as f64 / FPS));
+            left += g.iter().filter(|g| g.peak_rad > 0.0).count();
+        }
+        let n = peaks.len();
+        DistractionSeen {
+            rate_per_min: if road_s > 0.0 { n as f64 / road_s * 60.0 } else { 0.0 },
+            peak_median_rad: Summary::of(&peaks).median,
+            duration_median_s: Summary::of(&durations).median,
+            left_share: if n > 0 { left as f64 / n as f64 } else { 0.5 },
+        }
+    }
+
+    fn usable(&self) -> bool {
+        self.rate_per_min.is_finite()
+            && self.rate_per_min > 0.0
+            && self.peak_median_rad.is_finite()
+            && self.peak_median_rad > GLANCE_THRESHOLD_RAD
+            && self.duration_median_s.is_finite()
+            && self.duration_median_s > 0.0
+            && (0.0..=1.0).contains(&self.left_share)
+    }
+}
+
+/// The distraction process at which the simulated straight drive shows
+/// the real events' glances ([`simulated_distraction`]): their rate, median
+/// size, median duration and left share. Glances below the detector's
+/// threshold are not seen in either, so the process's own rate is above
+/// the detected one, and a target near the road (the phone, 0.05 rad off
+/// it at the fitted scale) is never seen, so the left share the mix holds
+/// came out 0.62 seen against the real 0.53; the targets' shared
+/// directions (made for the cues) overstate a glance on a straight road;
+/// and the head's rise and fall add to a glance's planned duration (the
+/// real durations planned as they were read came out 1.04 s seen against
+/// 0.80). Proportional steps on rate, size and share, additive ones on the
+/// duration; unchanged without usable targets.
+fn fit_distraction(mut profile: DriverProfile, target: &DistractionSeen) -> DriverProfile {
+    if !target.usable() {
         return profile;
     }
-    let (mut rate, mut scale) = (profile.distraction.rate_per_min.max(0.1), profile.distraction.yaw_scale);
+    let d = &profile.distraction;
+    let (mut rate, mut scale, mut shift_s) = (d.rate_per_min.max(0.1), d.yaw_scale, 0.0);
+    let mut share = d.mix.left_share().unwrap_or(0.5);
+    let planned = d.duration;
     for _ in 0..6 {
-        profile.distraction.rate_per_min = rate;
-        profile.distraction.yaw_scale = scale;
-        let (seen_rate, seen_peak) = simulated_distraction(&profile);
-        if !(seen_rate > 0.0 && seen_peak > 0.0) {
+        let d = &mut profile.distraction;
+        d.rate_per_min = rate;
+        d.yaw_scale = scale;
+        d.duration = shifted(planned, shift_s);
+        d.mix.set_left_share(share);
+        let seen = simulated_distraction(&profile);
+        if !seen.usable() {
             break;
         }
-        rate = (rate * rate_per_min / seen_rate).clamp(0.1, 120.0);
-        scale = (scale * peak_rad / seen_peak).clamp(0.05, 2.0);
+        rate = (rate * target.rate_per_min / seen.rate_per_min).clamp(0.1, 120.0);
+        scale = (scale * target.peak_median_rad / seen.peak_median_rad).clamp(0.05, 2.0);
+        shift_s += target.duration_median_s - seen.duration_median_s;
+        if seen.left_share > 0.0 && seen.left_share < 1.0 {
+            // On the odds, so that a share near 0 or 1 moves as freely.
+            let odds = share / (1.0 - share) * (target.left_share / (1.0 - target.left_share)) / (seen.left_share / (1.0 - seen.left_share));
+            share = (odds / (1.0 + odds)).clamp(0.02, 0.98);
+        }
     }
-    profile.distraction.rate_per_min = round(rate, 3);
-    profile.distraction.yaw_scale = round(scale, 3);
+    let d = &mut profile.distraction;
+    d.rate_per_min = round(rate, 3);
+    d.yaw_scale = round(scale, 3);
+    d.duration = round_dist(shifted(planned, shift_s));
+    d.mix.set_left_share(share);
+    d.mix = d.mix.rounded();
     profile
 }
 
+/// Shortest planned glance: 3 frames.
+const MIN_PLANNED_GLANCE_S: f64 = 0.12;
+
+/// A duration distribution moved by `shift_s` (its mean and both bounds),
+/// kept at or above [`MIN_PLANNED_GLANCE_S`].
+pub(super) fn shifted(d: DurationDist, shift_s: f64) -> DurationDist {
+    let min_s = (d.min_s + shift_s).max(MIN_PLANNED_GLANCE_S);
+    let max_s = (d.max_s + shift_s).max(min_s);
+    DurationDist { mean_s: (d.mean_s + shift_s).clamp(min_s, max_s), sd_s: d.sd_s, min_s, max_s }
+}
 
 /// `profile`'s simulated inside frames over a drive of `frames` with a
 /// maneuver of each kind in turn every 15 s, each decided 6 s ahead (their
 /// cues, plus the distraction glances): what the fits by simulation read.
 pub(super) fn cue_drive_frames(profile: &DriverProfile, frames: usize, seed: u64) -> Vec<InsideFrame> {
+    simulate_inside(frames, &cue_drive_intentions(profile, frames), profile, seed).frames
+}
+
+/// The maneuvers of [`cue_drive_frames`]'s drive.
+pub(super) fn cue_drive_intentions(profile: &DriverProfile, frames: usize) -> Vec<CueIntention> {
     const KINDS: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
     let duration_s = frames as f64 / profile.camera.frame_rate_hz;
-    let intentions: Vec<CueIntention> = (1..)
+    (1..)
         .map(|k| k as f64 * 15.0)
         .take_while(|t| t + 6.0 < duration_s)
         .enumerate()
         .map(|(k, t)| CueIntention { maneuver: KINDS[k % 4], intention_time_s: t, maneuver_start_s: t + 6.0 })
-        .collect();
-    simulate_inside(frames, &intentions, profile, seed).frames
+        .collect()
 }
 
 /// The window slope ([`motion_per_yaw`]) of `profile`'s simulated cue drive
@@ -1085,18 +1250,8 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     // Distraction, with the left/right share of the mix.
     p.distraction.rate_per_min = round(r.distraction_per_min.clamp(0.0, 120.0), 3);
     p.distraction.duration = round_dist(dist(&r.distraction_duration_s, base.distraction.duration, 0.2));
-    let m = &mut p.distraction.mix;
-    let l_sum = m.scenery_left + m.left_mirror;
-    let r_sum = m.passenger + m.infotainment + m.phone + m.scenery_right + m.right_mirror;
-    let share = r.distraction_left_share.clamp(0.0, 1.0);
-    if l_sum > 0.0 && r_sum > 0.0 {
-        let (kl, kr) = (share / l_sum, (1.0 - share) / r_sum);
-        m.scenery_left = round(m.scenery_left * kl, 4);
-        m.left_mirror = round(m.left_mirror * kl, 4);
-        for x in [&mut m.passenger, &mut m.infotainment, &mut m.phone, &mut m.scenery_right, &mut m.right_mirror] {
-            *x = round(*x * kr, 4);
-        }
-    }
+    p.distraction.mix.set_left_share(r.distraction_left_share.clamp(0.0, 1.0));
+    p.distraction.mix = p.distraction.mix.rounded();
     p
 }
 
@@ -1141,17 +1296,37 @@ mod tests {
     }
 
     #[test]
-    fn fit_distraction_finds_the_rate_and_size_that_made_a_drive() {
+    fn fit_distraction_finds_the_process_that_made_a_drive() {
         let mut p = DriverProfile::fitted_default().unwrap();
         p.distraction.rate_per_min = 6.0;
         p.distraction.yaw_scale = 0.6;
-        let (rate, peak) = simulated_distraction(&p);
-        assert!(rate > 0.0 && peak > GLANCE_THRESHOLD_RAD, "{rate} {peak}");
+        p.distraction.duration = DurationDist { mean_s: 0.6, sd_s: 0.3, min_s: 0.2, max_s: 1.6 };
+        p.distraction.mix.set_left_share(0.3);
+        let seen = simulated_distraction(&p);
+        assert!(seen.usable(), "{seen:?}");
+        let made = p.distraction.clone();
         p.distraction.rate_per_min = 12.0;
         p.distraction.yaw_scale = 1.0;
-        let fitted = fit_distraction(p, rate, peak).distraction;
+        p.distraction.duration = DurationDist { mean_s: 1.0, sd_s: 0.3, min_s: 0.6, max_s: 2.0 };
+        p.distraction.mix.set_left_share(0.7);
+        let fitted = fit_distraction(p, &seen).distraction;
         // One seed's detected rate wanders by several per cent.
         assert!((fitted.rate_per_min - 6.0).abs() < 1.0 && (fitted.yaw_scale - 0.6).abs() < 0.06, "{fitted:?}");
+        assert!((fitted.duration.mean_s - made.duration.mean_s).abs() < 0.12, "{fitted:?}");
+        let share = fitted.mix.left_share().unwrap();
+        assert!((share - 0.3).abs() < 0.06, "{share} {fitted:?}");
+    }
+
+    #[test]
+    fn a_mix_keeps_each_sides_proportions_when_its_share_moves() {
+        let mut m = crate::head::params::DistractionMix::default();
+        m.set_left_share(0.8);
+        assert!((m.left_share().unwrap() - 0.8).abs() < 1e-12);
+        assert!((m.scenery_left / m.left_mirror - 0.15 / 0.125).abs() < 1e-9);
+        assert!((m.passenger / m.phone - 1.5).abs() < 1e-9);
+        let before = m.clone();
+        m.set_left_share(f64::NAN);
+        assert_eq!(m, before, "no share, no change");
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! of each other's parameters.
 
 pub mod calibrate;
+pub mod cue_glance_fit;
 pub mod head_speed_fit;
 pub mod inside;
 pub mod pose_error_fit;

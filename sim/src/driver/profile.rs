@@ -12,7 +12,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::cabin::spec::{CameraSpec, FaceSpec, TrackerSpec};
-use crate::head::params::{Cues, Distraction, GazeParams, HeadDynamics, Targets};
+use crate::head::params::{Cues, Distraction, GazeParams, HeadDynamics, Targets, MAX_REPEAT_PROBABILITY};
 use crate::head::GazeTarget;
 
 /// A profile could not be used. Displays as `file:line:column: message`.
@@ -186,6 +186,9 @@ impl DriverProfile {
             }
             if !(0.0..=1.0).contains(&c.hold_probability) {
                 return bad(&format!("cues.{name}.hold_probability"), "must be in [0, 1]");
+            }
+            if !(0.0..=MAX_REPEAT_PROBABILITY).contains(&c.repeat_probability) {
+                return bad(&format!("cues.{name}.repeat_probability"), &format!("must be in [0, {MAX_REPEAT_PROBABILITY}]"));
             }
             let w = c.sweep;
             if !(w.from_yaw_rad.abs() <= 1.5 && w.to_yaw_rad.abs() <= 1.5 && (0.0..=30.0).contains(&w.duration_s)) {

@@ -117,6 +117,15 @@ impl Default for HeadDynamics {
     }
 }
 
+/// The largest `repeat_probability` a profile may hold: each pass is one
+/// more draw, so this bounds the mean passes at 20 (and the planner stops
+/// at the maneuver start anyway).
+pub const MAX_REPEAT_PROBABILITY: f64 = 0.95;
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
 /// The cues before one maneuver class.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -134,6 +143,13 @@ pub struct CueSpec {
     /// Probability that the last cue given is held until the maneuver
     /// starts (the driver keeps looking into a turn as it begins).
     pub hold_probability: f64,
+    /// Probability that, with time left before the maneuver, the driver
+    /// looks again at the cues given (each further pass one more draw):
+    /// the real events show more glances before a maneuver than their
+    /// sequences hold (1.7 before a right change, 2.4 before a right
+    /// turn). 0 when not written.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub repeat_probability: f64,
     /// The road direction's slow turn into the maneuver, under the cues.
     pub sweep: Sweep,
 }
@@ -173,6 +189,7 @@ struct CueSpecFile {
     fixation: Option<DurationDist>,
     gap: Option<DurationDist>,
     hold_probability: Option<f64>,
+    repeat_probability: Option<f64>,
     sweep: Option<Sweep>,
 }
 
@@ -185,6 +202,7 @@ impl CueSpecFile {
             fixation: self.fixation.unwrap_or(d.fixation),
             gap: self.gap.unwrap_or(d.gap),
             hold_probability: self.hold_probability.unwrap_or(d.hold_probability),
+            repeat_probability: self.repeat_probability.unwrap_or(d.repeat_probability),
             sweep: self.sweep.unwrap_or(d.sweep),
         }
     }
@@ -234,6 +252,7 @@ impl Default for Cues {
             fixation: DurationDist { mean_s: 0.8, sd_s: 0.3, min_s: 0.3, max_s: 2.0 },
             gap: DurationDist { mean_s: 0.5, sd_s: 0.2, min_s: 0.2, max_s: 1.2 },
             hold_probability: 0.0,
+            repeat_probability: 0.0,
             sweep: Sweep::default(),
         };
         Cues {
@@ -313,6 +332,52 @@ impl DistractionMix {
             (GazeTarget::LeftMirror, self.left_mirror),
             (GazeTarget::RightMirror, self.right_mirror),
         ]
+    }
+
+    fn left_sum(&self) -> f64 {
+        self.scenery_left + self.left_mirror
+    }
+
+    fn right_sum(&self) -> f64 {
+        self.passenger + self.infotainment + self.phone + self.scenery_right + self.right_mirror
+    }
+
+    /// The weight of the targets to the left (scenery, mirror) in the
+    /// whole; `None` for a mix without weight.
+    pub fn left_share(&self) -> Option<f64> {
+        let total = self.left_sum() + self.right_sum();
+        (total > 0.0).then(|| self.left_sum() / total)
+    }
+
+    /// Scales the left and the right targets so the left ones weigh
+    /// `share` of the whole, each side keeping its own proportions; a side
+    /// without weight is left alone.
+    pub fn set_left_share(&mut self, share: f64) {
+        let (l, r) = (self.left_sum(), self.right_sum());
+        if !(l > 0.0 && r > 0.0 && share.is_finite()) {
+            return;
+        }
+        let share = share.clamp(0.0, 1.0);
+        let (kl, kr) = (share / l, (1.0 - share) / r);
+        self.scenery_left *= kl;
+        self.left_mirror *= kl;
+        for x in [&mut self.passenger, &mut self.infotainment, &mut self.phone, &mut self.scenery_right, &mut self.right_mirror] {
+            *x *= kr;
+        }
+    }
+
+    /// Each weight to 4 decimals, as profiles are written.
+    pub fn rounded(&self) -> DistractionMix {
+        let r = |x: f64| (x * 1e4).round() / 1e4;
+        DistractionMix {
+            passenger: r(self.passenger),
+            infotainment: r(self.infotainment),
+            phone: r(self.phone),
+            scenery_left: r(self.scenery_left),
+            scenery_right: r(self.scenery_right),
+            left_mirror: r(self.left_mirror),
+            right_mirror: r(self.right_mirror),
+        }
     }
 }
 

@@ -106,6 +106,10 @@ pub struct CueOnset {
     pub onset_s: f64,
 }
 
+/// Further passes over a sequence's cues at most (a bound the time before
+/// the maneuver nearly always sets first).
+const MAX_EXTRA_PASSES: usize = 8;
+
 /// Turns intentions into cue fixations.
 pub struct CuePlanner<'p> {
     pub profile: GazeParams<'p>,
@@ -132,16 +136,32 @@ impl CuePlanner<'_> {
             let durations: Vec<(f64, f64)> = spec.sequence.iter().map(|_| (spec.fixation.sample(rng), spec.gap.sample(rng))).collect();
             let scatter: Vec<(f64, f64)> = spec.sequence.iter().map(|_| (sample::normal(rng), sample::normal(rng))).collect();
             let hold = rng.uniform() < spec.hold_probability;
-            let last_kept = kept.iter().rposition(|&k| k);
+            // Looking again: further passes over the cues kept, each with
+            // its own durations and scatter. Drawn only for a profile that
+            // repeats, so one that does not draws as before.
+            let mut passes: Vec<(usize, (f64, f64), (f64, f64))> =
+                (0..spec.sequence.len()).filter(|&k| kept[k]).map(|k| (k, durations[k], scatter[k])).collect();
+            if spec.repeat_probability > 0.0 && !passes.is_empty() {
+                let first: Vec<usize> = passes.iter().map(|p| p.0).collect();
+                let horizon_s = it.maneuver_start_s - (it.maneuver_start_s - lead_s).max(it.intention_time_s).max(busy_until_s);
+                let mut planned_s: f64 = passes.iter().map(|p| p.1 .0 + p.1 .1).sum();
+                let mut more = 0;
+                while more < MAX_EXTRA_PASSES && planned_s < horizon_s && rng.uniform() < spec.repeat_probability {
+                    more += 1;
+                    for &k in &first {
+                        let d = (spec.fixation.sample(rng), spec.gap.sample(rng));
+                        planned_s += d.0 + d.1;
+                        passes.push((k, d, (sample::normal(rng), sample::normal(rng))));
+                    }
+                }
+            }
+            let last_kept = passes.len().checked_sub(1);
             let onset_s = (it.maneuver_start_s - lead_s).max(it.intention_time_s).max(busy_until_s);
             let mut t = onset_s;
             let first_here = out.len();
-            for (k, &target) in spec.sequence.iter().enumerate() {
-                let (fix_s, gap_s) = durations[k];
-                if !kept[k] {
-                    continue;
-                }
-                let held = hold && last_kept == Some(k);
+            for (n, &(k, (fix_s, gap_s), z)) in passes.iter().enumerate() {
+                let target = spec.sequence[k];
+                let held = hold && last_kept == Some(n);
                 // A held cue is shown whatever the time left: it starts at
                 // the latest its fixation before the maneuver, cutting the
                 // cue before it short (or dropping it) if need be.
@@ -162,7 +182,7 @@ impl CuePlanner<'_> {
                     start_s: t,
                     end_s,
                     target,
-                    direction: self.scattered(target, scatter[k]),
+                    direction: self.scattered(target, z),
                     cause: FixationCause::Cue { intention: i, maneuver: it.maneuver, cue_index: k },
                 });
                 t = end_s + gap_s;

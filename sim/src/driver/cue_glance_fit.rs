@@ -1,0 +1,159 @@
+//! The cue glances before each maneuver class, fitted to the glances the
+//! detector reads on the real events: how long they last, how long the
+//! driver looks back at the road between them, and how many there are.
+//!
+//! The glance detector times a glance from where the head leaves the road
+//! (a third of its threshold) until it falls back under the threshold, so
+//! the head's rise and fall are in the reading, and two cues whose road
+//! look between them is shorter than the head's return read as one. With
+//! the real durations planned as they were read, a 0.5 s road look and no
+//! second look, 700 generated episodes read back by `b4c calibrate
+//! --episodes` gave cue glances longer and fewer than the real ones:
+//! medians of 1.48 s against the real 1.04 before left changes, 1.36
+//! against 0.84 before right changes, 1.40 against 0.80 before right
+//! turns, and 1.3 glances per event with one before a right change
+//! against the real 1.7 (1.6 against 2.4 before right turns).
+//!
+//! On the fitted profile's simulated cue drive (the same detector, each
+//! maneuver's event the stretch before its start), each pass moves a
+//! class's planned fixation and road gap (mean and bounds) by the
+//! difference of the medians, and its `repeat_probability` so that the
+//! glances per event follow: the passes over the cues are about
+//! geometric, their mean 1 / (1 - p).
+
+use anticipator::Maneuver;
+
+use super::calibrate::{cue_drive_intentions, expected_side, frame_yaw_deviation, glances, shifted, toward, CueGlancesSeen, Glance, Summary, FIT_SIM_FRAMES, STRAIGHT_EVENT_FRAMES};
+use crate::driver::{simulate_inside, DriverProfile};
+use crate::head::params::{CueSpec, MAX_REPEAT_PROBABILITY};
+use crate::head::sample::DurationDist;
+
+const SIM_SEED: u64 = 0xF1A7;
+/// Fewer glances than this (real or simulated) fit nothing.
+const MIN_GLANCES: usize = 10;
+const PASSES: usize = 4;
+/// The fitted repeat probability stays below this (the profile's bound).
+const MAX_REPEAT: f64 = 0.9;
+const CLASSES: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
+
+/// Per class (lchange, rchange, lturn, rturn), the cue glances read on
+/// `profile`'s simulated cue drive: each maneuver's event is the
+/// [`STRAIGHT_EVENT_FRAMES`] before its start, read as the real events are
+/// (deviation from the event's median yaw, glances toward the class's
+/// side).
+pub fn simulated_cue_glances(profile: &DriverProfile) -> [CueGlancesSeen; 4] {
+    let fps = profile.camera.frame_rate_hz;
+    let intentions = cue_drive_intentions(profile, FIT_SIM_FRAMES);
+    let frames = simulate_inside(FIT_SIM_FRAMES, &intentions, profile, SIM_SEED).frames;
+    let mut events: [Vec<Vec<Glance>>; 4] = Default::default();
+    for it in &intentions {
+        let Some(c) = CLASSES.iter().position(|&m| m == it.maneuver) else { continue };
+        let end = ((it.maneuver_start_s * fps).round() as usize).min(frames.len().saturating_sub(1));
+        let piece = &frames[end.saturating_sub(STRAIGHT_EVENT_FRAMES)..=end];
+        let g = glances(&frame_yaw_deviation(piece));
+        events[c].push(toward(&g, expected_side(it.maneuver)).into_iter().copied().collect());
+    }
+    events.map(|e| CueGlancesSeen::of(&e, fps))
+}
+
+fn spec_mut(p: &mut DriverProfile, m: Maneuver) -> Option<&mut CueSpec> {
+    let c = &mut p.cues;
+    match m {
+        Maneuver::LChange => Some(&mut c.lchange),
+        Maneuver::RChange => Some(&mut c.rchange),
+        Maneuver::LTurn => Some(&mut c.lturn),
+        Maneuver::RTurn => Some(&mut c.rturn),
+        Maneuver::EndAction => None,
+    }
+}
+
+/// Medians both sides have enough of to compare.
+fn usable(s: &Summary) -> bool {
+    s.n >= MIN_GLANCES && s.median.is_finite()
+}
+
+/// `profile` with each class's fixation, road gap and repeat probability
+/// fitted so that its simulated cue glances read as the real ones do
+/// (`real`, in the order lchange, rchange, lturn, rturn). A figure with
+/// too few real or simulated glances behind it leaves its parameter alone.
+pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -> DriverProfile {
+    let planned: Vec<Option<(DurationDist, DurationDist)>> = CLASSES.iter().map(|&m| spec_mut(&mut profile, m).map(|s| (s.fixation, s.gap))).collect();
+    let mut fixation_shift_s = [0.0; 4];
+    let mut gap_shift_s = [0.0; 4];
+    for _ in 0..PASSES {
+        let seen = simulated_cue_glances(&profile);
+        for c in 0..4 {
+            let (r, s) = (&real[c], &seen[c]);
+            let Some(((fixation, gap), spec)) = planned[c].zip(spec_mut(&mut profile, CLASSES[c])) else { continue };
+            if usable(&r.fixation_s) && usable(&s.fixation_s) {
+                fixation_shift_s[c] += r.fixation_s.median - s.fixation_s.median;
+                spec.fixation = shifted(fixation, fixation_shift_s[c]);
+            }
+            if usable(&r.gap_s) && usable(&s.gap_s) {
+                gap_shift_s[c] += r.gap_s.median - s.gap_s.median;
+                spec.gap = shifted(gap, gap_shift_s[c]);
+            }
+            if r.fixation_s.n >= MIN_GLANCES && s.fixation_s.n >= MIN_GLANCES && r.glances_per_event > 0.0 && s.glances_per_event > 0.0 {
+                // Mean passes 1 / (1 - p): scale them by the ratio of counts.
+                let passes = 1.0 / (1.0 - spec.repeat_probability) * r.glances_per_event / s.glances_per_event;
+                spec.repeat_probability = (1.0 - 1.0 / passes.max(1.0)).clamp(0.0, MAX_REPEAT.min(MAX_REPEAT_PROBABILITY));
+            }
+        }
+    }
+    let r3 = |x: f64| (x * 1000.0).round() / 1000.0;
+    let round = |d: DurationDist| DurationDist { mean_s: r3(d.mean_s), sd_s: r3(d.sd_s), min_s: r3(d.min_s), max_s: r3(d.max_s) };
+    for &m in &CLASSES {
+        if let Some(spec) = spec_mut(&mut profile, m) {
+            spec.fixation = round(spec.fixation);
+            spec.gap = round(spec.gap);
+            spec.repeat_probability = r3(spec.repeat_probability);
+        }
+    }
+    profile
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(p: &mut DriverProfile, c: usize, fixation_s: f64, gap_s: f64, repeat: f64) {
+        let s = spec_mut(p, CLASSES[c]).unwrap();
+        s.fixation = DurationDist { mean_s: fixation_s, sd_s: 0.3, min_s: (fixation_s - 0.3).max(0.12), max_s: fixation_s + 1.0 };
+        s.gap = DurationDist { mean_s: gap_s, sd_s: 0.2, min_s: (gap_s - 0.3).max(0.12), max_s: gap_s + 0.6 };
+        s.repeat_probability = repeat;
+    }
+
+    #[test]
+    fn the_fit_recovers_the_glances_a_drive_was_made_with() {
+        let mut p = DriverProfile::fitted_default().unwrap();
+        let made = [(0.5, 1.0, 0.4), (0.6, 0.9, 0.5), (0.7, 1.0, 0.3), (0.5, 0.8, 0.4)];
+        for (c, &(f, g, q)) in made.iter().enumerate() {
+            set(&mut p, c, f, g, q);
+        }
+        let target = simulated_cue_glances(&p);
+        for c in 0..4 {
+            set(&mut p, c, 1.1, 0.5, 0.0);
+        }
+        let fitted = fit_cue_glances(p, &target);
+        let again = simulated_cue_glances(&fitted);
+        for c in 0..4 {
+            let (t, a) = (&target[c], &again[c]);
+            // One seed's figures are over about 40 maneuvers a class: what
+            // the fit must give back is what the detector reads. The count
+            // is the loosest: passes cut at the maneuver start make it
+            // saturate, so the geometric step undershoots a three-cue turn.
+            assert!((t.fixation_s.median - a.fixation_s.median).abs() < 0.25, "{c}: {t:?} {a:?}");
+            assert!((t.glances_per_event - a.glances_per_event).abs() < 0.5, "{c}: {t:?} {a:?}");
+        }
+        let q = fitted.cues.rchange.repeat_probability;
+        assert!(q > 0.2, "a drive that looked again is fitted with repeats: {q}");
+    }
+
+    #[test]
+    fn too_few_real_glances_leave_the_cues_alone() {
+        let p = DriverProfile::fitted_default().unwrap();
+        let none = CueGlancesSeen::default();
+        let fitted = fit_cue_glances(p.clone(), &[none; 4]);
+        assert_eq!(fitted.cues, p.cues);
+    }
+}
