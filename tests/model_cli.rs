@@ -89,3 +89,34 @@ fn bench_infer_prints_microseconds_per_update() {
     // probabilities over the bench's fixed inputs is the shipped model's.
     assert!((num("checksum") - 1020.9859008789062).abs() < 1e-3, "{j}");
 }
+
+#[test]
+fn eval_writes_each_events_prediction_and_they_add_up_to_its_confusion() {
+    let Some(data) = require::real_data() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let events = dir.path().join("events.jsonl");
+    let params = data.join("params");
+    let o = run(&["eval", "--params", params.to_str().unwrap(), "--events-out", events.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json_line(&o);
+    let lines: Vec<serde_json::Value> =
+        std::fs::read_to_string(&events).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(Some(lines.len() as u64), j["events"].as_u64(), "one line per scored event");
+    let mut counted = std::collections::BTreeMap::<(String, String), u64>::new();
+    for l in &lines {
+        let (a, p) = (l["actual"].as_str().unwrap().to_string(), l["predicted"].as_str().unwrap().to_string());
+        assert_eq!(l["ttm_s"].is_null(), p == "end_action", "a maneuver prediction has a TTM: {l}");
+        assert!(l["step_probs"].as_array().is_some_and(|s| !s.is_empty()), "{l}");
+        *counted.entry((a, p)).or_default() += 1;
+    }
+    let confusion = j["confusion"].as_object().unwrap();
+    for (actual, row) in confusion {
+        for (predicted, n) in row.as_object().unwrap() {
+            let got = counted.get(&(actual.clone(), predicted.clone())).copied().unwrap_or(0);
+            assert_eq!(Some(got), n.as_u64(), "{actual} predicted {predicted}");
+        }
+    }
+    // A published fold is scored as a whole: no events to write.
+    let o = run(&["eval", "--events-out", events.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("--events-out needs"), "{}", stderr(&o));
+}

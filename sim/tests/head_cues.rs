@@ -8,7 +8,8 @@ use sim::driver::DriverProfile;
 use sim::head::{CueIntention, FixationCause};
 
 /// The fitted default, made quiet: no distraction, small glance scatter,
-/// no cue omitted, so each test sees exactly the cues it plants.
+/// no cue omitted, each glance held 0.6 s or more, no sweep, so each test
+/// sees exactly the cues it plants.
 fn quiet_profile(extra: &[(&str, &str)]) -> DriverProfile {
     let mut overrides: Vec<(String, String)> = vec![
         ("distraction.rate_per_min".into(), "0".into()),
@@ -16,6 +17,14 @@ fn quiet_profile(extra: &[(&str, &str)]) -> DriverProfile {
     ];
     for kind in ["lchange", "rchange", "lturn", "rturn"] {
         overrides.push((format!("cues.{kind}.omit_probability"), "0".into()));
+        // Long enough to get half-way to the target: the fitted plan holds
+        // glances of a few frames, which the head's rise reads as longer.
+        overrides.push((format!("cues.{kind}.fixation.mean_s"), "0.8".into()));
+        overrides.push((format!("cues.{kind}.fixation.min_s"), "0.6".into()));
+        // No slow turn of the road direction under the cues: it would
+        // carry the head half-way before a small glance starts.
+        overrides.push((format!("cues.{kind}.sweep.from_yaw_rad"), "0".into()));
+        overrides.push((format!("cues.{kind}.sweep.to_yaw_rad"), "0".into()));
     }
     overrides.extend(extra.iter().map(|(k, v)| (k.to_string(), v.to_string())));
     DriverProfile::fitted_default().unwrap().with_overrides(&overrides).unwrap()
@@ -24,8 +33,8 @@ fn quiet_profile(extra: &[(&str, &str)]) -> DriverProfile {
 const FPS: f64 = 25.0;
 /// The yaw must reach half the first cue's amplitude within this long
 /// after the drawn onset: a damped second-order head of natural frequency
-/// w gets half-way through a step in about 1.7 / w (0.27 s for the fitted
-/// 6.4 rad/s); 0.15 s more leaves room for the rate limit and the sway.
+/// w gets half-way through a step in about 1.7 / w (0.29 s for the fitted
+/// 5.8 rad/s); 0.15 s more leaves room for the rate limit and the sway.
 fn onset_tolerance_s(profile: &DriverProfile) -> f64 {
     1.7 / profile.head.natural_frequency_rad_s + 0.15
 }

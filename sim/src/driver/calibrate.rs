@@ -29,6 +29,8 @@ use crate::head::{CueIntention, HeadPose};
 /// this counts as a glance (about 8.6 degrees: well above tracker noise,
 /// below a mirror check).
 pub const GLANCE_THRESHOLD_RAD: f64 = 0.15;
+/// Events with a glance to a side a turn's own scale to it needs.
+const MIN_SIDE_PEAKS: usize = 10;
 /// Shorter excursions are tracker flicker, not glances.
 const MIN_GLANCE_FRAMES: usize = 5;
 /// Frames whose mean horizontal landmark motion stays below this on both
@@ -1241,6 +1243,17 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
     }
     for d in [&mut t.right_mirror, &mut t.right_shoulder, &mut t.cross_right] {
         d.yaw_rad = d.yaw_rad.clamp(-2.4, -0.05);
+    }
+    // The turns share the crossing targets at their mean; each turn's own
+    // largest glance to either side is its scale on them.
+    let (cross_left, cross_right) = (t.cross_left.yaw_rad, t.cross_right.yaw_rad);
+    for (fit, spec) in [(&r.lturn, &mut p.cues.lturn), (&r.rturn, &mut p.cues.rturn)] {
+        if fit.peak_left_rad.n >= MIN_SIDE_PEAKS {
+            spec.left_yaw_scale = round((fit.peak_left_rad.median / cross_left).clamp(0.5, 2.0), 3);
+        }
+        if fit.peak_right_rad.n >= MIN_SIDE_PEAKS {
+            spec.right_yaw_scale = round((fit.peak_right_rad.median / cross_right).clamp(0.5, 2.0), 3);
+        }
     }
     // Yaw scatter of one glance around its target.
     if r.lchange.peak_yaw_rad.n >= 3 {

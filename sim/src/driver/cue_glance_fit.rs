@@ -31,7 +31,12 @@ use crate::head::sample::DurationDist;
 const SIM_SEED: u64 = 0xF1A7;
 /// Fewer glances than this (real or simulated) fit nothing.
 const MIN_GLANCES: usize = 10;
-const PASSES: usize = 4;
+const PASSES: usize = 5;
+/// The planned mean fixation stays at or above this: a look into a mirror
+/// or across a junction is not shorter, and where the reading stays long
+/// (a class whose held cues and merged pairs make its median) the fit
+/// would otherwise push the plan to a frame or two.
+const MIN_FIXATION_MEAN_S: f64 = 0.3;
 /// The fitted repeat probability stays below this (the profile's bound).
 const MAX_REPEAT: f64 = 0.9;
 const CLASSES: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
@@ -86,7 +91,7 @@ pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -
             let (r, s) = (&real[c], &seen[c]);
             let Some(((fixation, gap), spec)) = planned[c].zip(spec_mut(&mut profile, CLASSES[c])) else { continue };
             if usable(&r.fixation_s) && usable(&s.fixation_s) {
-                fixation_shift_s[c] += r.fixation_s.median - s.fixation_s.median;
+                fixation_shift_s[c] = (fixation_shift_s[c] + r.fixation_s.median - s.fixation_s.median).max(MIN_FIXATION_MEAN_S - fixation.mean_s);
                 spec.fixation = shifted(fixation, fixation_shift_s[c]);
             }
             if usable(&r.gap_s) && usable(&s.gap_s) {
@@ -95,7 +100,9 @@ pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -
             }
             if r.fixation_s.n >= MIN_GLANCES && s.fixation_s.n >= MIN_GLANCES && r.glances_per_event > 0.0 && s.glances_per_event > 0.0 {
                 // Mean passes 1 / (1 - p): scale them by the ratio of counts.
-                let passes = 1.0 / (1.0 - spec.repeat_probability) * r.glances_per_event / s.glances_per_event;
+                // Half steps: the count of one simulated drive is noisy
+                // (about 40 events a class), and a full step chased it.
+                let passes = 1.0 / (1.0 - spec.repeat_probability) * (r.glances_per_event / s.glances_per_event).sqrt();
                 spec.repeat_probability = (1.0 - 1.0 / passes.max(1.0)).clamp(0.0, MAX_REPEAT.min(MAX_REPEAT_PROBABILITY));
             }
         }

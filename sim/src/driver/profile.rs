@@ -187,6 +187,9 @@ impl DriverProfile {
             if !(0.0..=1.0).contains(&c.hold_probability) {
                 return bad(&format!("cues.{name}.hold_probability"), "must be in [0, 1]");
             }
+            if !(c.left_yaw_scale.is_finite() && (0.1..=5.0).contains(&c.left_yaw_scale) && c.right_yaw_scale.is_finite() && (0.1..=5.0).contains(&c.right_yaw_scale)) {
+                return bad(&format!("cues.{name}.left_yaw_scale / right_yaw_scale"), "must be in [0.1, 5]");
+            }
             if !(0.0..=MAX_REPEAT_PROBABILITY).contains(&c.repeat_probability) {
                 return bad(&format!("cues.{name}.repeat_probability"), &format!("must be in [0, {MAX_REPEAT_PROBABILITY}]"));
             }

@@ -122,6 +122,14 @@ impl Default for HeadDynamics {
 /// at the maneuver start anyway).
 pub const MAX_REPEAT_PROBABILITY: f64 = 0.95;
 
+fn one() -> f64 {
+    1.0
+}
+
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
+}
+
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
 }
@@ -150,6 +158,14 @@ pub struct CueSpec {
     /// turn). 0 when not written.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub repeat_probability: f64,
+    /// This class's glances to the left (right) are the targets' yaw times
+    /// this: the two turns share their crossing targets, but the real
+    /// drivers look further left before a right turn (median peak 0.73
+    /// rad) than before a left one (0.47). 1 when not written.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub left_yaw_scale: f64,
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub right_yaw_scale: f64,
     /// The road direction's slow turn into the maneuver, under the cues.
     pub sweep: Sweep,
 }
@@ -190,6 +206,8 @@ struct CueSpecFile {
     gap: Option<DurationDist>,
     hold_probability: Option<f64>,
     repeat_probability: Option<f64>,
+    left_yaw_scale: Option<f64>,
+    right_yaw_scale: Option<f64>,
     sweep: Option<Sweep>,
 }
 
@@ -203,6 +221,8 @@ impl CueSpecFile {
             gap: self.gap.unwrap_or(d.gap),
             hold_probability: self.hold_probability.unwrap_or(d.hold_probability),
             repeat_probability: self.repeat_probability.unwrap_or(d.repeat_probability),
+            left_yaw_scale: self.left_yaw_scale.unwrap_or(d.left_yaw_scale),
+            right_yaw_scale: self.right_yaw_scale.unwrap_or(d.right_yaw_scale),
             sweep: self.sweep.unwrap_or(d.sweep),
         }
     }
@@ -253,6 +273,8 @@ impl Default for Cues {
             gap: DurationDist { mean_s: 0.5, sd_s: 0.2, min_s: 0.2, max_s: 1.2 },
             hold_probability: 0.0,
             repeat_probability: 0.0,
+            left_yaw_scale: 1.0,
+            right_yaw_scale: 1.0,
             sweep: Sweep::default(),
         };
         Cues {
@@ -261,6 +283,13 @@ impl Default for Cues {
             lturn: spec(vec![CrossLeft, CrossRight, CrossLeft], 4.0),
             rturn: spec(vec![CrossLeft, CrossRight], 4.0),
         }
+    }
+}
+
+impl CueSpec {
+    /// The yaw scale of this class's glances to `yaw_rad`'s side.
+    pub fn yaw_scale(&self, yaw_rad: f64) -> f64 {
+        if yaw_rad > 0.0 { self.left_yaw_scale } else { self.right_yaw_scale }
     }
 }
 

@@ -5,7 +5,7 @@
 use anticipator::Maneuver;
 use serde::{Deserialize, Serialize};
 
-use super::params::{Direction, GazeParams};
+use super::params::{CueSpec, Direction, GazeParams};
 use super::sample::{self, exponential};
 use super::target::GazeTarget;
 use anticipator::rng::SplitMix64 as Rng;
@@ -182,7 +182,7 @@ impl CuePlanner<'_> {
                     start_s: t,
                     end_s,
                     target,
-                    direction: self.scattered(target, z),
+                    direction: self.scattered(target, spec, z),
                     cause: FixationCause::Cue { intention: i, maneuver: it.maneuver, cue_index: k },
                 });
                 t = end_s + gap_s;
@@ -199,10 +199,10 @@ impl CuePlanner<'_> {
         (out, onsets)
     }
 
-    fn scattered(&self, target: GazeTarget, (zy, zp): (f64, f64)) -> Direction {
+    fn scattered(&self, target: GazeTarget, spec: &CueSpec, (zy, zp): (f64, f64)) -> Direction {
         let t = &self.profile.targets;
         let d = t.direction(target);
-        Direction { yaw_rad: d.yaw_rad + t.yaw_sd_rad * zy, pitch_rad: d.pitch_rad + t.pitch_sd_rad * zp }
+        Direction { yaw_rad: d.yaw_rad * spec.yaw_scale(d.yaw_rad) + t.yaw_sd_rad * zy, pitch_rad: d.pitch_rad + t.pitch_sd_rad * zp }
     }
 }
 

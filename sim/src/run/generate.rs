@@ -94,7 +94,7 @@ impl RoadKind {
         match self {
             RoadKind::City => [1.0, 0.0, 0.0, 0.0],
             RoadKind::Street => [0.0, 0.4, 0.6, 0.0],
-            RoadKind::Fast => [0.0, 0.2, 0.5, 0.3],
+            RoadKind::Fast => [0.0, 0.1, 0.4, 0.5],
         }
     }
     fn speed_kmh(self) -> (f64, f64) {
@@ -348,9 +348,22 @@ fn draw_road(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, fast_strai
     sc.network.grid_speed_kmh = speed_kmh;
     sc.network.grid_block_m = block_m;
     sc.network.grid_size = kind.grid_size();
-    sc.ego.start_lane = rng.below(lanes as usize) as u32;
+    sc.ego.start_lane = draw_start_lane(rng, lanes, kind);
     sc.ego.start_speed_kmh = (0.9 * speed_kmh).round();
     sc.network.grid_traffic_lights = kind != RoadKind::Fast && rng.uniform() < SIGNALISED_SHARE;
+}
+
+/// A middle lane's weight against an edge lane's as the start lane on a
+/// fast road: drivers there keep to the middle lanes, and the real events
+/// show it (above 75 km/h, 58 % of the straight events and 62 % of the
+/// lane changes have a lane on both sides; a uniform start lane gave 35
+/// %). Slower, 18 % of the straight events have both: a uniform start.
+const FAST_MIDDLE_LANE_WEIGHT: f64 = 2.0;
+
+fn draw_start_lane(rng: &mut SplitMix64, lanes: u32, kind: RoadKind) -> u32 {
+    let middle = if kind == RoadKind::Fast { FAST_MIDDLE_LANE_WEIGHT } else { 1.0 };
+    let weights: Vec<f64> = (0..lanes).map(|k| if k > 0 && k + 1 < lanes { middle } else { 1.0 }).collect();
+    rng.categorical(&weights) as u32
 }
 
 /// A drawn fast road (see [`RoadKind::speed_kmh`]): no street is above
