@@ -298,6 +298,16 @@ fn synthetic_episodes_through_eval_and_realism() {
         assert!((0.0..=1.0).contains(&ks) && f64_of(d, "wasserstein_per_sd") >= 0.0, "{d}");
         assert!(u64_of(d, "real_windows") > 0 && u64_of(d, "synthetic_windows") > 0, "{d}");
     }
+    // The calibration round trip: calibrate's reading of both sides, the
+    // largest difference first, or why a set this small could not be read.
+    let rt = &r["round_trip"];
+    let rows_ok = rt.as_array().is_some_and(|rows| {
+        !rows.is_empty()
+            && rows.iter().all(|x| x["figure"].is_string() && x["real"].is_f64() && x["synthetic"].is_f64())
+            && rows.windows(2).all(|w| f64_of(&w[0], "relative_difference").abs() >= f64_of(&w[1], "relative_difference").abs())
+    });
+    assert!(rows_ok || rt["not_measured"].is_string(), "{rt}");
+    assert!(std::fs::read_to_string(out.join("realism.md")).unwrap().contains("## Calibration round trip"));
     for layout in ["face13", "head_pose16"] {
         let auc = &r["auc"][layout];
         let per_fold: Vec<f64> = auc["per_fold"].as_array().expect("per_fold").iter().map(|v| v.as_f64().expect("auc")).collect();

@@ -11,6 +11,7 @@ pub mod calibrate;
 pub mod suite;
 pub mod stress;
 pub mod realism;
+pub mod realism_round_trip;
 pub mod generate;
 pub mod dataset;
 pub mod train_data;

@@ -4,7 +4,8 @@
 //! (F-RNN-EL trained on synthetic only, scored on the real events) and TRTS
 //! (the real-trained anticipator scored on synthetic episodes, beside its
 //! score on the real events it was not trained on), each against the
-//! targets of issue 18. Writes realism.json and realism.md.
+//! targets of issue 18; and the calibration round trip
+//! ([`super::realism_round_trip`]). Writes realism.json and realism.md.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -81,6 +82,9 @@ pub struct RealismArgs {
     #[arg(long)]
     pub no_tstr: bool,
 }
+
+/// Rows of the round trip in realism.md (all of them are in the JSON).
+const ROUND_TRIP_ROWS: usize = 30;
 
 /// The setting the report is about (the issue's "realism on `all`").
 const SETTING: Setting = Setting::All;
@@ -422,6 +426,12 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     let real_ref = real_reference(&model);
     let real_extractor = evaluate_episodes(&model, &real, model.threshold())?;
     let tstr_row = if a.no_tstr { None } else { Some(tstr(&a, &real, &synthetic)?) };
+    // A set too small or one-sided for calibrate's reading (no straight
+    // episode, too few frames) still gets the rest of the report.
+    let round_trip = super::realism_round_trip::round_trip(&real, &synthetic).map_err(|e| format!("{e:#}"));
+    if let Err(why) = &round_trip {
+        eprintln!("calibration round trip not measured: {why}");
+    }
     let targets = targets(&d, tstr_row.as_ref(), &trts.report, real_ref.as_ref());
 
     let json = serde_json::json!({
@@ -455,6 +465,10 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
             "too_short": trts.too_short, "per_class": trts.report.per_class,
         },
         "distances": distances,
+        "round_trip": match &round_trip {
+            Ok(rows) => serde_json::to_value(rows)?,
+            Err(why) => serde_json::json!({"not_measured": why}),
+        },
     });
 
     let mut md = String::from("# b4c realism: synthetic against real episodes\n\n");
@@ -466,6 +480,12 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     classifiers_md(&mut md, &d);
     separating_md(&mut md, &d);
     distances_md(&mut md, &distances);
+    match &round_trip {
+        Ok(rows) => super::realism_round_trip::round_trip_md(&mut md, rows, ROUND_TRIP_ROWS),
+        Err(why) => {
+            let _ = writeln!(md, "## Calibration round trip\n\nNot measured: {why}.\n");
+        }
+    }
 
     write_atomically(&a.out.join("realism.json"), (serde_json::to_string_pretty(&json)? + "\n").as_bytes())?;
     write_atomically(&a.out.join("realism.md"), md.as_bytes())?;

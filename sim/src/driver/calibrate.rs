@@ -590,23 +590,7 @@ pub(super) fn robust_sd(xs: &mut [f64]) -> f64 {
 /// Fits the profile's measurable parts to the episodes; the rest (targets
 /// never looked at in the data, head damping) stays as in `base`.
 pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(DriverProfile, CalibrationReport), CalibrateError> {
-    let mut r = CalibrationReport { episodes: episodes.len(), ..CalibrationReport::default() };
-    let of = |m: Maneuver| -> Vec<&Episode> { episodes.iter().filter(|e| e.maneuver == m && e.inside.len() > e.maneuver_start_frame).collect() };
-    let straight = of(Maneuver::EndAction);
-    if straight.is_empty() {
-        return Err(CalibrateError::NoEpisodes("end_action"));
-    }
-
-    fit_face(episodes, &straight, &mut r)?;
-    fit_glance_rise(episodes, &mut r);
-    // Glances before each maneuver class.
-    r.lchange = fit_class(&of(Maneuver::LChange), expected_side(Maneuver::LChange));
-    r.rchange = fit_class(&of(Maneuver::RChange), expected_side(Maneuver::RChange));
-    r.lturn = fit_class(&of(Maneuver::LTurn), expected_side(Maneuver::LTurn));
-    r.rturn = fit_class(&of(Maneuver::RTurn), expected_side(Maneuver::RTurn));
-
-    fit_distraction_and_losses(episodes, base, &mut r);
-
+    let mut r = measure(episodes, base)?;
     let profile = apply(base, &r);
     let straight_glances = DistractionSeen {
         rate_per_min: r.distraction_per_min,
@@ -620,7 +604,6 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     // After the pivot, which sets the pixels a radian of yaw sweeps; the
     // distraction is fitted again since how far a short glance gets
     // depends on the head's speed.
-    r.glance_speed_px = super::head_speed_fit::real_glance_speeds_px(episodes);
     let profile = super::head_speed_fit::fit_head_speed(profile, &r.glance_speed_px);
     r.simulated_glance_speed_px = super::head_speed_fit::simulated_glance_speeds_px(&profile);
     // After the head's speed, whose rise and fall the durations read hold.
@@ -630,33 +613,53 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     (r.lchange.simulated_cue_glances, r.rchange.simulated_cue_glances, r.lturn.simulated_cue_glances, r.rturn.simulated_cue_glances) = (l, rc, lt, rt);
     let profile = fit_distraction(profile, &straight_glances);
     r.simulated_distraction = simulated_distraction(&profile);
+    let profile = fit_shift_drift(profile, r.window_motion_sd_px);
+    r.shift_drift_share = profile.tracker.shift_drift_share.unwrap_or(1.0);
+    // Last: the sweeps are what the fitted cues leave of the real course.
+    let (mut profile, _) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
+    // After every fit that simulates the profile: these errors draw from
+    // the tracker's stream, which those fits were made on.
+    if r.pose_still_window_sd_rad != [0.0; 2] {
+        profile = super::pose_error_fit::fit_still_drift(&profile, r.pose_still_window_sd_rad);
+    }
+    profile.tracker.turned_fit_error = super::pose_error_fit::fit_turned_fit_error(&profile, r.pose_turned_wrong_share);
+    Ok((profile, r))
+}
+
+/// What calibrate reads of the episodes, simulating nothing: the report's
+/// measured half (the `simulated_*` figures and those a fit sets stay
+/// empty). Read on generated episodes and set beside the real reading, it
+/// shows what the fits by simulation missed (`b4c realism`'s round trip).
+pub fn measure(episodes: &[Episode], base: &DriverProfile) -> Result<CalibrationReport, CalibrateError> {
+    let mut r = CalibrationReport { episodes: episodes.len(), ..CalibrationReport::default() };
+    let of = |m: Maneuver| -> Vec<&Episode> { episodes.iter().filter(|e| e.maneuver == m && e.inside.len() > e.maneuver_start_frame).collect() };
+    let straight = of(Maneuver::EndAction);
+    if straight.is_empty() {
+        return Err(CalibrateError::NoEpisodes("end_action"));
+    }
+    fit_face(episodes, &straight, &mut r)?;
+    fit_glance_rise(episodes, &mut r);
+    // Glances before each maneuver class.
+    r.lchange = fit_class(&of(Maneuver::LChange), expected_side(Maneuver::LChange));
+    r.rchange = fit_class(&of(Maneuver::RChange), expected_side(Maneuver::RChange));
+    r.lturn = fit_class(&of(Maneuver::LTurn), expected_side(Maneuver::LTurn));
+    r.rturn = fit_class(&of(Maneuver::RTurn), expected_side(Maneuver::RTurn));
+    fit_distraction_and_losses(episodes, base, &mut r);
+    r.glance_speed_px = super::head_speed_fit::real_glance_speeds_px(episodes);
     r.window_motion_sd_px = window_motion_sd(straight.iter().map(|ep| {
         let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
         &ep.inside[ep.first_tracked_frame.min(last)..=last]
     }));
-    let profile = fit_shift_drift(profile, r.window_motion_sd_px);
-    r.shift_drift_share = profile.tracker.shift_drift_share.unwrap_or(1.0);
-    // Last: the sweeps are what the fitted cues leave of the real course.
-    let (mut profile, courses) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
-    // After every fit that simulates the profile: these errors draw from
-    // the tracker's stream, which those fits were made on.
     if let Some(still) = super::pose_error_fit::real_still_spread_rad(episodes) {
         r.pose_still_window_sd_rad = still.map(|x| round(x, 4));
-        profile = super::pose_error_fit::fit_still_drift(&profile, r.pose_still_window_sd_rad);
     }
     r.pose_turned_wrong_share = super::pose_error_fit::real_turned_wrong_share(episodes).map_or(0.0, |x| round(x, 4));
-    profile.tracker.turned_fit_error = super::pose_error_fit::fit_turned_fit_error(&profile, r.pose_turned_wrong_share);
-    for (m, c) in courses {
-        let fit = match m {
-            Maneuver::LChange => &mut r.lchange,
-            Maneuver::RChange => &mut r.rchange,
-            Maneuver::LTurn => &mut r.lturn,
-            Maneuver::RTurn => &mut r.rturn,
-            Maneuver::EndAction => continue,
-        };
-        fit.yaw_course_rad = c.iter().map(|x| round(*x, 3)).collect();
+    for (m, fit) in [(Maneuver::LChange, &mut r.lchange), (Maneuver::RChange, &mut r.rchange), (Maneuver::LTurn, &mut r.lturn), (Maneuver::RTurn, &mut r.rturn)] {
+        if let Some(c) = super::sweep_fit::real_course(episodes, m, r.rest_euler_rad[1]) {
+            fit.yaw_course_rad = c.iter().map(|x| round(*x, 3)).collect();
+        }
     }
-    Ok((profile, r))
+    Ok(r)
 }
 
 /// The face's size and place in the image, its pose at rest, the
