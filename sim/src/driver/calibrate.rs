@@ -286,18 +286,25 @@ pub struct CueGlancesSeen {
     pub fixation_s: Summary,
     pub gap_s: Summary,
     pub glances_per_event: f64,
+    /// Per event with one, its largest glance to the left (right), rad
+    /// (driver frame, left positive).
+    pub peak_left_rad: Summary,
+    pub peak_right_rad: Summary,
 }
 
 impl CueGlancesSeen {
     /// From each event's glances toward the class's side.
     pub(super) fn of(events: &[Vec<Glance>], fps: f64) -> CueGlancesSeen {
         let (mut durations, mut gaps, mut with) = (Vec::new(), Vec::new(), 0usize);
+        let (mut left, mut right) = (Vec::new(), Vec::new());
         for g in events {
             let m = merge_dips(g);
             if m.is_empty() {
                 continue;
             }
             with += 1;
+            left.extend(m.iter().map(|g| g.peak_rad).filter(|&p| p > 0.0).reduce(f64::max));
+            right.extend(m.iter().map(|g| g.peak_rad).filter(|&p| p < 0.0).reduce(f64::min));
             durations.extend(m.iter().map(|g| (g.end - g.start) as f64 / fps));
             gaps.extend(m.windows(2).map(|w| w[1].start.saturating_sub(w[0].end) as f64 / fps));
         }
@@ -305,6 +312,8 @@ impl CueGlancesSeen {
             fixation_s: Summary::of(&durations),
             gap_s: Summary::of(&gaps),
             glances_per_event: if with > 0 { durations.len() as f64 / with as f64 } else { 0.0 },
+            peak_left_rad: Summary::of(&left),
+            peak_right_rad: Summary::of(&right),
         }
     }
 }

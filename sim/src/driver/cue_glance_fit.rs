@@ -37,6 +37,11 @@ const PASSES: usize = 5;
 /// (a class whose held cues and merged pairs make its median) the fit
 /// would otherwise push the plan to a frame or two.
 const MIN_FIXATION_MEAN_S: f64 = 0.3;
+/// Passes of the size fit, after the timing's.
+const SIZE_PASSES: usize = 3;
+/// The fitted side scales stay within these (the profile allows 0.1-5).
+const MIN_YAW_SCALE: f64 = 0.3;
+const MAX_YAW_SCALE: f64 = 3.0;
 /// The fitted repeat probability stays below this (the profile's bound).
 const MAX_REPEAT: f64 = 0.9;
 const CLASSES: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
@@ -107,6 +112,27 @@ pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -
             }
         }
     }
+    // Then the glances' size, once their timing and count hold: shortened,
+    // the planned glances stop short of their targets with the fitted
+    // head, so each side's scale is stepped until the events' largest
+    // glance reads as the real one (fitted with the counts in the same
+    // passes, it chased them: an event's largest glance grows with its
+    // number of glances).
+    for _ in 0..SIZE_PASSES {
+        let seen = simulated_cue_glances(&profile);
+        for c in 0..4 {
+            let (r, s) = (&real[c], &seen[c]);
+            let Some(spec) = spec_mut(&mut profile, CLASSES[c]) else { continue };
+            for (real_peak, seen_peak, scale) in [
+                (&r.peak_left_rad, &s.peak_left_rad, &mut spec.left_yaw_scale),
+                (&r.peak_right_rad, &s.peak_right_rad, &mut spec.right_yaw_scale),
+            ] {
+                if usable(real_peak) && usable(seen_peak) && seen_peak.median * real_peak.median > 0.0 {
+                    *scale = (*scale * real_peak.median / seen_peak.median).clamp(MIN_YAW_SCALE, MAX_YAW_SCALE);
+                }
+            }
+        }
+    }
     let r3 = |x: f64| (x * 1000.0).round() / 1000.0;
     let round = |d: DurationDist| DurationDist { mean_s: r3(d.mean_s), sd_s: r3(d.sd_s), min_s: r3(d.min_s), max_s: r3(d.max_s) };
     for &m in &CLASSES {
@@ -114,6 +140,8 @@ pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -
             spec.fixation = round(spec.fixation);
             spec.gap = round(spec.gap);
             spec.repeat_probability = r3(spec.repeat_probability);
+            spec.left_yaw_scale = r3(spec.left_yaw_scale);
+            spec.right_yaw_scale = r3(spec.right_yaw_scale);
         }
     }
     profile
@@ -140,6 +168,8 @@ mod tests {
         let target = simulated_cue_glances(&p);
         for c in 0..4 {
             set(&mut p, c, 1.1, 0.5, 0.0);
+            let s = spec_mut(&mut p, CLASSES[c]).unwrap();
+            (s.left_yaw_scale, s.right_yaw_scale) = (1.4, 0.7);
         }
         let fitted = fit_cue_glances(p, &target);
         let again = simulated_cue_glances(&fitted);
@@ -151,6 +181,11 @@ mod tests {
             // saturate, so the geometric step undershoots a three-cue turn.
             assert!((t.fixation_s.median - a.fixation_s.median).abs() < 0.25, "{c}: {t:?} {a:?}");
             assert!((t.glances_per_event - a.glances_per_event).abs() < 0.5, "{c}: {t:?} {a:?}");
+            for (tp, ap) in [(&t.peak_left_rad, &a.peak_left_rad), (&t.peak_right_rad, &a.peak_right_rad)] {
+                if tp.n >= MIN_GLANCES {
+                    assert!((tp.median - ap.median).abs() < 0.08, "{c}: largest glance {} against {}", ap.median, tp.median);
+                }
+            }
         }
         let q = fitted.cues.rchange.repeat_probability;
         assert!(q > 0.2, "a drive that looked again is fitted with repeats: {q}");
