@@ -67,14 +67,7 @@ pub fn simulated_cue_glances(profile: &DriverProfile) -> [CueGlancesSeen; 4] {
 }
 
 fn spec_mut(p: &mut DriverProfile, m: Maneuver) -> Option<&mut CueSpec> {
-    let c = &mut p.cues;
-    match m {
-        Maneuver::LChange => Some(&mut c.lchange),
-        Maneuver::RChange => Some(&mut c.rchange),
-        Maneuver::LTurn => Some(&mut c.lturn),
-        Maneuver::RTurn => Some(&mut c.rturn),
-        Maneuver::EndAction => None,
-    }
+    p.cues.for_maneuver_mut(m)
 }
 
 /// Medians both sides have enough of to compare.

@@ -169,15 +169,9 @@ fn sweep_of(p: &DriverProfile, m: Maneuver) -> Sweep {
 }
 
 fn set_sweep(p: &mut DriverProfile, m: Maneuver, s: Sweep) {
-    let c = &mut p.cues;
-    let spec = match m {
-        Maneuver::LChange => &mut c.lchange,
-        Maneuver::RChange => &mut c.rchange,
-        Maneuver::LTurn => &mut c.lturn,
-        Maneuver::RTurn => &mut c.rturn,
-        Maneuver::EndAction => return,
-    };
-    spec.sweep = s;
+    if let Some(spec) = p.cues.for_maneuver_mut(m) {
+        spec.sweep = s;
+    }
 }
 
 #[cfg(test)]

@@ -303,6 +303,16 @@ impl Cues {
             Maneuver::EndAction => None,
         }
     }
+
+    pub fn for_maneuver_mut(&mut self, m: Maneuver) -> Option<&mut CueSpec> {
+        match m {
+            Maneuver::LChange => Some(&mut self.lchange),
+            Maneuver::RChange => Some(&mut self.rchange),
+            Maneuver::LTurn => Some(&mut self.lturn),
+            Maneuver::RTurn => Some(&mut self.rturn),
+            Maneuver::EndAction => None,
+        }
+    }
 }
 
 /// Glances not followed by a maneuver.
