@@ -102,6 +102,6 @@ fn ground_truth_holds_on_every_network_kind() {
     let o = run(&["suite", "run", suite.to_str().unwrap(), "--jobs", "2", "--out", out.to_str().unwrap(), "--junit", junit.to_str().unwrap()]);
     assert!(o.status.success(), "ground-truth suite failed:\n{}\n{}", stdout(&o), stderr(&o));
     let xml = std::fs::read_to_string(&junit).unwrap();
-    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), 39, "{xml}");
+    assert_eq!(xml.matches("name=\"unlabelled_maneuvers &lt;= 0\"").count(), 40, "{xml}");
     assert!(!xml.contains("<failure"), "{xml}");
 }

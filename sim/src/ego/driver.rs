@@ -131,6 +131,11 @@ pub const SETTLE_AFTER_JUNCTION_S: f64 = 2.0;
 /// by neither (town drive 1389841272: a route change, then a scripted
 /// one at 5 m/s, across two lanes in 8 s).
 const SETTLE_AFTER_CHANGE_S: f64 = 2.0;
+/// A speed (m/s) at which a car takes a turn through a junction, and a
+/// braking rate (m/s^2) a driver slows at for one: with the two, how far
+/// ahead a turn forced on the car must be known.
+const TURN_SPEED_MS: f64 = 8.0;
+const COMFORT_DECEL_MS2: f64 = 2.5;
 /// How far past a junction (m) cars behind that are still in it have come
 /// out into SUMO's view of the lanes beside.
 const FOLLOWERS_SEEN_AFTER_M: f64 = 30.0;
@@ -742,7 +747,17 @@ impl Driver {
                 let reaches = |i: usize| edge.lanes.get(i).is_some_and(|&l| leads_along(net, l, &self.route, self.cur + 1));
                 reaches(idx + 1) || (idx > 0 && reaches(idx - 1))
             };
-            if next.is_some() && !connected && (now.to_end < 25.0 || !one_change_short) && self.lane_change.is_none() {
+            // The way this lane leads is taken while the car can still
+            // brake for a turn there: at speed that is long before the
+            // last 25 m. On generated drive 1203868089 (seed 1, shard 47)
+            // a scripted change had put the car on a right-turn lane 100 m
+            // before a grid junction at 92 km/h; the route's change back
+            // came due after the junction, the road was rerouted right 24
+            // m before it, and the car took the turn at 15 m/s, swinging
+            // out across the lane beside and back (two unlabelled changes).
+            let braking_m = (now.speed.powi(2) - TURN_SPEED_MS.powi(2)).max(0.0) / (2.0 * COMFORT_DECEL_MS2);
+            let reroute_within_m = (braking_m + 10.0).max(25.0);
+            if next.is_some() && !connected && (now.to_end < reroute_within_m || !one_change_short) && self.lane_change.is_none() {
                 let options: Vec<usize> = net
                     .connections_from(self.lane)
                     .filter(|c| c.dir != 't')
@@ -768,6 +783,15 @@ impl Driver {
                     self.extend_route(net);
                     self.route_dirty = true;
                     self.rebuild_path(net);
+                    // The change the route wanted was for a way not taken
+                    // now; on a lane that leads nowhere it still has to be
+                    // made (gt-town-lane-end).
+                    if let Some((i, _, _)) = self.pending_change {
+                        if self.intentions[i].cause == Cause::Route && leads_along(net, self.lane, &self.route, self.cur + 1) {
+                            self.abandon(i, Fate::Rerouted);
+                            self.pending_change = None;
+                        }
+                    }
                 }
             }
             if next.is_none() && now.to_end < 5.0 {
