@@ -48,7 +48,14 @@ enum Command {
     Run(cmd::run::RunArgs),
     /// Train a recurrent anticipator on a published fold (safetensors + JSON card).
     Train(cmd::train::TrainArgs),
-    /// Score a saved model on a published test fold.
+    /// Score a saved model on a published test fold, or on episodes (imported, generated, or cut
+    /// from a run).
+    ///
+    /// On episodes the JSON also holds `at_real_mix`: the macro scores with each class weighted to
+    /// its share of the real Brain4Cars events. Precision counts straight events predicted as a
+    /// maneuver, so it falls with their share; a run cuts one every 10 s of straight driving, many
+    /// more than the real data holds beside its maneuvers. Recall and fpp do not move; the means
+    /// are over the maneuver classes the episodes hold (`classes_scored`).
     Eval(cmd::eval::EvalArgs),
     /// Reproduce the paper's RNN rows (Tables I-III) and the drive-grouped table.
     Paper(cmd::paper::PaperArgs),

@@ -116,6 +116,12 @@ fn eval_writes_each_events_prediction_and_they_add_up_to_its_confusion() {
             assert_eq!(Some(got), n.as_u64(), "{actual} predicted {predicted}");
         }
     }
+    // The real events are (but for the too short) at the real mix: there
+    // the reweighted scores are the plain ones; recall and fpp never move.
+    let m = &j["at_real_mix"];
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    assert_eq!((f(&m["re"]), f(&m["fpp"]), m["classes_scored"].as_u64()), (f(&j["re"]), f(&j["fpp"]), Some(4)), "{m}");
+    assert!((f(&m["f1"]) - f(&j["f1"])).abs() < 0.02, "{m} against {}", j["f1"]);
     // A published fold is scored as a whole: no events to write.
     let o = run(&["eval", "--events-out", events.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("--events-out needs"), "{}", stderr(&o));

@@ -5,6 +5,7 @@ pub mod atomic_file;
 pub mod baselines;
 pub mod blend;
 pub mod causality;
+pub mod class_mix;
 pub mod dataset;
 pub mod episode;
 pub mod episode_eval;

@@ -17,6 +17,7 @@ use crate::cmd::features::{load_episodes, report_failures, SourceArgs};
 use crate::data_dir;
 use crate::model_arg::{Anticipator, ModelArgs};
 use anticipator::atomic_file::write_atomically;
+use anticipator::class_mix::{at_mix, BRAIN4CARS_EVENTS};
 use anticipator::episode::Maneuver;
 use anticipator::episode_eval::{evaluate_episodes, EpisodeProbs};
 use anticipator::scoring::predict_event;
@@ -143,6 +144,13 @@ fn eval_episodes(a: &EvalArgs, anticipator: &Anticipator) -> Result<ExitCode> {
         "per_class": r.per_class,
         "confusion": confusion_json(&r.confusion),
     });
+    // A run cuts a straight event every 10 s of straight driving, far more
+    // than the real data holds beside its maneuvers: the same scores at
+    // the real class mix are the ones to set beside the real figures.
+    if let Some(m) = at_mix(&r.confusion, &BRAIN4CARS_EVENTS) {
+        let weights: serde_json::Map<String, serde_json::Value> = m.weights.iter().map(|(c, w)| (c.name().to_string(), serde_json::json!(w))).collect();
+        out["at_real_mix"] = serde_json::json!({"pr": m.pr_macro, "re": m.re_macro, "f1": m.f1_macro, "fpp": r.fpp, "classes_scored": m.classes_scored, "weights": weights});
+    }
     if let Some(fit) = &anticipator.fit {
         out["fit"] = serde_json::to_value(fit)?;
         out["fit"]["fit_s"] = serde_json::json!(fit.fit_s);
