@@ -74,7 +74,7 @@ pub struct TrackerSpec {
     /// real steady motion's is about 0.8: the face drifts, it does not
     /// shake), of sd sqrt(2) times the shape jitter, as the white shift's
     /// motion has, and the shift is pulled back to the face over
-    /// [`crate::cabin::tracker::SHIFT_RETURN_S`]. Without: a white shift
+    /// `shift_return_s`. Without: a white shift
     /// per frame (its motion anti-correlated, -0.5). The vertical shift is
     /// white either way.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -86,6 +86,10 @@ pub struct TrackerSpec {
     /// within an event than an all-drifting shift makes it. Without: 1.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shift_drift_share: Option<f64>,
+    /// With a drifting shift: the time (s) over which it returns to the
+    /// face. Without: [`crate::cabin::tracker::SHIFT_RETURN_S`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shift_return_s: Option<f64>,
     /// Track losses per minute with the face frontal.
     pub loss_rate_per_min: f64,
     /// Beyond this yaw away from the camera the tracker loses the face
@@ -154,6 +158,7 @@ impl Default for TrackerSpec {
             shape_jitter_per_rad_px: 0.0,
             shift_velocity_corr: None,
             shift_drift_share: None,
+            shift_return_s: None,
             loss_rate_per_min: 0.5,
             loss_yaw_rad: 0.9,
             loss_rate_turned_per_min: 30.0,

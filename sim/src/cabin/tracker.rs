@@ -124,7 +124,7 @@ impl Tracker<'_> {
                 let share = s.shift_drift_share.unwrap_or(1.0);
                 let sd_v = shape_sd_px * (2.0 * share).sqrt();
                 let k = (1.0 - rho * rho).max(0.0).sqrt();
-                let keep = 1.0 - dt_s / SHIFT_RETURN_S;
+                let keep = 1.0 - dt_s / s.shift_return_s.unwrap_or(SHIFT_RETURN_S).max(dt_s);
                 // Horizontal only: the vertical shift stays white. Smooth
                 // in both, every landmark's motion pointed one way for a
                 // whole window, and the motion-angle histograms (the

@@ -22,6 +22,7 @@ use serde::Serialize;
 use crate::cabin::{CabinCamera, Face3d};
 use crate::driver::simulate_inside;
 use crate::driver::DriverProfile;
+use crate::cabin::tracker::SHIFT_RETURN_S;
 use crate::head::sample::DurationDist;
 use crate::head::{CueIntention, HeadPose};
 
@@ -622,7 +623,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     (r.lchange.simulated_cue_glances, r.rchange.simulated_cue_glances, r.lturn.simulated_cue_glances, r.rturn.simulated_cue_glances) = (l, rc, lt, rt);
     let profile = fit_distraction(profile, &straight_glances);
     r.simulated_distraction = simulated_distraction(&profile);
-    let profile = fit_shift_drift(profile, r.window_motion_sd_px);
+    let profile = fit_shift_motion(profile, r.window_motion_sd_px, r.steady_dx_lag1_corr);
     r.shift_drift_share = profile.tracker.shift_drift_share.unwrap_or(1.0);
     // Last: the sweeps are what the fitted cues leave of the real course.
     let (mut profile, _) = super::sweep_fit::fit_sweeps(profile, episodes, r.rest_euler_rad[1]);
@@ -728,15 +729,7 @@ fn fit_face(episodes: &[Episode], straight: &[&Episode], r: &mut CalibrationRepo
             }
         }
         turns.extend(window_turns(&ep.inside[ep.first_tracked_frame..=last]));
-        for i in ep.first_tracked_frame..last.saturating_sub(1) {
-            let steady = |k: usize| match (ep.inside[k].head_euler_rad, ep.inside.get(k + 1).and_then(|n| n.head_euler_rad)) {
-                (Some(a), Some(b)) => (b[1] - a[1]).abs() < STEADY_YAW_STEP_RAD,
-                _ => false,
-            };
-            if let (true, true, Some(a), Some(b)) = (steady(i), steady(i + 1), mean_dx(&ep.inside, i), mean_dx(&ep.inside, i + 1)) {
-                lag_pairs.push((a, b));
-            }
-        }
+        lag_pairs.extend(steady_dx_pairs(&ep.inside[ep.first_tracked_frame..=last]));
     }
     if w.len() < 100 {
         return Err(CalibrateError::TooLittle { what: "the face box", got: w.len(), need: 100 });
@@ -1064,11 +1057,63 @@ fn window_motion_sd<'a>(pieces: impl Iterator<Item = &'a [InsideFrame]>) -> f64 
     if means.len() < 10 { 0.0 } else { population_sd(&means) }
 }
 
+/// Consecutive frame motions (mean horizontal landmark motion) with the
+/// head steady by its pose over both: what the steady motion's lag-1
+/// correlation is read on.
+fn steady_dx_pairs(frames: &[InsideFrame]) -> Vec<(f64, f64)> {
+    let steady = |k: usize| match (frames[k].head_euler_rad, frames.get(k + 1).and_then(|n| n.head_euler_rad)) {
+        (Some(a), Some(b)) => (b[1] - a[1]).abs() < STEADY_YAW_STEP_RAD,
+        _ => false,
+    };
+    (0..frames.len().saturating_sub(2))
+        .filter_map(|i| match (steady(i), steady(i + 1), mean_dx(frames, i), mean_dx(frames, i + 1)) {
+            (true, true, Some(a), Some(b)) => Some((a, b)),
+            _ => None,
+        })
+        .collect()
+}
+
 /// [`window_motion_sd`] of `profile`'s simulated straight drive (no
 /// maneuvers) cut into event-long pieces.
 fn simulated_window_motion_sd(profile: &DriverProfile) -> f64 {
+    simulated_steady_motion(profile).0
+}
+
+/// The simulated straight drive's window motion spread
+/// ([`window_motion_sd`]) and its steady motion's lag-1 correlation.
+fn simulated_steady_motion(profile: &DriverProfile) -> (f64, f64) {
     let trace = simulate_inside(FIT_SIM_FRAMES, &[], profile, 0x5D1F);
-    window_motion_sd(trace.frames.chunks(STRAIGHT_EVENT_FRAMES))
+    let pairs: Vec<(f64, f64)> = trace.frames.chunks(STRAIGHT_EVENT_FRAMES).flat_map(steady_dx_pairs).collect();
+    (window_motion_sd(trace.frames.chunks(STRAIGHT_EVENT_FRAMES)), correlation(&pairs))
+}
+
+/// Return times tried for the drifting shift, longest first.
+const SHIFT_RETURN_CANDIDATES_S: [f64; 5] = [2.0, 1.0, 0.5, 0.3, 0.2];
+
+/// The drifting shift's return time and share fitted together: for each
+/// candidate return time the share that gives the real window spread
+/// (`window_sd`, [`fit_shift_drift`]), and of those the one whose steady
+/// motion's lag-1 correlation is nearest the real `lag1`. With the 2 s
+/// return alone the share that held the windows' spread left half the
+/// motion white, and the steady motion's correlation read 0.21 against
+/// the real 0.82: the real face box drifts smoothly but comes back
+/// within a window, where the shift drifted on for seconds.
+fn fit_shift_motion(profile: DriverProfile, window_sd: f64, lag1: f64) -> DriverProfile {
+    if profile.tracker.shift_velocity_corr.is_none() || !(window_sd.is_finite() && window_sd > 0.0 && lag1.is_finite()) {
+        return profile;
+    }
+    let mut best: Option<(f64, DriverProfile)> = None;
+    for &return_s in &SHIFT_RETURN_CANDIDATES_S {
+        let mut p = profile.clone();
+        p.tracker.shift_return_s = (return_s != SHIFT_RETURN_S).then_some(return_s);
+        let p = fit_shift_drift(p, window_sd);
+        let miss = (simulated_steady_motion(&p).1 - lag1).abs();
+        // Ties keep the longer return (the model as it was).
+        if best.as_ref().is_none_or(|(m, _)| miss < *m - 1e-9) {
+            best = Some((miss, p));
+        }
+    }
+    best.map_or(profile, |(_, p)| p)
 }
 
 /// The tracker's drifting share ([`crate::cabin::spec::TrackerSpec::shift_drift_share`])
@@ -1367,6 +1412,28 @@ mod tests {
         assert!((fitted - 0.4).abs() < 0.05, "{fitted}");
         p.tracker.shift_velocity_corr = None;
         assert_eq!(fit_shift_drift(p, target).tracker.shift_drift_share, Some(1.0), "a white shift has no share to fit");
+    }
+
+    #[test]
+    fn a_quicker_return_of_the_drifting_shift_holds_windows_still_and_motion_smooth() {
+        // What fit_shift_motion chooses between: drifting all the way, the
+        // 2 s return moves whole windows; a 0.3 s one keeps them near the
+        // face with the frame motion as smooth.
+        let mut p = DriverProfile::fitted_default().unwrap();
+        p.tracker.shift_velocity_corr = Some(0.8);
+        p.tracker.shift_drift_share = Some(1.0);
+        p.tracker.shift_return_s = None;
+        let (sd_long, corr_long) = simulated_steady_motion(&p);
+        p.tracker.shift_return_s = Some(0.3);
+        let (sd_short, corr_short) = simulated_steady_motion(&p);
+        assert!(sd_short < 0.8 * sd_long, "window spread {sd_short} against {sd_long}");
+        assert!(corr_short > 0.5 && corr_long > 0.5, "steady motion's lag-1 correlation {corr_short}, {corr_long}");
+        // Half white, the motion is no longer smooth: what the 2 s return
+        // needed to hold the windows' spread.
+        p.tracker.shift_return_s = None;
+        p.tracker.shift_drift_share = Some(0.5);
+        let (_, corr_half) = simulated_steady_motion(&p);
+        assert!(corr_half < corr_short - 0.2, "{corr_half} against {corr_short}");
     }
 
     #[test]

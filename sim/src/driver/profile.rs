@@ -248,6 +248,9 @@ impl DriverProfile {
         if r.shift_velocity_corr.is_some_and(|c| !(0.0..1.0).contains(&c)) {
             return bad("tracker.shift_velocity_corr", "must be in [0, 1)");
         }
+        if r.shift_return_s.is_some_and(|t| !(t.is_finite() && (0.04..=30.0).contains(&t))) {
+            return bad("tracker.shift_return_s", "must be in [0.04, 30] s");
+        }
         if r.shift_drift_share.is_some_and(|f| !(0.0..=1.0).contains(&f)) {
             return bad("tracker.shift_drift_share", "must be in [0, 1]");
         }
