@@ -43,8 +43,8 @@ pub const DEFAULT_SHARD_SIZE: usize = 10;
 /// scenario cannot give some class).
 pub const MAX_DRIVES_PER_SHARD: u64 = 8;
 
-/// Brain4Cars' class shares (594 events: 234 end_action, 124 lchange, 123
-/// rchange, 58 lturn, 55 rturn), rounded to 40/20/20/10/10 %.
+/// Brain4Cars' class shares ([`anticipator::class_mix::BRAIN4CARS_EVENTS`]:
+/// 594 events), rounded to 40/20/20/10/10 % for the shards' quotas.
 pub const BRAIN4CARS_SHARES: [(Maneuver, f64); 5] = [
     (Maneuver::EndAction, 0.4),
     (Maneuver::LChange, 0.2),
