@@ -54,7 +54,7 @@ pub(super) fn cut_events(
     inside: &[InsideFrame],
     outside: &[OutsideFrame],
 ) -> Events {
-    let straight = labels::sample_straight(outside.len(), detected, intentions);
+    let straight = labels::sample_straight(outside, detected, intentions);
     let mut ground_truth: Vec<GroundTruth> = maneuvers.iter().chain(&straight).cloned().collect();
     ground_truth.sort_by_key(|g| g.start_frame);
     let episodes = labels::cut_episodes(&sc.name, sc.seed, inside, outside, &ground_truth);

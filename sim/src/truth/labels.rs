@@ -83,9 +83,20 @@ pub fn label_maneuvers(detected: &[Detected], intentions: &[Intention]) -> Vec<G
     out
 }
 
+/// Slowest speed a straight event's 6 s may hold. The real straight
+/// events are of driving: 4 % of those with a known speed fall under 5
+/// km/h anywhere in their 6 s (against a third of the turns, which wait
+/// to turn). Cut wherever the road was free, 10 % of the generated ones
+/// stood at a light or a junction, most of them those at an intersection,
+/// and the real-trained model read them as turns about to start.
+pub const STRAIGHT_MIN_SPEED_KMH: f64 = 5.0;
+
 /// Straight-driving events from stretches free of maneuvers (every one
-/// detected, labelled or not) and intentions.
-pub fn sample_straight(frame_count: usize, detected: &[Detected], intentions: &[Intention]) -> Vec<GroundTruth> {
+/// detected, labelled or not) and intentions, where the car kept moving
+/// (`outside`: the drive's outside stream, one frame per step; a frame of
+/// unknown speed counts as moving).
+pub fn sample_straight(outside: &[OutsideFrame], detected: &[Detected], intentions: &[Intention]) -> Vec<GroundTruth> {
+    let frame_count = outside.len();
     let before = EPISODE_FRAMES_BEFORE + STRAIGHT_CLEARANCE_FRAMES;
     let after = STRAIGHT_CLEARANCE_FRAMES;
     let busy: Vec<(usize, usize)> = detected
@@ -97,9 +108,12 @@ pub fn sample_straight(frame_count: usize, detected: &[Detected], intentions: &[
             (f, e)
         }))
         .collect();
+    let moving = |e: usize| {
+        outside[e - EPISODE_FRAMES_BEFORE..=e].iter().all(|o| o.speed_kmh.is_none_or(|v| v >= STRAIGHT_MIN_SPEED_KMH))
+    };
     let free = |e: usize| {
         let (lo, hi) = (e - before, e + after);
-        hi < frame_count && busy.iter().all(|&(s, t)| t < lo || s > hi)
+        hi < frame_count && busy.iter().all(|&(s, t)| t < lo || s > hi) && moving(e)
     };
     let mut out = Vec::new();
     let mut e = before;
@@ -255,12 +269,31 @@ mod tests {
         let g = label_maneuvers(&slow, &[intention(0, Maneuver::LTurn, Some(27.5), false)]);
         assert_eq!(g.len(), 1, "{g:?}");
         assert!(label_maneuvers(&slow, &[intention(0, Maneuver::LTurn, Some(33.7), false)]).is_empty());
-        let s = sample_straight(1400, &detected, &[]);
+        let moving = vec![OutsideFrame { speed_kmh: Some(30.0), ..OutsideFrame::default() }; 1400];
+        let s = sample_straight(&moving, &detected, &[]);
         assert!(!s.is_empty());
         for e in &s {
             for x in &detected {
                 assert!(e.start_frame + 50 < x.start_frame || e.start_frame - 200 > x.end_frame, "{e:?} {x:?}");
             }
         }
+    }
+
+    #[test]
+    fn no_straight_event_holds_a_stop() {
+        let moving = vec![OutsideFrame { speed_kmh: Some(30.0), ..OutsideFrame::default() }; 1400];
+        let mut stops = moving.clone();
+        for o in &mut stops[600..700] {
+            o.speed_kmh = Some(2.0);
+        }
+        let all = sample_straight(&moving, &[], &[]);
+        let some = sample_straight(&stops, &[], &[]);
+        assert!(!some.is_empty() && some.len() < all.len(), "{} of {}", some.len(), all.len());
+        for e in &some {
+            assert!(e.start_frame < 600 || e.start_frame > 699 + EPISODE_FRAMES_BEFORE, "{e:?}");
+        }
+        // A speed nobody measured is no stop.
+        let unknown = vec![OutsideFrame { speed_kmh: None, ..OutsideFrame::default() }; 1400];
+        assert_eq!(sample_straight(&unknown, &[], &[]).len(), all.len());
     }
 }
