@@ -34,7 +34,7 @@ const GENERATOR_VERSION: u32 = 5;
 const TURN_LATERAL_ACCEL_MS2: f64 = 2.5;
 /// Signal cycle (s): urban fixed-time plans run 60-90 s; the shorter end
 /// keeps a red light's wait within a scripted drive's slots.
-const TLS_CYCLE_S: u32 = 60;
+pub const TLS_CYCLE_S: u32 = 60;
 
 /// Geographic origin of generated networks (network point 0, 0): they have
 /// no projection of their own (the eclipse-sumo wheel ships no proj.db), so

@@ -35,7 +35,7 @@ use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
 
 /// Bumped when the same plan would make different episodes.
-pub const GENERATOR_VERSION: u32 = 4;
+pub const GENERATOR_VERSION: u32 = 5;
 /// `scenarios/generate.toml`, the scenario when none is given.
 pub const GENERATE_SCENARIO: &str = include_str!("../../../scenarios/generate.toml");
 pub const DEFAULT_SHARD_SIZE: usize = 10;
@@ -104,11 +104,26 @@ impl RoadKind {
             RoadKind::Fast => (95.0, 120.0),
         }
     }
-    /// Junctions per side: a fast drive covers several kilometres.
-    fn grid_size(self) -> u32 {
+    /// Junction spacing at the limit `speed_kmh`: [`BLOCK_DRIVE_S`] of
+    /// driving where a lane change must fit in a block, [`CITY_BLOCK_DRIVE_S`]
+    /// on the single-lane streets, which have none.
+    fn block_m(self, speed_kmh: f64) -> f64 {
+        let (drive_s, (lo, hi), step_m) = match self {
+            RoadKind::City => (CITY_BLOCK_DRIVE_S, CITY_BLOCK_M, 25.0),
+            _ => (BLOCK_DRIVE_S, BLOCK_M, 50.0),
+        };
+        // Whole steps: few distinct networks to build and cache.
+        ((speed_kmh / 3.6 * drive_s).clamp(lo, hi) / step_m).round() * step_m
+    }
+    /// Junctions per side: a fast drive covers several kilometres; the
+    /// short city blocks keep about a kilometre of streets, so that a
+    /// drive meets the grid's edge (a forced turn) no sooner than on the
+    /// other streets.
+    fn grid_size(self, block_m: f64) -> u32 {
         match self {
             RoadKind::Fast => 8,
-            _ => 5,
+            RoadKind::Street => 5,
+            RoadKind::City => ((CITY_GRID_SIDE_M / block_m).round() as u32 + 1).clamp(5, 12),
         }
     }
     fn allows(self, m: Maneuver) -> bool {
@@ -124,6 +139,17 @@ impl RoadKind {
 /// fits in a block and a scripted turn comes within its slot.
 const BLOCK_DRIVE_S: f64 = 22.0;
 const BLOCK_M: (f64, f64) = (250.0, 800.0);
+/// The single-lane streets' blocks: 11 s of driving at the limit, 75-175
+/// m (100-175 m at the 30-60 km/h drawn). Of the real straight events on
+/// single-lane roads 38 % are at an intersection (24 of 63; on multi-lane
+/// roads 7 of 163), at a median 30 km/h: town blocks, where the flag's 15
+/// m either side of a junction cover about a third of the street. On 250
+/// m blocks 2 of 59 generated ones were, and the model trained on them
+/// read every real one as a turn; on 11 s blocks 20 of 59 (seed 1), at a
+/// median 40 km/h. On 9 s blocks 45 of 58 were, half of them waiting.
+const CITY_BLOCK_DRIVE_S: f64 = 11.0;
+const CITY_BLOCK_M: (f64, f64) = (75.0, 175.0);
+const CITY_GRID_SIDE_M: f64 = 1000.0;
 /// Share of street drives (not the fast roads) whose junctions are
 /// signalised: real turns often wait. Of the known-speed turn windows a
 /// quarter are under 5 km/h (29 % of left turns, 24 % of right turns), and
@@ -341,13 +367,13 @@ fn draw_road(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, fast_strai
     let kind = ROAD_KIND_WEIGHTS[rng.categorical(&weights)].0;
     let lanes = rng.categorical(&kind.lane_weights()) as u32 + 1;
     let (lo, hi) = kind.speed_kmh();
-    // Whole km/h and 50 m blocks: few distinct networks to build and cache.
+    // Whole km/h: few distinct networks to build and cache.
     let speed_kmh = (lo + (hi - lo) * rng.uniform()).round();
-    let block_m = ((speed_kmh / 3.6 * BLOCK_DRIVE_S).clamp(BLOCK_M.0, BLOCK_M.1) / 50.0).round() * 50.0;
+    let block_m = kind.block_m(speed_kmh);
     sc.network.grid_lanes = lanes;
     sc.network.grid_speed_kmh = speed_kmh;
     sc.network.grid_block_m = block_m;
-    sc.network.grid_size = kind.grid_size();
+    sc.network.grid_size = kind.grid_size(block_m);
     sc.ego.start_lane = draw_start_lane(rng, lanes, kind);
     sc.ego.start_speed_kmh = (0.9 * speed_kmh).round();
     sc.network.grid_traffic_lights = kind != RoadKind::Fast && rng.uniform() < SIGNALISED_SHARE;
@@ -446,7 +472,11 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
     for s in &mut script {
         s.at_s = (s.at_s * 100.0).round() / 100.0;
     }
-    (script, (t + TAIL_S).ceil())
+    // A scripted turn waits at each red light before its junction, up to
+    // a cycle each; on the short city blocks the last one passed two
+    // (about 28 s each) and the drive ended before it turned.
+    let waits_s = if sc.network.grid_traffic_lights { f64::from(crate::road::netgen::TLS_CYCLE_S) } else { 0.0 };
+    (script, (t + TAIL_S + waits_s).ceil())
 }
 
 /// The speed sensor of a recorded event: missing over the whole event for
