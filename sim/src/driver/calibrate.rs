@@ -46,6 +46,9 @@ const END_LOOK_FRAMES: usize = 10;
 /// and chosen on the pose, not on the motion, so the motion's spread is
 /// not truncated by the selection.
 pub(super) const STEADY_YAW_STEP_RAD: f64 = 0.01;
+/// Fewer events tracked whole than this: the omission share is read over
+/// every event of the class.
+const MIN_TRACKED_EVENTS: usize = 10;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrateError {
@@ -60,6 +63,10 @@ pub enum CalibrateError {
 pub struct ClassFit {
     pub events: usize,
     pub with_glance: usize,
+    /// The same over the events whose face is tracked from
+    /// [`WHOLE_TRACK_FRAMES`] before the maneuver (see [`tracked_whole`]).
+    pub tracked_events: usize,
+    pub tracked_with_glance: usize,
     pub lead_time_s: Summary,
     pub fixation_s: Summary,
     /// The glances toward the side as the cue fit reads them (runs split
@@ -195,6 +202,21 @@ pub(super) struct Glance {
 
 /// Driver-frame yaw deviations (left positive) of an episode's tracked
 /// frames from its median, `None` where lost.
+/// Frames of face track before the maneuver start that show a driver's
+/// cue whenever it came: the real lead times reach 6 s, and an event with
+/// all 7 feature windows is tracked from 140 frames before its start.
+pub(super) const WHOLE_TRACK_FRAMES: usize = 140;
+
+/// Whether `ep`'s face is tracked from [`WHOLE_TRACK_FRAMES`] before its
+/// maneuver. Only such events tell a driver who did not look from a
+/// tracker that had not found the face yet: of the real right changes with
+/// a shorter track about half show a glance toward the right, of those
+/// tracked whole 86 %. Counted over all events, the omission share took
+/// the tracker's late starts in, which the population makes again.
+pub(super) fn tracked_whole(ep: &Episode) -> bool {
+    ep.first_tracked_frame + WHOLE_TRACK_FRAMES <= ep.maneuver_start_frame
+}
+
 pub(super) fn yaw_deviation(ep: &Episode) -> Vec<Option<f64>> {
     frame_yaw_deviation(&ep.inside[ep.first_tracked_frame..=ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1))])
 }
@@ -284,6 +306,11 @@ pub(super) fn merge_dips(g: &[Glance]) -> Vec<Glance> {
 /// glances per event with one.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct CueGlancesSeen {
+    /// Events read, and of them those with a glance toward the side (on
+    /// the real events [`ClassFit`] holds the counts; these are only the
+    /// events with one).
+    pub events: usize,
+    pub with_glance: usize,
     pub fixation_s: Summary,
     pub gap_s: Summary,
     pub glances_per_event: f64,
@@ -310,6 +337,8 @@ impl CueGlancesSeen {
             gaps.extend(m.windows(2).map(|w| w[1].start.saturating_sub(w[0].end) as f64 / fps));
         }
         CueGlancesSeen {
+            events: events.len(),
+            with_glance: with,
             fixation_s: Summary::of(&durations),
             gap_s: Summary::of(&gaps),
             glances_per_event: if with > 0 { durations.len() as f64 / with as f64 } else { 0.0 },
@@ -336,8 +365,11 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
     let mut peak_l = Vec::new();
     let mut peak_r = Vec::new();
     let mut with = 0;
+    let (mut tracked, mut tracked_with) = (0, 0);
     let (mut ends_left, mut ends_right) = (0, 0);
     for ep in eps {
+        let whole = tracked_whole(ep);
+        tracked += usize::from(whole);
         let dev = yaw_deviation(ep);
         let g = glances(&dev);
         let n = dev.len();
@@ -359,6 +391,7 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
         let toward = toward(&g, left_expected);
         let Some(first) = toward.first() else { continue };
         with += 1;
+        tracked_with += usize::from(whole);
         lead.push((n - first.start) as f64 / FPS);
         let biggest = toward.iter().max_by(|a, b| a.peak_rad.abs().total_cmp(&b.peak_rad.abs())).copied();
         if let Some(b) = biggest {
@@ -370,6 +403,8 @@ fn fit_class(eps: &[&Episode], left_expected: Option<bool>) -> ClassFit {
     ClassFit {
         events: eps.len(),
         with_glance: with,
+        tracked_events: tracked,
+        tracked_with_glance: tracked_with,
         lead_time_s: Summary::of(&lead),
         fixation_s: Summary::of(&fix),
         cue_glances: CueGlancesSeen::of(&cue_events, FPS),
@@ -618,7 +653,9 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     r.simulated_glance_speed_px = super::head_speed_fit::simulated_glance_speeds_px(&profile);
     // After the head's speed, whose rise and fall the durations read hold.
     let real_cues = [&r.lchange, &r.rchange, &r.lturn, &r.rturn].map(|c| c.cue_glances);
-    let profile = super::cue_glance_fit::fit_cue_glances(profile, &real_cues);
+    let tracked_share = [&r.lchange, &r.rchange, &r.lturn, &r.rturn]
+        .map(|c| (c.tracked_events >= MIN_TRACKED_EVENTS).then(|| c.tracked_with_glance as f64 / c.tracked_events as f64));
+    let profile = super::cue_glance_fit::fit_cue_glances(profile, &real_cues, &tracked_share);
     let [l, rc, lt, rt] = super::cue_glance_fit::simulated_cue_glances(&profile);
     (r.lchange.simulated_cue_glances, r.rchange.simulated_cue_glances, r.lturn.simulated_cue_glances, r.rturn.simulated_cue_glances) = (l, rc, lt, rt);
     let profile = fit_distraction(profile, &straight_glances);
@@ -1263,8 +1300,13 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
         spec.lead_time = round_dist(dist(&fit.lead_time_s, spec.lead_time, 0.2));
         spec.fixation = round_dist(dist(&fit.fixation_s, spec.fixation, 0.2));
         if fit.events > 0 && !spec.sequence.is_empty() {
-            // No glance at all means every cue was left out: p^n.
-            let none = 1.0 - fit.with_glance as f64 / fit.events as f64;
+            // No glance at all means every cue was left out: p^n, over the
+            // events tracked whole when there are enough of them.
+            let none = if fit.tracked_events >= MIN_TRACKED_EVENTS {
+                1.0 - fit.tracked_with_glance as f64 / fit.tracked_events as f64
+            } else {
+                1.0 - fit.with_glance as f64 / fit.events as f64
+            };
             spec.omit_probability = round(none.powf(1.0 / spec.sequence.len() as f64).clamp(0.0, 1.0), 3);
             // Events still looking to the side of the sequence's last cue
             // as the maneuver starts; only events with a cue can, so the

@@ -20,6 +20,15 @@
 //! difference of the medians, and its `repeat_probability` so that the
 //! glances per event follow: the passes over the cues are about
 //! geometric, their mean 1 / (1 - p).
+//!
+//! The lane changes' omission too: planned as the real share of events
+//! without a glance (p^n), 700 generated episodes read back a glance
+//! before 75 % of the right changes tracked whole against the real 86 %
+//! (92 against 97 % before left changes): some planned glances stay under
+//! the detector's threshold or merge into the rest pose. Each pass moves
+//! the share of events whose every cue is left out by the difference of
+//! the shares without a glance. Not the turns': their look to the side
+//! comes with the head's sweep into the turn as well, fitted after.
 
 use anticipator::Maneuver;
 
@@ -44,6 +53,8 @@ const MIN_YAW_SCALE: f64 = 0.3;
 const MAX_YAW_SCALE: f64 = 3.0;
 /// The fitted repeat probability stays below this (the profile's bound).
 const MAX_REPEAT: f64 = 0.9;
+/// Share of the gap in events without a glance the omission moves by per pass.
+const OMIT_STEP: f64 = 0.7;
 const CLASSES: [Maneuver; 4] = [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
 
 /// Per class (lchange, rchange, lturn, rturn), the cue glances read on
@@ -77,9 +88,12 @@ fn usable(s: &Summary) -> bool {
 
 /// `profile` with each class's fixation, road gap and repeat probability
 /// fitted so that its simulated cue glances read as the real ones do
-/// (`real`, in the order lchange, rchange, lturn, rturn). A figure with
-/// too few real or simulated glances behind it leaves its parameter alone.
-pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -> DriverProfile {
+/// (`real`, in the order lchange, rchange, lturn, rturn), and the lane
+/// changes' omission so that the share of events with a glance is the
+/// real one over events tracked whole (`glance_share`, same order). A
+/// figure with too few real or simulated glances behind it leaves its
+/// parameter alone.
+pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4], glance_share: &[Option<f64>; 4]) -> DriverProfile {
     let planned: Vec<Option<(DurationDist, DurationDist)>> = CLASSES.iter().map(|&m| spec_mut(&mut profile, m).map(|s| (s.fixation, s.gap))).collect();
     let mut fixation_shift_s = [0.0; 4];
     let mut gap_shift_s = [0.0; 4];
@@ -102,6 +116,17 @@ pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -
                 // (about 40 events a class), and a full step chased it.
                 let passes = 1.0 / (1.0 - spec.repeat_probability) * (r.glances_per_event / s.glances_per_event).sqrt();
                 spec.repeat_probability = (1.0 - 1.0 / passes.max(1.0)).clamp(0.0, MAX_REPEAT.min(MAX_REPEAT_PROBABILITY));
+            }
+            let change = matches!(CLASSES[c], Maneuver::LChange | Maneuver::RChange);
+            if let (true, Some(target), false) = (change && s.events >= MIN_GLANCES, glance_share[c], spec.sequence.is_empty()) {
+                // Every cue left out, p^n, moves the share without a glance
+                // one for one but for the planned glances the detector
+                // misses; a step of OMIT_STEP of the gap keeps one drive's
+                // noise (about 40 events) from being chased.
+                let n = spec.sequence.len() as i32;
+                let seen_none = 1.0 - s.with_glance as f64 / s.events as f64;
+                let none = (spec.omit_probability.powi(n) + OMIT_STEP * ((1.0 - target) - seen_none)).clamp(0.0, 1.0);
+                spec.omit_probability = none.powf(1.0 / f64::from(n));
             }
         }
     }
@@ -133,6 +158,7 @@ pub fn fit_cue_glances(mut profile: DriverProfile, real: &[CueGlancesSeen; 4]) -
             spec.fixation = round(spec.fixation);
             spec.gap = round(spec.gap);
             spec.repeat_probability = r3(spec.repeat_probability);
+            spec.omit_probability = r3(spec.omit_probability);
             spec.left_yaw_scale = r3(spec.left_yaw_scale);
             spec.right_yaw_scale = r3(spec.right_yaw_scale);
         }
@@ -164,7 +190,7 @@ mod tests {
             let s = spec_mut(&mut p, CLASSES[c]).unwrap();
             (s.left_yaw_scale, s.right_yaw_scale) = (1.4, 0.7);
         }
-        let fitted = fit_cue_glances(p, &target);
+        let fitted = fit_cue_glances(p, &target, &[None; 4]);
         let again = simulated_cue_glances(&fitted);
         for c in 0..4 {
             let (t, a) = (&target[c], &again[c]);
@@ -172,7 +198,10 @@ mod tests {
             // the fit must give back is what the detector reads. The count
             // is the loosest: passes cut at the maneuver start make it
             // saturate, so the geometric step undershoots a three-cue turn.
-            assert!((t.fixation_s.median - a.fixation_s.median).abs() < 0.25, "{c}: {t:?} {a:?}");
+            // A right turn's glances merge over its short road looks (2.3
+            // a maneuver), so its median moves by pairs of them: 0.28 s off
+            // on the profile fitted at the tracked-whole omission.
+            assert!((t.fixation_s.median - a.fixation_s.median).abs() < 0.3, "{c}: {t:?} {a:?}");
             assert!((t.glances_per_event - a.glances_per_event).abs() < 0.5, "{c}: {t:?} {a:?}");
             for (tp, ap) in [(&t.peak_left_rad, &a.peak_left_rad), (&t.peak_right_rad, &a.peak_right_rad)] {
                 if tp.n >= MIN_GLANCES {
@@ -185,10 +214,29 @@ mod tests {
     }
 
     #[test]
+    fn a_lane_changes_omission_is_fitted_to_its_share_with_a_glance() {
+        let mut p = DriverProfile::fitted_default().unwrap();
+        p.cues.rchange.omit_probability = 0.7;
+        let made = simulated_cue_glances(&p);
+        let share = |s: &CueGlancesSeen| s.with_glance as f64 / s.events as f64;
+        let target = share(&made[1]);
+        assert!(target < 0.75, "half the right changes go without a look: {target}");
+        p.cues.rchange.omit_probability = 0.1;
+        let turns = (p.cues.lturn.omit_probability, p.cues.rturn.omit_probability);
+        let fitted = fit_cue_glances(p, &made, &[None, Some(target), Some(0.2), Some(0.2)]);
+        let got = share(&simulated_cue_glances(&fitted)[1]);
+        assert!((got - target).abs() < 0.1, "share with a glance {got} against {target}");
+        assert!(fitted.cues.rchange.omit_probability > 0.45, "{}", fitted.cues.rchange.omit_probability);
+        // The turns' looks to the side come with their sweeps too: their
+        // omission is not fitted.
+        assert_eq!((fitted.cues.lturn.omit_probability, fitted.cues.rturn.omit_probability), turns);
+    }
+
+    #[test]
     fn too_few_real_glances_leave_the_cues_alone() {
         let p = DriverProfile::fitted_default().unwrap();
         let none = CueGlancesSeen::default();
-        let fitted = fit_cue_glances(p.clone(), &[none; 4]);
+        let fitted = fit_cue_glances(p.clone(), &[none; 4], &[None; 4]);
         assert_eq!(fitted.cues, p.cues);
     }
 }

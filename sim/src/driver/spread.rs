@@ -229,7 +229,10 @@ pub fn fit_population(episodes: &[Episode], name: &str) -> (DriverPopulation, Po
         }
         let Some(&(_, class, left)) = CUE_CLASSES.iter().find(|(m, _, _)| *m == ep.maneuver) else { continue };
         let toward: Vec<_> = g.iter().filter(|g| left.is_none_or(|l| (g.peak_rad > 0.0) == l)).collect();
-        class_omit.entry(class).or_default().push((drive.clone(), if toward.is_empty() { 1.0 } else { 0.0 }));
+        // As the profile's share: over the events tracked whole.
+        if super::calibrate::tracked_whole(ep) {
+            class_omit.entry(class).or_default().push((drive.clone(), if toward.is_empty() { 1.0 } else { 0.0 }));
+        }
         let Some(first) = toward.first() else { continue };
         class_leads.entry(class).or_default().push((drive.clone(), (dev.len() - first.start) as f64 / FPS));
         let mean_fix = toward.iter().map(|g| (g.end - g.start) as f64 / FPS).sum::<f64>() / toward.len() as f64;
