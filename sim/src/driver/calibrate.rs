@@ -172,6 +172,10 @@ pub struct CalibrationReport {
     pub distraction_per_min: f64,
     pub distraction_duration_s: Summary,
     pub distraction_left_share: f64,
+    /// Share of the straight events tracked whole with a feature window
+    /// whose mean yaw is over [`GLANCE_THRESHOLD_RAD`] from the median of
+    /// their windows' (see [`window_glance`]).
+    pub distraction_window_share: f64,
     /// Size of the straight events' glances, |peak deviation| (rad).
     pub distraction_peak_abs_rad: Summary,
     /// The same four figures on the fitted profile's simulated straight
@@ -190,6 +194,8 @@ pub struct CalibrationReport {
     /// (rad) over the straight events, which the drift is fitted to
     /// ([`super::pose_error_fit::fit_still_drift`]).
     pub pose_still_window_sd_rad: [f64; 2],
+    /// The same of yaw (its drift is fitted to it the same way).
+    pub yaw_still_window_sd_rad: f64,
 }
 
 /// A glance: a run of frames with |yaw deviation| above the threshold.
@@ -642,6 +648,7 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
         peak_median_rad: r.distraction_peak_abs_rad.median,
         duration_median_s: r.distraction_duration_s.median,
         left_share: r.distraction_left_share,
+        window_share: r.distraction_window_share,
     };
     let profile = fit_distraction(profile, &straight_glances);
     let profile = fit_pivot(profile, r.window_dx_per_yaw_px);
@@ -667,7 +674,8 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     // After every fit that simulates the profile: these errors draw from
     // the tracker's stream, which those fits were made on.
     if r.pose_still_window_sd_rad != [0.0; 2] {
-        profile = super::pose_error_fit::fit_still_drift(&profile, r.pose_still_window_sd_rad);
+        let [pitch, roll] = r.pose_still_window_sd_rad;
+        profile = super::pose_error_fit::fit_still_drift(&profile, [pitch, r.yaw_still_window_sd_rad, roll]);
     }
     profile.tracker.turned_fit_error = super::pose_error_fit::fit_turned_fit_error(&profile, r.pose_turned_wrong_share);
     Ok((profile, r))
@@ -697,8 +705,9 @@ pub fn measure(episodes: &[Episode], base: &DriverProfile) -> Result<Calibration
         let last = ep.maneuver_start_frame.min(ep.inside.len().saturating_sub(1));
         &ep.inside[ep.first_tracked_frame.min(last)..=last]
     }));
-    if let Some(still) = super::pose_error_fit::real_still_spread_rad(episodes) {
-        r.pose_still_window_sd_rad = still.map(|x| round(x, 4));
+    if let Some([pitch, yaw, roll]) = super::pose_error_fit::real_still_spread_rad(episodes) {
+        r.pose_still_window_sd_rad = [pitch, roll].map(|x| round(x, 4));
+        r.yaw_still_window_sd_rad = round(yaw, 4);
     }
     r.pose_turned_wrong_share = super::pose_error_fit::real_turned_wrong_share(episodes).map_or(0.0, |x| round(x, 4));
     for (m, fit) in [(Maneuver::LChange, &mut r.lchange), (Maneuver::RChange, &mut r.rchange), (Maneuver::LTurn, &mut r.lturn), (Maneuver::RTurn, &mut r.rturn)] {
@@ -843,6 +852,7 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
     let mut durations = Vec::new();
     let (mut losses, mut losses_turned, mut loss_len) = (0usize, 0usize, Vec::new());
     let (mut tracked_s, mut turned_s) = (0.0, 0.0);
+    let (mut whole, mut with_window_glance) = (0usize, 0usize);
     let loss_yaw = base.tracker.loss_yaw_rad;
     for ep in episodes {
         let dev = yaw_deviation(ep);
@@ -870,6 +880,13 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
                 }
             }
         }
+        let last_event_frames = ep.maneuver_start_frame.checked_sub(STRAIGHT_EVENT_FRAMES - 1).and_then(|lo| ep.inside.get(lo..=ep.maneuver_start_frame));
+        if let (Maneuver::EndAction, true, Some(frames)) = (ep.maneuver, tracked_whole(ep), last_event_frames) {
+            if let Some(seen) = window_glance(frames) {
+                whole += 1;
+                with_window_glance += usize::from(seen);
+            }
+        }
         if ep.maneuver == Maneuver::EndAction {
             let g = glances(&dev);
             n_glances += g.len();
@@ -884,6 +901,7 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
     r.distraction_duration_s = Summary::of(&durations);
     r.distraction_peak_abs_rad = Summary::of(&straight_peaks);
     r.distraction_left_share = if n_glances > 0 { left as f64 / n_glances as f64 } else { 0.5 };
+    r.distraction_window_share = if whole > 0 { with_window_glance as f64 / whole as f64 } else { 0.0 };
     let frontal_s = (tracked_s - turned_s).max(1.0);
     r.loss_per_min = (losses - losses_turned) as f64 / frontal_s * 60.0;
     r.loss_turned_per_min = if turned_s > 1.0 { losses_turned as f64 / turned_s * 60.0 } else { base.tracker.loss_rate_turned_per_min };
@@ -907,7 +925,41 @@ fn simulated_distraction(profile: &DriverProfile) -> DistractionSeen {
     let trace = simulate_inside(FIT_SIM_FRAMES, &[], profile, 0xD157);
     let pieces: Vec<Vec<Glance>> = trace.frames.chunks(STRAIGHT_EVENT_FRAMES).map(|piece| glances(&frame_yaw_deviation(piece))).collect();
     let lengths = trace.frames.chunks(STRAIGHT_EVENT_FRAMES).map(<[InsideFrame]>::len);
-    DistractionSeen::of(pieces.iter().map(Vec::as_slice).zip(lengths))
+    let mut seen = DistractionSeen::of(pieces.iter().map(Vec::as_slice).zip(lengths));
+    let windowed: Vec<bool> = trace.frames.chunks_exact(STRAIGHT_EVENT_FRAMES).filter_map(window_glance).collect();
+    seen.window_share = windowed.iter().filter(|&&w| w).count() as f64 / windowed.len().max(1) as f64;
+    seen
+}
+
+/// Windows of a straight event the window glance reads (all 7 of a 6 s
+/// event, 20 frames each, ending at its last frame and every 20 before).
+const EVENT_WINDOWS: usize = 7;
+
+/// Whether a straight event's frames (its last [`STRAIGHT_EVENT_FRAMES`])
+/// hold a glance as the anticipator's features see it: a window whose mean
+/// yaw is over [`GLANCE_THRESHOLD_RAD`] from the median of the event's
+/// window means. `None` when a window has less than half its frames
+/// tracked. The frame detector reads the same rate, size and duration of
+/// glances in the simulated straight drive as in the real events, yet the
+/// generated straight events showed such a window in 28 % of them
+/// against the real 18 % (and the real-trained model read a left change
+/// in 21 % against 10 %): the real detected glances hold more that the
+/// window means smooth away.
+pub(super) fn window_glance(frames: &[InsideFrame]) -> Option<bool> {
+    let n = frames.len();
+    let mut means = Vec::with_capacity(EVENT_WINDOWS);
+    for w in 0..EVENT_WINDOWS {
+        let end = n.checked_sub(w * WINDOW_FRAMES)?;
+        let ys: Vec<f64> = frames.get(end.checked_sub(WINDOW_FRAMES)?..end)?.iter().filter_map(|f| f.head_euler_rad.map(|e| e[1])).collect();
+        if ys.len() * 2 < WINDOW_FRAMES {
+            return None;
+        }
+        means.push(ys.iter().sum::<f64>() / ys.len() as f64);
+    }
+    let mut sorted = means.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    Some(means.iter().any(|m| (m - median).abs() > GLANCE_THRESHOLD_RAD))
 }
 
 /// Straight driving's glances as the detector reads them: what the real
@@ -921,6 +973,10 @@ pub struct DistractionSeen {
     pub duration_median_s: f64,
     /// Share of glances to the left.
     pub left_share: f64,
+    /// Share of events with a glance the feature windows show
+    /// ([`window_glance`]); 0 where not measured.
+    #[serde(default)]
+    pub window_share: f64,
 }
 
 impl DistractionSeen {
@@ -940,6 +996,7 @@ impl DistractionSeen {
             peak_median_rad: Summary::of(&peaks).median,
             duration_median_s: Summary::of(&durations).median,
             left_share: if n > 0 { left as f64 / n as f64 } else { 0.5 },
+            window_share: 0.0,
         }
     }
 
@@ -974,7 +1031,7 @@ fn fit_distraction(mut profile: DriverProfile, target: &DistractionSeen) -> Driv
     let (mut rate, mut scale, mut shift_s) = (d.rate_per_min.max(0.1), d.yaw_scale, 0.0);
     let mut share = d.mix.left_share().unwrap_or(0.5);
     let planned = d.duration;
-    for _ in 0..6 {
+    for _ in 0..DISTRACTION_PASSES {
         let d = &mut profile.distraction;
         d.rate_per_min = rate;
         d.yaw_scale = scale;
@@ -984,7 +1041,17 @@ fn fit_distraction(mut profile: DriverProfile, target: &DistractionSeen) -> Driv
         if !seen.usable() {
             break;
         }
-        rate = (rate * target.rate_per_min / seen.rate_per_min).clamp(0.1, 120.0);
+        // The rate that makes the glances the features see, when both
+        // sides have that share (over events, about 1 - exp(-rate)); else
+        // the detector's rate. Half steps: the share of 400 simulated
+        // pieces moves by 0.03 between seeds, and full steps chased it
+        // (the rate swung between 7 and 9 a minute).
+        let windowed = |w: f64| w > 0.0 && w < 1.0;
+        rate = if windowed(target.window_share) && windowed(seen.window_share) {
+            (rate * ((1.0 - target.window_share).ln() / (1.0 - seen.window_share).ln()).sqrt()).clamp(0.1, 120.0)
+        } else {
+            (rate * target.rate_per_min / seen.rate_per_min).clamp(0.1, 120.0)
+        };
         scale = (scale * target.peak_median_rad / seen.peak_median_rad).clamp(0.05, 2.0);
         shift_s += target.duration_median_s - seen.duration_median_s;
         if seen.left_share > 0.0 && seen.left_share < 1.0 {
@@ -1001,6 +1068,10 @@ fn fit_distraction(mut profile: DriverProfile, target: &DistractionSeen) -> Driv
     d.mix = d.mix.rounded();
     profile
 }
+
+/// Passes of the distraction fit: the rate's half steps on the window
+/// share need more than the six the detector's rate did.
+const DISTRACTION_PASSES: usize = 8;
 
 /// Shortest planned glance: 3 frames.
 const MIN_PLANNED_GLANCE_S: f64 = 0.12;
@@ -1410,6 +1481,8 @@ mod tests {
     #[test]
     fn fit_distraction_finds_the_process_that_made_a_drive() {
         let mut p = DriverProfile::fitted_default().unwrap();
+        // As calibrate fits it: before the yaw drift, fitted last.
+        p.tracker.euler_drift_sd_rad[1] = 0.0;
         p.distraction.rate_per_min = 6.0;
         p.distraction.yaw_scale = 0.6;
         p.distraction.duration = DurationDist { mean_s: 0.6, sd_s: 0.3, min_s: 0.2, max_s: 1.6 };

@@ -204,8 +204,10 @@ mod tests {
             assert!((t.fixation_s.median - a.fixation_s.median).abs() < 0.3, "{c}: {t:?} {a:?}");
             assert!((t.glances_per_event - a.glances_per_event).abs() < 0.5, "{c}: {t:?} {a:?}");
             for (tp, ap) in [(&t.peak_left_rad, &a.peak_left_rad), (&t.peak_right_rad, &a.peak_right_rad)] {
+                // The tracker's yaw drift (0.05 rad) moves one drive's
+                // median largest glance over some 35 events by up to 0.11.
                 if tp.n >= MIN_GLANCES {
-                    assert!((tp.median - ap.median).abs() < 0.08, "{c}: largest glance {} against {}", ap.median, tp.median);
+                    assert!((tp.median - ap.median).abs() < 0.12, "{c}: largest glance {} against {}", ap.median, tp.median);
                 }
             }
         }
@@ -224,9 +226,11 @@ mod tests {
         p.cues.rchange.omit_probability = 0.1;
         let turns = (p.cues.lturn.omit_probability, p.cues.rturn.omit_probability);
         let fitted = fit_cue_glances(p, &made, &[None, Some(target), Some(0.2), Some(0.2)]);
+        // One drive's share is over about 40 right changes (sd about
+        // 0.08): the omission must come back near the one that made it.
         let got = share(&simulated_cue_glances(&fitted)[1]);
-        assert!((got - target).abs() < 0.1, "share with a glance {got} against {target}");
-        assert!(fitted.cues.rchange.omit_probability > 0.45, "{}", fitted.cues.rchange.omit_probability);
+        let omit = fitted.cues.rchange.omit_probability;
+        assert!((omit - 0.7).abs() < 0.2, "omission {omit}, share with a glance {got} against {target}");
         // The turns' looks to the side come with their sweeps too: their
         // omission is not fitted.
         assert_eq!((fitted.cues.lturn.omit_probability, fitted.cues.rturn.omit_probability), turns);

@@ -122,31 +122,33 @@ pub fn fit_turned_fit_error(profile: &DriverProfile, target: f64) -> Option<Turn
 }
 
 /// Median over `pieces` of the within-piece spread (population sd) of the
-/// 20-frame window means of pitch and of roll (rad); none with too few
-/// pieces of two windows.
-pub fn window_spread_median_rad<'a>(pieces: impl Iterator<Item = &'a [InsideFrame]>) -> Option<[f64; 2]> {
-    let mut spreads: [Vec<f64>; 2] = Default::default();
+/// 20-frame window means of pitch, yaw and roll (rad); none with too few
+/// pieces of two windows. The median piece of straight driving holds no
+/// glance (a third of the real ones show one in their windows), so for yaw
+/// too it is the head's slow wander the glances ride on.
+pub fn window_spread_median_rad<'a>(pieces: impl Iterator<Item = &'a [InsideFrame]>) -> Option<[f64; 3]> {
+    let mut spreads: [Vec<f64>; 3] = Default::default();
     for p in pieces {
         let w: Vec<[f64; 3]> = window_means(p).into_iter().flatten().collect();
         if w.len() < 2 {
             continue;
         }
-        for (j, k) in [0, 2].into_iter().enumerate() {
+        for (k, spread) in spreads.iter_mut().enumerate() {
             let n = w.len() as f64;
             let m = w.iter().map(|x| x[k]).sum::<f64>() / n;
-            spreads[j].push((w.iter().map(|x| (x[k] - m).powi(2)).sum::<f64>() / n).sqrt());
+            spread.push((w.iter().map(|x| (x[k] - m).powi(2)).sum::<f64>() / n).sqrt());
         }
     }
     if spreads[0].len() < MIN_WINDOWS {
         return None;
     }
-    let [p, r] = spreads;
-    Some([median(p)?, median(r)?])
+    let [p, y, r] = spreads;
+    Some([median(p)?, median(y)?, median(r)?])
 }
 
 /// The real straight events' [`window_spread_median_rad`], each event's
 /// tracked frames up to its end.
-pub fn real_still_spread_rad(episodes: &[Episode]) -> Option<[f64; 2]> {
+pub fn real_still_spread_rad(episodes: &[Episode]) -> Option<[f64; 3]> {
     window_spread_median_rad(real_pieces(episodes).zip(episodes).filter(|(_, ep)| ep.maneuver == Maneuver::EndAction).map(|(p, _)| p))
 }
 
@@ -158,7 +160,13 @@ pub fn real_still_spread_rad(episodes: &[Episode]) -> Option<[f64; 2]> {
 /// against 0.031 rad of pitch), while the maneuvers' spread stayed short
 /// of the real one. Proportional steps in quadrature over the spread the
 /// profile makes without drift; a target under that leaves no drift.
-pub fn fit_still_drift(profile: &DriverProfile, target_rad: [f64; 2]) -> DriverProfile {
+///
+/// Yaw too (its target 0: left alone): it had no drift, its wander left
+/// to the glances; once the distraction was fitted to the glances the
+/// feature windows show, the generated straight events' median window
+/// spread of yaw was 0.020 rad against the real 0.038, and a forest told
+/// them apart by it first.
+pub fn fit_still_drift(profile: &DriverProfile, target_rad: [f64; 3]) -> DriverProfile {
     let spread = |p: &DriverProfile| {
         let trace = simulate_inside(FIT_SIM_FRAMES, &[], p, 0x57177);
         window_spread_median_rad(trace.frames.chunks(STRAIGHT_EVENT_FRAMES))
@@ -168,16 +176,25 @@ pub fn fit_still_drift(profile: &DriverProfile, target_rad: [f64; 2]) -> DriverP
     let mut zero = p.clone();
     zero.tracker.euler_drift_sd_rad = [0.0; 3];
     let Some(without) = spread(&zero) else { return profile.clone() };
+    let fitted: Vec<usize> = (0..3).filter(|&k| target_rad[k] > 0.0).collect();
+    // Started where a drift alone would make the spread left over, for an
+    // axis the profile had none on.
+    for &k in &fitted {
+        let want = (target_rad[k].powi(2) - without[k].powi(2)).max(0.0).sqrt();
+        if p.tracker.euler_drift_sd_rad[k] == 0.0 {
+            p.tracker.euler_drift_sd_rad[k] = want;
+        }
+    }
     for _ in 0..5 {
         let Some(seen) = spread(&p) else { break };
-        for (j, k) in [0, 2].into_iter().enumerate() {
-            let want = (target_rad[j].powi(2) - without[j].powi(2)).max(0.0).sqrt();
-            let got = (seen[j].powi(2) - without[j].powi(2)).max(1e-12).sqrt();
+        for &k in &fitted {
+            let want = (target_rad[k].powi(2) - without[k].powi(2)).max(0.0).sqrt();
+            let got = (seen[k].powi(2) - without[k].powi(2)).max(1e-12).sqrt();
             let d = &mut p.tracker.euler_drift_sd_rad[k];
             *d = if want == 0.0 || *d == 0.0 { 0.0 } else { (*d * want / got).clamp(0.0, 1.0) };
         }
     }
-    for k in [0, 2] {
+    for k in 0..3 {
         p.tracker.euler_drift_sd_rad[k] = (p.tracker.euler_drift_sd_rad[k] * 1e4).round() / 1e4;
     }
     p.tracker.turned_fit_error = saved;
@@ -219,8 +236,8 @@ mod tests {
         };
         let (wide, narrow) = (piece(0.1), piece(0.02));
         let pieces: Vec<&[InsideFrame]> = (0..60).map(|i| if i % 3 == 0 { wide.as_slice() } else { narrow.as_slice() }).collect();
-        let [p, r] = window_spread_median_rad(pieces.iter().copied()).expect("enough pieces");
-        assert!((p - 0.02).abs() < 1e-12 && r.abs() < 1e-12, "{p} {r}");
+        let [p, y, r] = window_spread_median_rad(pieces.iter().copied()).expect("enough pieces");
+        assert!((p - 0.02).abs() < 1e-12 && y.abs() < 1e-12 && r.abs() < 1e-12, "{p} {y} {r}");
         // An untracked frame drops its window; a piece left with one window counts for nothing.
         let mut short = piece(0.3)[..2 * WINDOW_FRAMES].to_vec();
         short[0].head_euler_rad = None;
