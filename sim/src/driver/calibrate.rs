@@ -947,15 +947,7 @@ const EVENT_WINDOWS: usize = 7;
 /// window means smooth away.
 pub(super) fn window_glance(frames: &[InsideFrame]) -> Option<bool> {
     let n = frames.len();
-    let mut means = Vec::with_capacity(EVENT_WINDOWS);
-    for w in 0..EVENT_WINDOWS {
-        let end = n.checked_sub(w * WINDOW_FRAMES)?;
-        let ys: Vec<f64> = frames.get(end.checked_sub(WINDOW_FRAMES)?..end)?.iter().filter_map(|f| f.head_euler_rad.map(|e| e[1])).collect();
-        if ys.len() * 2 < WINDOW_FRAMES {
-            return None;
-        }
-        means.push(ys.iter().sum::<f64>() / ys.len() as f64);
-    }
+    let means = (0..EVENT_WINDOWS).map(|w| super::sweep_fit::window_yaw(frames, n.checked_sub(w * WINDOW_FRAMES)?)).collect::<Option<Vec<f64>>>()?;
     let mut sorted = means.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];

@@ -26,7 +26,7 @@ const MANEUVER_EVERY_S: f64 = 15.0;
 const FEW_EVENTS: usize = 10;
 
 /// Mean yaw of frames [k - 20, k) (tracked ones), `None` if fewer than half.
-fn window_yaw(frames: &[InsideFrame], k: usize) -> Option<f64> {
+pub(super) fn window_yaw(frames: &[InsideFrame], k: usize) -> Option<f64> {
     let ys: Vec<f64> = frames.get(k.checked_sub(WINDOW_FRAMES)?..k)?.iter().filter_map(|f| f.head_euler_rad.map(|e| e[1])).collect();
     (ys.len() * 2 >= WINDOW_FRAMES).then(|| ys.iter().sum::<f64>() / ys.len() as f64)
 }
