@@ -35,7 +35,7 @@ use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
 
 /// Bumped when the same plan would make different episodes.
-pub const GENERATOR_VERSION: u32 = 5;
+pub const GENERATOR_VERSION: u32 = 6;
 /// `scenarios/generate.toml`, the scenario when none is given.
 pub const GENERATE_SCENARIO: &str = include_str!("../../../scenarios/generate.toml");
 pub const DEFAULT_SHARD_SIZE: usize = 10;
@@ -170,8 +170,17 @@ const TURN_MAX_SPEED_KMH: f64 = 70.0;
 /// 21 % of right-change, 33 % of left-turn and 26 % of right-turn events,
 /// about a quarter overall; partial gaps are rare (window share 0.28 vs
 /// event share 0.27 for end_action). The speed sensor of a generated
-/// episode is missing with this probability.
-const SPEED_UNKNOWN_SHARE: f64 = 0.25;
+/// episode is missing with its class's share: at one share for all, a
+/// missing speed told the real-trained model nothing it had learnt.
+fn speed_unknown_share(m: Maneuver) -> f64 {
+    match m {
+        Maneuver::EndAction => 0.27,
+        Maneuver::LChange => 0.18,
+        Maneuver::RChange => 0.21,
+        Maneuver::LTurn => 0.33,
+        Maneuver::RTurn => 0.26,
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum GenerateError {
@@ -480,12 +489,12 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
 }
 
 /// The speed sensor of a recorded event: missing over the whole event for
-/// [`SPEED_UNKNOWN_SHARE`] of them, as in the real data, drawn per episode
-/// from the drive's seed and the episode's place in the drive.
+/// [`speed_unknown_share`] of its class, as in the real data, drawn per
+/// episode from the drive's seed and the episode's place in the drive.
 fn drop_speed(ep: &mut Episode, drive_seed: u64) {
     let key = ep.maneuver_start_frame_in_drive() as u64;
     let mut rng = SplitMix64::new(drive_seed ^ 0x5BEE_D000 ^ key.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    if rng.uniform() < SPEED_UNKNOWN_SHARE {
+    if rng.uniform() < speed_unknown_share(ep.maneuver) {
         for o in &mut ep.outside {
             o.speed_kmh = None;
         }
