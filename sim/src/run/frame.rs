@@ -19,6 +19,7 @@ use crate::ego::driver::Driver;
 use crate::ego::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::ego::stepper::{Stepper, StepperStopped};
 use crate::ego::signals::SignalStop;
+use crate::ego::speed_sensor::{SpeedSensor, SpeedSensorSpec};
 use crate::ego::yielding::JunctionYield;
 use crate::error::SimError;
 use crate::record::{EgoFrame, EgoTrack, Neighbour, TrackWriter};
@@ -36,6 +37,8 @@ pub(super) struct Fixed<'a> {
     pub signal_stop: SignalStop,
     /// The network has a geo projection of its own.
     pub geo: bool,
+    /// The receiver of the stream's speed and the drive's seed.
+    pub speed_sensor: Option<(SpeedSensorSpec, u64)>,
 }
 
 /// What the frame loop made: one recorded frame and one outside frame per
@@ -106,7 +109,7 @@ pub(super) fn drive_frames(
     timers: &mut Timers,
 ) -> Result<Drove, SimError> {
     let mut drove = Driving { track, outside: Vec::with_capacity(n_frames + 1), tally: Tally::default() };
-    let mut observer = Observer::default();
+    let mut observer = Observer::new(fixed.speed_sensor.map(|(spec, seed)| SpeedSensor::new(spec, seed)));
     let mut leader_watch = Watches::default();
     let mut st = body.state();
     let mut target_speed = sumo.vehicle_speed(EGO_ID)?;

@@ -1,4 +1,5 @@
-//! The `observe` stage: the outside stream (speed, lane, intersection) and
+//! The `observe` stage: the outside stream (speed as its receiver reports
+//! it, lane, intersection) and
 //! the recorded ego frame, from the network, the driver's path and SUMO's
 //! neighbours. It changes nothing but its own memory of past frames.
 
@@ -7,6 +8,7 @@ use anticipator::{LanePosition, OutsideFrame};
 use super::{EGO_ID, INTERSECTION_RADIUS_M, LEADER_RANGE_M};
 use crate::ego::body::EgoState;
 use crate::ego::driver::Driver;
+use crate::ego::speed_sensor::SpeedSensor;
 use crate::record::{EgoFrame, Neighbour, SumoId};
 use crate::road::netgen;
 use crate::road::network::{Edge, RoadNet};
@@ -24,6 +26,8 @@ pub(super) struct Observer {
     last_lane_pos: Option<(u32, u32)>,
     since_junction_m: f64,
     last_t: f64,
+    /// The receiver the stream's speed comes through; none: the exact speed.
+    speed_sensor: Option<SpeedSensor>,
 }
 
 /// The SUMO ids seen so far, each held once (see [`SumoId`]).
@@ -69,6 +73,10 @@ pub(super) struct Sighting<'a> {
 }
 
 impl Observer {
+    pub(super) fn new(speed_sensor: Option<SpeedSensor>) -> Observer {
+        Observer { speed_sensor, ..Observer::default() }
+    }
+
     /// The outside frame at `s.t_s`, and the recorded ego frame (SUMO's
     /// neighbours read, which fails if SUMO dropped the ego).
     pub(super) fn observe(&mut self, net: &RoadNet, sumo: &mut Sumo, s: &Sighting<'_>) -> (Result<EgoFrame, SumoError>, OutsideFrame) {
@@ -81,8 +89,12 @@ impl Observer {
         let speed = st.speed_ms.max(0.0);
         let matched = self.match_lane(net, edge, seg.lane, proj.lateral_m, st.xy);
         let junction = self.junction(net, s.driver, edge, proj.s, speed * dt);
+        let speed_kmh = match self.speed_sensor.as_mut() {
+            Some(sensor) => sensor.read(s.t_s, speed * 3.6, speed * dt.max(0.0)),
+            None => speed * 3.6,
+        };
         let out = OutsideFrame {
-            speed_kmh: Some(speed * 3.6),
+            speed_kmh: Some(speed_kmh),
             lane: Some(LanePosition { lane_no: matched.lane_no, total_lanes: matched.total_lanes }),
             intersection: Some(junction.intersection),
             junction_distance_m: junction.distance_m,

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::ego::cruise::WanderSpec;
+use crate::ego::speed_sensor::SpeedSensorSpec;
 
 /// `scenarios/default.toml`, run when no scenario is given.
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/default.toml");
@@ -220,6 +221,12 @@ pub struct EgoSpec {
     /// absent: SUMO's steady desired speed.
     #[serde(deserialize_with = "de_wander", skip_serializing_if = "Option::is_none")]
     pub speed_wander: Option<WanderSpec>,
+    /// The receiver that reports the speed to the outside stream
+    /// (`tick_s`, `report_after_m`, `report_after_sd_m`, `hold_ticks`,
+    /// `min_move_m`; every key optional over the real data's receiver);
+    /// absent: the exact speed every frame.
+    #[serde(deserialize_with = "de_speed_sensor", skip_serializing_if = "Option::is_none")]
+    pub speed_sensor: Option<SpeedSensorSpec>,
 }
 
 impl Default for EgoSpec {
@@ -235,6 +242,7 @@ impl Default for EgoSpec {
             turn_share: 0.6,
             script: Vec::new(),
             speed_wander: None,
+            speed_sensor: None,
         }
     }
 }
@@ -535,6 +543,11 @@ fn de_wander<'de, D: Deserializer<'de>>(d: D) -> Result<Option<WanderSpec>, D::E
     w.check().map_err(serde::de::Error::custom)?;
     Ok(Some(w))
 }
+fn de_speed_sensor<'de, D: Deserializer<'de>>(d: D) -> Result<Option<SpeedSensorSpec>, D::Error> {
+    let s = SpeedSensorSpec::deserialize(d)?;
+    s.check().map_err(serde::de::Error::custom)?;
+    Ok(Some(s))
+}
 fn de_lanes<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
     ranged_u32(d, 1, 6, "a lane count")
 }
@@ -605,6 +618,19 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!((e.line, e.column), (3, 1), "{e}");
+    }
+
+    #[test]
+    fn a_speed_sensor_parses_over_its_defaults_round_trips_and_is_checked() {
+        let sc = Scenario::parse("[ego.speed_sensor]\nreport_after_m = 40\n", "s.toml").unwrap();
+        let s = sc.ego.speed_sensor.expect("sensor");
+        assert_eq!((s.tick_s, s.report_after_m, s.hold_ticks), (1.2, 40.0, 2));
+        assert_eq!(Scenario::parse(&sc.to_toml(), "again.toml").unwrap(), sc);
+        let e = Scenario::parse("name = \"x\"\n[ego.speed_sensor]\ntick_s = 0\n", "bad.toml").unwrap_err();
+        assert_eq!(e.line, 2, "{e}");
+        assert!(e.message.contains("tick_s"), "{e}");
+        let e = Scenario::parse("[ego.speed_sensor]\nhold = 2\n", "unknown.toml").unwrap_err();
+        assert!(e.message.contains("hold"), "{e}");
     }
 
     #[test]
