@@ -35,7 +35,7 @@ use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
 
 /// Bumped when the same plan would make different episodes.
-pub const GENERATOR_VERSION: u32 = 7;
+pub const GENERATOR_VERSION: u32 = 8;
 /// `scenarios/generate.toml`, the scenario when none is given.
 pub const GENERATE_SCENARIO: &str = include_str!("../../../scenarios/generate.toml");
 pub const DEFAULT_SHARD_SIZE: usize = 10;
@@ -88,13 +88,19 @@ enum RoadKind {
 }
 const ROAD_KIND_WEIGHTS: [(RoadKind, f64); 3] = [(RoadKind::City, 0.35), (RoadKind::Street, 0.35), (RoadKind::Fast, 0.30)];
 impl RoadKind {
-    /// Weights of 1, 2, 3, 4 lanes: more middle lanes on the fast roads,
-    /// where the real changes start from a middle lane about half the time.
-    fn lane_weights(self) -> [f64; 4] {
+    /// Weights of 1 to 5 lanes, the real events' lane counts (`laneInfo`)
+    /// on each kind of road: above 75 km/h the straight events and lane
+    /// changes are on 2, 3, 4, 5 lanes in 23, 21, 41, 13 % (of 288; 1 lane
+    /// in 4); the lane changes slower on 2, 3, 4, 5 in 30, 47, 19, 4 % (of
+    /// 72). With 3 or 4 lanes only (weights 0.1, 0.4, 0.5) on the fast
+    /// roads, 60 % of the generated left changes there started from the
+    /// rightmost lane (real 38 %), and a quarter of the straight events
+    /// drove in it (real 17 %).
+    fn lane_weights(self) -> [f64; 5] {
         match self {
-            RoadKind::City => [1.0, 0.0, 0.0, 0.0],
-            RoadKind::Street => [0.0, 0.4, 0.6, 0.0],
-            RoadKind::Fast => [0.0, 0.1, 0.4, 0.5],
+            RoadKind::City => [1.0, 0.0, 0.0, 0.0, 0.0],
+            RoadKind::Street => [0.0, 0.3, 0.47, 0.19, 0.04],
+            RoadKind::Fast => [0.0, 0.23, 0.21, 0.42, 0.14],
         }
     }
     fn speed_kmh(self) -> (f64, f64) {
@@ -401,6 +407,24 @@ fn draw_start_lane(rng: &mut SplitMix64, lanes: u32, kind: RoadKind) -> u32 {
     rng.categorical(&weights) as u32
 }
 
+/// A lane's weight as a place to be on a fast road, against a middle
+/// lane's 1: the real drivers above 75 km/h keep off the edges of the wider
+/// roads. Their straight events on 3 lanes are in the rightmost lane in 2
+/// of 22 (middle 12, leftmost 8), on 4 lanes in 1 of 36 and the leftmost in
+/// 1 (the second from the left in 25), on 5 lanes never on an edge; a left
+/// change on 4 lanes starts from the second lane in 15 of 28, from the
+/// rightmost in 8. Drawn in order without it, a quarter of the generated
+/// straight events on fast roads drove in the rightmost lane (real 17 %,
+/// most of those on 2 lanes), where the real-trained model reads half of
+/// them as a left change about to start.
+const FAST_EDGE_LANE_WEIGHT: f64 = 0.1;
+
+fn fast_lane_weight(lane: u32, lanes: u32) -> f64 {
+    let right_edge = lane == 0 && lanes >= 3;
+    let left_edge = lane + 1 == lanes && lanes >= 4;
+    if right_edge || left_edge { FAST_EDGE_LANE_WEIGHT } else { 1.0 }
+}
+
 /// A drawn fast road (see [`RoadKind::speed_kmh`]): no street is above
 /// [`TURN_MAX_SPEED_KMH`].
 fn is_fast(sc: &Scenario) -> bool {
@@ -430,6 +454,7 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
         bag.remove(&Maneuver::LTurn);
         bag.remove(&Maneuver::RTurn);
     }
+    let fast = is_fast(sc);
     // Lane index from the right, 0-based, as SUMO counts them.
     let mut lane = sc.ego.start_lane.min(lanes - 1);
     let lead = sc.ego.lead_time_s;
@@ -452,7 +477,14 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
             let wants_left = bag.get(&Maneuver::LTurn).is_some_and(|&n| n > 0);
             if lane == 0 || (lane + 1 < lanes && wants_left) { Maneuver::LChange } else { Maneuver::RChange }
         } else {
-            let weights: Vec<f64> = open.iter().map(|x| x.1).collect();
+            // On a fast road each step is also weighted by the lane it
+            // leaves the car in (a straight stretch: the lane it is in).
+            let after = |m: Maneuver| match m {
+                Maneuver::LChange => lane + 1,
+                Maneuver::RChange => lane.saturating_sub(1),
+                _ => lane,
+            };
+            let weights: Vec<f64> = open.iter().map(|&(m, n)| if fast { n * fast_lane_weight(after(m), lanes) } else { n }).collect();
             let m = open[rng.categorical(&weights)].0;
             if let Some(n) = bag.get_mut(&m) {
                 *n -= 1;
@@ -735,7 +767,7 @@ mod tests {
                 assert!(sc.ego.script.iter().all(|s| matches!(s.action, ScriptAction::ChangeLeft | ScriptAction::ChangeRight)));
             }
         }
-        assert_eq!(lanes_seen.into_iter().collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+        assert_eq!(lanes_seen.into_iter().collect::<Vec<_>>(), vec![1, 2, 3, 4, 5]);
         let lo = speeds.iter().cloned().fold(f64::MAX, f64::min);
         let hi = speeds.iter().cloned().fold(f64::MIN, f64::max);
         assert!(lo < 40.0 && hi > 110.0, "{lo} {hi}");
