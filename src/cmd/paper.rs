@@ -16,7 +16,7 @@ use anticipator::import::params_mat::{list_params_files, read_params_file};
 use anticipator::model::ModelKind;
 use super::paper_models::PaperModel;
 use anticipator::paper::folds::{grouped_folds, published_folds, random_event_split};
-use anticipator::paper::pretrain::{pretrain, pretrained_name, FineTuneFitter, PretrainInfo, PRETRAINED_SUFFIX};
+use anticipator::paper::pretrain::{pretrain, pretrained_baseline, pretrained_name, FineTuneFitter, PretrainInfo, PRETRAINED_SUFFIX};
 use anticipator::paper::report::{horizon_markdown, markdown_table, paired_markdown, PairedDiff, PaperRow};
 use anticipator::paper::rnn_fitter::RnnFitter;
 use anticipator::paper::{evaluate_shared, row_model_name, EvalOptions, FoldData, Fitter, Protocol};
@@ -211,7 +211,7 @@ fn synthetic_episodes(dir: &std::path::Path, real: &[anticipator::Episode]) -> R
 fn paired_differences(rows: &[PaperRow]) -> Result<Vec<PairedDiff>> {
     let mut out = Vec::new();
     for r in rows {
-        let Some(base) = r.model.strip_suffix(PRETRAINED_SUFFIX) else { continue };
+        let Some(base) = pretrained_baseline(&r.model) else { continue };
         let baseline = rows.iter().find(|b| b.model == base && b.table == r.table && b.setting == r.setting && b.protocol == r.protocol);
         if let Some(b) = baseline {
             out.push(PairedDiff::of(b, r).map_err(anyhow::Error::msg)?);

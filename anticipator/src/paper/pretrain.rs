@@ -30,6 +30,16 @@ pub fn pretrained_name(model: &str) -> String {
     format!("{model}{PRETRAINED_SUFFIX}")
 }
 
+/// The real-only row a fine-tuned row `name` pairs with: its name without
+/// [`PRETRAINED_SUFFIX`], wherever a selection bound's suffix put it (the
+/// row of `--max-fpp` is "<model> (synthetic pre-trained) (val fpp <=
+/// 0.20)", its baseline "<model> (val fpp <= 0.20)"); `None` for a row
+/// that is not fine-tuned.
+pub fn pretrained_baseline(name: &str) -> Option<String> {
+    let i = name.find(PRETRAINED_SUFFIX)?;
+    Some(format!("{}{}", &name[..i], &name[i + PRETRAINED_SUFFIX.len()..]))
+}
+
 /// How one pre-training run went, for the report's meta.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PretrainInfo {
@@ -126,5 +136,18 @@ impl Fitter for FineTuneFitter<'_> {
             return Err(PaperError::Fit(format!("{}: no pre-trained weights to start from", self.name())));
         }
         self.rnn.fit(setting, train_set, fold, sink)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fine_tuned_row_pairs_with_its_real_only_row_under_a_selection_bound() {
+        assert_eq!(pretrained_baseline(&pretrained_name("f-rnn-el")).as_deref(), Some("f-rnn-el"));
+        let bounded = format!("{} (val fpp <= 0.20)", pretrained_name("f-rnn-el"));
+        assert_eq!(pretrained_baseline(&bounded).as_deref(), Some("f-rnn-el (val fpp <= 0.20)"));
+        assert_eq!(pretrained_baseline("f-rnn-el (val fpp <= 0.20)"), None);
     }
 }
