@@ -196,6 +196,10 @@ pub struct CalibrationReport {
     pub pose_still_window_sd_rad: [f64; 2],
     /// The same of yaw (its drift is fitted to it the same way).
     pub yaw_still_window_sd_rad: f64,
+    /// How the speed reading holds ([`crate::ego::speed_sensor::read_holds`]):
+    /// not a driver's, read here so the round trip of `b4c realism` shows
+    /// the receiver beside the driver.
+    pub speed_holds: crate::ego::speed_sensor::SpeedHolds,
 }
 
 /// A glance: a run of frames with |yaw deviation| above the threshold.
@@ -710,6 +714,8 @@ pub fn measure(episodes: &[Episode], base: &DriverProfile) -> Result<Calibration
         r.yaw_still_window_sd_rad = round(yaw, 4);
     }
     r.pose_turned_wrong_share = super::pose_error_fit::real_turned_wrong_share(episodes).map_or(0.0, |x| round(x, 4));
+    let streams: Vec<(&[anticipator::OutsideFrame], f64)> = episodes.iter().map(|ep| (ep.outside.as_slice(), ep.frame_rate_hz)).collect();
+    r.speed_holds = crate::ego::speed_sensor::read_holds(&streams);
     for (m, fit) in [(Maneuver::LChange, &mut r.lchange), (Maneuver::RChange, &mut r.rchange), (Maneuver::LTurn, &mut r.lturn), (Maneuver::RTurn, &mut r.rturn)] {
         if let Some(c) = super::sweep_fit::real_course(episodes, m, r.rest_euler_rad[1]) {
             fit.yaw_course_rad = c.iter().map(|x| round(*x, 3)).collect();

@@ -94,6 +94,9 @@ pub struct SpeedSensor {
     report_after_m: f64,
 }
 
+/// Below this (km/h) a report reads 0.
+const STANDING_BELOW_KMH: f64 = 0.1;
+
 /// Salt of the receiver's draws, apart from the drive's other seeded parts.
 const SENSOR_SALT: u64 = 0x5BEE_D5E2;
 
@@ -117,32 +120,139 @@ impl SpeedSensor {
     pub fn read(&mut self, t_s: f64, speed_kmh: f64, moved_m: f64) -> f64 {
         self.moved_m += moved_m.max(0.0);
         let Some(mut reading) = self.reading_kmh else {
-            self.report(speed_kmh);
-            return speed_kmh;
+            return self.report(speed_kmh);
         };
         while t_s + 1e-9 >= self.next_tick_s {
             self.next_tick_s += self.spec.tick_s;
             self.ticks_since += 1;
             let far = self.moved_m >= self.report_after_m;
             if far || self.ticks_since >= self.spec.hold_ticks {
-                self.report(speed_kmh);
-                reading = speed_kmh;
+                reading = self.report(speed_kmh);
             }
         }
         reading
     }
 
-    fn report(&mut self, speed_kmh: f64) {
+    fn report(&mut self, speed_kmh: f64) -> f64 {
+        // A standing car reads 0: the body comes to rest by a decay
+        // (1e-3 to 1e-20 km/h at successive reports), which would make
+        // every report of a stop a new value. The real stops read 0.0.
+        let speed_kmh = if speed_kmh < STANDING_BELOW_KMH { 0.0 } else { speed_kmh };
         self.reading_kmh = Some(speed_kmh);
         self.moved_m = 0.0;
         self.ticks_since = 0;
         self.report_after_m = self.draw_report_after_m();
+        speed_kmh
     }
+}
+
+/// What an outside stream's speed shows of its receiver: per band of an
+/// event's mean known speed, the share of the holds between two changes of
+/// the reading that last one tick of [`SpeedSensorSpec::default`] (the
+/// rest mostly two), and the share of events whose reading holds 3 ticks or
+/// more somewhere (standing, or stuck). `b4c calibrate --report` reads it
+/// off the real events, `b4c realism`'s round trip off both domains.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct SpeedHolds {
+    pub kmh_20_80: HoldBand,
+    pub kmh_80_100: HoldBand,
+    pub kmh_100_140: HoldBand,
+    pub held_3_ticks_share: f64,
+    /// Events with a known speed.
+    pub events: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct HoldBand {
+    /// Holds between two changes (a hold at an event's edge is cut short).
+    pub n: usize,
+    pub one_tick_share: f64,
+}
+
+/// [`SpeedHolds`] of the events' outside streams at `frame_rate_hz`.
+pub fn read_holds(streams: &[(&[anticipator::OutsideFrame], f64)]) -> SpeedHolds {
+    let tick_s = default_tick_s();
+    let mut bands = [(0usize, 0usize); 3];
+    let (mut events, mut held_long) = (0usize, 0usize);
+    for (frames, fps) in streams {
+        let known: Vec<f64> = frames.iter().filter_map(|f| f.speed_kmh).collect();
+        if known.is_empty() || !(*fps > 0.0) {
+            continue;
+        }
+        events += 1;
+        let mean_kmh = known.iter().sum::<f64>() / known.len() as f64;
+        let band = match mean_kmh {
+            v if (20.0..80.0).contains(&v) => Some(0),
+            v if (80.0..100.0).contains(&v) => Some(1),
+            v if (100.0..140.0).contains(&v) => Some(2),
+            _ => None,
+        };
+        // Changes of the reading (unknown counts as a value of its own).
+        let changes: Vec<usize> = (1..frames.len()).filter(|&i| frames[i].speed_kmh != frames[i - 1].speed_kmh).collect();
+        let ticks = |frames_held: usize| (frames_held as f64 / fps / tick_s).round() as usize;
+        let mut edges = vec![0];
+        edges.extend(&changes);
+        edges.push(frames.len());
+        if edges.windows(2).any(|w| ticks(w[1] - w[0]) >= 3) {
+            held_long += 1;
+        }
+        if let Some(b) = band {
+            for w in changes.windows(2) {
+                if frames[w[0]].speed_kmh.is_none() {
+                    continue;
+                }
+                bands[b].0 += 1;
+                bands[b].1 += usize::from(ticks(w[1] - w[0]) == 1);
+            }
+        }
+    }
+    let band = |(n, one): (usize, usize)| HoldBand { n, one_tick_share: if n > 0 { round3(one as f64 / n as f64) } else { 0.0 } };
+    SpeedHolds {
+        kmh_20_80: band(bands[0]),
+        kmh_80_100: band(bands[1]),
+        kmh_100_140: band(bands[2]),
+        held_3_ticks_share: if events > 0 { round3(held_long as f64 / events as f64) } else { 0.0 },
+        events,
+    }
+}
+
+fn round3(x: f64) -> f64 {
+    (x * 1000.0).round() / 1000.0
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A drive's outside stream through the receiver at a steady speed.
+    fn stream(speed_kmh: f64, frames: usize, seed: u64) -> Vec<anticipator::OutsideFrame> {
+        let mut s = SpeedSensor::new(SpeedSensorSpec::default(), seed);
+        (0..frames)
+            .map(|k| {
+                let v = speed_kmh + 0.01 * (k as f64 * 0.3).sin();
+                anticipator::OutsideFrame { speed_kmh: Some(s.read(k as f64 * 0.04, v, v / 3.6 * 0.04)), ..Default::default() }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_holds_read_back_what_the_receiver_made() {
+        let town: Vec<Vec<anticipator::OutsideFrame>> = (0..20).map(|i| stream(50.0, 151, i)).collect();
+        let fast: Vec<Vec<anticipator::OutsideFrame>> = (0..20).map(|i| stream(115.0, 151, 100 + i)).collect();
+        let all: Vec<(&[anticipator::OutsideFrame], f64)> = town.iter().chain(&fast).map(|f| (f.as_slice(), 25.0)).collect();
+        let h = read_holds(&all);
+        assert_eq!(h.events, 40);
+        assert!(h.kmh_20_80.n >= 15 && h.kmh_20_80.one_tick_share < 0.05, "{h:?}");
+        assert!(h.kmh_100_140.n > 40 && h.kmh_100_140.one_tick_share > 0.7, "{h:?}");
+        assert_eq!(h.held_3_ticks_share, 0.0, "{h:?}");
+        // The exact speed of every frame changes every frame: no tick-long holds.
+        let exact: Vec<anticipator::OutsideFrame> = (0..151).map(|k| anticipator::OutsideFrame { speed_kmh: Some(60.0 + k as f64 * 0.01), ..Default::default() }).collect();
+        let h = read_holds(&[(&exact, 25.0)]);
+        assert_eq!(h.kmh_20_80.one_tick_share, 0.0);
+        // A stop holds.
+        let stopped = vec![anticipator::OutsideFrame { speed_kmh: Some(0.0), ..Default::default() }; 151];
+        assert_eq!(read_holds(&[(&stopped, 25.0)]).held_3_ticks_share, 1.0);
+    }
 
     /// Ticks between changes of the reading at a steady speed whose value
     /// moves a little each frame (so every report is a change).
