@@ -176,7 +176,7 @@ pub fn read_holds(streams: &[(&[anticipator::OutsideFrame], f64)]) -> SpeedHolds
     let (mut events, mut held_long) = (0usize, 0usize);
     for (frames, fps) in streams {
         let known: Vec<f64> = frames.iter().filter_map(|f| f.speed_kmh).collect();
-        if known.is_empty() || !(*fps > 0.0) {
+        if known.is_empty() || !fps.is_finite() || *fps <= 0.0 {
             continue;
         }
         events += 1;

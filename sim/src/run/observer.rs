@@ -1,7 +1,7 @@
 //! The `observe` stage: the outside stream (speed as its receiver reports
-//! it, lane, intersection) and
-//! the recorded ego frame, from the network, the driver's path and SUMO's
-//! neighbours. It changes nothing but its own memory of past frames.
+//! it, lane, intersection) and the recorded ego frame, from the network,
+//! the driver's path and SUMO's neighbours. It changes nothing but its own
+//! memory of past frames (the receiver's among them).
 
 use anticipator::{LanePosition, OutsideFrame};
 
