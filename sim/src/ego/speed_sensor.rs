@@ -5,7 +5,8 @@
 //! 448 events with one, it holds each value for whole ticks of 1.2 s (30 or
 //! 60 frames between changes; 25, 50 and 75 rarely), and how many ticks
 //! depends on the speed: below 80 km/h a value holds two ticks (every one
-//! of 175 runs between changes in the 20-80 km/h events), at 100-120 km/h
+//! of 137 runs between changes in the 20-60 km/h events, 38 of 44 at 60-80
+//! km/h), at 100-120 km/h
 //! one tick in 78 % of 331 runs, at 80-100 km/h one or two about evenly.
 //! That is a receiver that reports after about 32 m of travel (36 m a tick
 //! at 110 km/h, 30 m at 90), and at the latest every second tick once the
