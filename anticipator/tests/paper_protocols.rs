@@ -190,3 +190,51 @@ fn bounds_on_fpp_and_ttm_pick_the_best_f1_within_both_else_by_fpp_alone() {
     assert_eq!(bounded_pick(&curve, None, Some(4.0)).unwrap().threshold, 0.2, "none within: the best F1");
     assert!(bounded_pick(&[], Some(0.2), Some(3.0)).is_none());
 }
+
+/// The toy's candidates, counting the training sets it is given.
+struct CountingFitter {
+    sizes: std::cell::RefCell<Vec<usize>>,
+}
+
+impl Fitter for CountingFitter {
+    fn name(&self) -> String {
+        "toy".into()
+    }
+    fn fit(&self, setting: Setting, train: &[LabelledSequence], fold: usize, sink: &mut CandidateSink) -> Result<(), PaperError> {
+        self.sizes.borrow_mut().push(train.len());
+        ToyFitter.fit(setting, train, fold, sink)
+    }
+}
+
+#[test]
+fn an_inner_cross_validation_trains_on_each_part_then_on_the_whole_fold_and_picks_on_all_of_them() {
+    use anticipator::paper::nested::evaluate_nested;
+    use anticipator::paper::EvalOptions;
+    let classes = Setting::Lane.classes();
+    let test: Vec<Event> = (0..9).map(|e| Event { features: vec![vec![0.0, (e % 3 + 1) as f32]; 5], actual: classes[e % 3] }).collect();
+    let train = augmented(30);
+    // Ten drives of three events (each event's four sequences share its drive).
+    let drives: Vec<String> = (0..train.len()).map(|i| format!("2014_d{}", i / 12)).collect();
+    let folds = vec![FoldData { fold: 1, train: train.clone(), test: test.clone(), train_drives: Some(drives) }];
+    let opts = EvalOptions { validation_fraction: 0.2, seed: 1, patience: None, max_fpp: Some(0.2), min_ttm_s: None };
+    let fitter = CountingFitter { sizes: Default::default() };
+    let e = evaluate_nested(&fitter, Setting::Lane, "grouped", &folds, 3, false, &opts, &mut |_| {}).unwrap();
+    let sizes = fitter.sizes.borrow().clone();
+    assert_eq!(sizes.len(), 4, "three parts, then the whole fold");
+    assert!(sizes[..3].iter().all(|&n| n < train.len() && n > 0), "{sizes:?}");
+    assert_eq!(sizes[3], train.len());
+    // Each event is held out by exactly one part: the parts' training sets
+    // together hold every sequence twice.
+    assert_eq!(sizes[..3].iter().sum::<usize>(), 2 * train.len());
+    let row = &e.rows[0];
+    assert_eq!(row.model, "toy (inner 3-fold, val fpp <= 0.20)");
+    assert_eq!(row.per_fold[0].candidate, "right");
+    assert_eq!(row.f1.mean, 1.0);
+    // The toy cannot be copied, so it cannot be averaged: an error, not a row.
+    let err = evaluate_nested(&ToyFitter, Setting::Lane, "grouped", &folds, 3, true, &opts, &mut |_| {}).err().map(|e| e.to_string());
+    assert!(err.as_deref().is_some_and(|m| m.contains("cannot be copied")), "{err:?}");
+    // Folds that do not know their drives cannot be cut by drive.
+    let blind = vec![FoldData { fold: 1, train, test, train_drives: None }];
+    let err = evaluate_nested(&ToyFitter, Setting::Lane, "grouped", &blind, 3, false, &opts, &mut |_| {}).err().map(|e| e.to_string());
+    assert!(err.as_deref().is_some_and(|m| m.contains("drive")), "{err:?}");
+}

@@ -19,6 +19,7 @@ use anticipator::paper::folds::{grouped_folds, published_folds, random_event_spl
 use anticipator::paper::pretrain::{pretrain, pretrained_baseline, pretrained_name, FineTuneFitter, PretrainInfo, PRETRAINED_SUFFIX};
 use anticipator::paper::report::{horizon_markdown, markdown_table, paired_markdown, PairedDiff, PaperRow};
 use anticipator::paper::rnn_fitter::RnnFitter;
+use anticipator::paper::nested::{evaluate_nested, nested_row_name};
 use anticipator::paper::{evaluate_shared, row_model_name, EvalOptions, FoldData, Fitter, Protocol};
 use anticipator::setting::Setting;
 use anticipator::splits::{grouped_stratified_split, Split, SplitEvent};
@@ -98,6 +99,18 @@ pub struct PaperArgs {
     /// named "<model> (val ... ttm >= SECONDS s)"
     #[arg(long, value_name = "SECONDS", value_parser = parse_min_ttm)]
     pub min_ttm: Option<f64>,
+    /// On the drive-grouped table, pick each candidate and threshold by an
+    /// inner K-fold cross-validation by drive of the training fold (every
+    /// training event a validation event once; K + 1 trainings a fold)
+    /// instead of one validation carve; the rows are named "<model>
+    /// (inner K-fold, ...)"
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(2..=10))]
+    pub inner_folds: Option<u32>,
+    /// With --inner-folds: score the K inner models of the picked
+    /// checkpoint averaged, instead of training once more on the whole
+    /// training fold
+    #[arg(long, requires = "inner_folds")]
+    pub inner_ensemble: bool,
     /// Settings of the random event-level split's table (fixed-horizon
     /// metrics beside the later works', which split this way; it leaks
     /// drives), comma-separated
@@ -437,6 +450,9 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let unit_fold_cost = Cell::new(0u64);
     let unit_epochs = Cell::new(1usize);
     let epochs_trained = Cell::new(0usize);
+    // Epochs trained in the current fold: several trainings of one fold
+    // (an inner cross-validation) move the bar on, not back.
+    let fold_epochs = Cell::new((0usize, 0usize));
     // Fold 0 is the synthetic pre-training, which the bar does not weigh.
     let on_epoch = |fold: usize, epoch: usize, loss: f64| {
         if fold == 0 {
@@ -444,7 +460,10 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             return;
         }
         epochs_trained.set(epochs_trained.get() + 1);
-        let within = unit_fold_cost.get() * epoch.min(unit_epochs.get()) as u64 / unit_epochs.get().max(1) as u64;
+        let (last_fold, done) = fold_epochs.get();
+        let done = if last_fold == fold { done + 1 } else { 1 };
+        fold_epochs.set((fold, done));
+        let within = unit_fold_cost.get() * done.min(unit_epochs.get()) as u64 / unit_epochs.get().max(1) as u64;
         bar.set_position(unit_base.get() + (fold as u64 - 1) * unit_fold_cost.get() + within);
     };
     let epochs_per_run = a.epochs.unwrap_or(TrainConfigDefaults::epochs());
@@ -526,7 +545,10 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
         for family in fitters.iter().filter(|f| f.runs_on(&a, table, *setting)) {
             let protocols = if *table == "published" { protocols.clone() } else { vec![Protocol::Validation] };
             let validating = protocols.contains(&Protocol::Validation);
-            let fold_cost = folds.first().map_or(1, |f| fold_cost_ms(family, f, validating));
+            // An inner cross-validation of k parts trains k - 1 times on
+            // (k - 1) / k of the fold, then once on all of it.
+            let trainings = a.inner_folds.filter(|_| *table == "grouped").map_or(1, u64::from);
+            let fold_cost = folds.first().map_or(1, |f| fold_cost_ms(family, f, validating && trainings == 1) * trainings);
             units.push((Unit { table, setting: *setting, family, protocols, fold_cost }, folds));
         }
     }
@@ -539,11 +561,17 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     for (unit, folds) in &units {
         let f = &unit.family.fitter;
         let name = f.name();
-        let saved: Option<Vec<PaperRow>> = unit.protocols.iter().map(|&p| saved_row(unit.table, unit.setting, &row_model_name(&name, p, &opts), p)).collect();
+        let nested = a.inner_folds.filter(|_| unit.table == "grouped").map(|k| k as usize);
+        let row_name = |p: Protocol| match nested {
+            Some(k) => nested_row_name(&name, k, a.inner_ensemble, &opts),
+            None => row_model_name(&name, p, &opts),
+        };
+        let saved: Option<Vec<PaperRow>> = unit.protocols.iter().map(|&p| saved_row(unit.table, unit.setting, &row_name(p), p)).collect();
         unit_base.set(done);
         unit_fold_cost.set(unit.fold_cost);
-        unit_epochs.set(unit.family.epochs.max(1));
+        unit_epochs.set(unit.family.epochs.max(1) * nested.unwrap_or(1));
         epochs_trained.set(0);
+        fold_epochs.set((0, 0));
         let label: Vec<&str> = unit.protocols.iter().map(|p| p.name()).collect();
         bar.set_message(format!("{} {} {} ({})", unit.table, unit.setting, name, label.join("+")));
         let new_rows = match saved {
@@ -552,7 +580,10 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
                 let base = done;
                 let cost = unit.fold_cost;
                 let mut on_fold = |fold: usize| bar.set_position(base + fold as u64 * cost);
-                let e = evaluate_shared(f.as_ref(), unit.setting, unit.table, folds, &unit.protocols, &opts, &mut on_fold)?;
+                let e = match nested {
+                    Some(k) => evaluate_nested(f.as_ref(), unit.setting, unit.table, folds, k, a.inner_ensemble, &opts, &mut on_fold)?,
+                    None => evaluate_shared(f.as_ref(), unit.setting, unit.table, folds, &unit.protocols, &opts, &mut on_fold)?,
+                };
                 timings.retain(|t| !(t.table == unit.table && t.setting == unit.setting.name() && t.model == name));
                 timings.push(Timing {
                     table: unit.table.into(),

@@ -24,6 +24,7 @@
 pub mod blend_fitter;
 pub mod figures;
 pub mod folds;
+pub mod nested;
 pub mod report;
 pub mod pretrain;
 pub mod rnn_fitter;

@@ -199,34 +199,9 @@ pub fn carve_validation_by_drive(
     fraction: f64,
     seed: u64,
 ) -> Result<(Vec<LabelledSequence>, Vec<Event>), TrainError> {
-    if drives.len() != train.len() {
-        return Err(TrainError::BadSequence {
-            index: drives.len().min(train.len()),
-            problem: format!("{} drives given for {} training sequences", drives.len(), train.len()),
-        });
-    }
     let outputs = setting.classes().len() + 1;
-    let mut by_drive: BTreeMap<&str, Vec<Vec<usize>>> = BTreeMap::new();
-    for members in event_groups(train) {
-        let drive = drives[members[0]].as_str();
-        if let Some(&i) = members.iter().find(|&&i| drives[i] != drive) {
-            return Err(TrainError::BadSequence {
-                index: i,
-                problem: format!("a copy of an event of drive {drive:?} is given drive {:?}", drives[i]),
-            });
-        }
-        by_drive.entry(drive).or_default().push(members);
-    }
-    let counts_of = |groups: &[Vec<usize>]| {
-        let mut c = vec![0.0f64; outputs];
-        for members in groups {
-            if let Some(slot) = c.get_mut(usize::from(label_of(train, members))) {
-                *slot += 1.0;
-            }
-        }
-        c
-    };
-    let mut order: Vec<(&str, Vec<Vec<usize>>)> = by_drive.into_iter().collect();
+    let counts_of = |groups: &[Vec<usize>]| class_counts(train, groups, outputs);
+    let mut order = drive_groups(train, drives)?;
     let mut rng = SplitMix64::new(seed ^ 0x0d71_7e5e_ed0f);
     rng.shuffle(&mut order);
     let totals = order.iter().fold(vec![0.0; outputs], |acc, (_, g)| acc.iter().zip(counts_of(g)).map(|(a, b)| a + b).collect());
@@ -260,6 +235,107 @@ pub fn carve_validation_by_drive(
     let held_groups: Vec<&Vec<usize>> =
         order.iter().zip(&held_drives).filter(|(_, h)| **h).flat_map(|((_, groups), _)| groups.iter()).collect();
     Ok(split_off(train, &held_groups, setting))
+}
+
+/// A drive and its events (each the indices of its copies).
+type DriveGroups<'d> = (&'d str, Vec<Vec<usize>>);
+
+/// One part of an inner cross-validation: training sequences, validation
+/// events.
+pub type InnerPart = (Vec<LabelledSequence>, Vec<Event>);
+
+/// The event groups of a training fold by drive (`drives[i]` of
+/// `train[i]`), in drive order; every copy of an event must carry the
+/// drive of its group.
+fn drive_groups<'d>(train: &[LabelledSequence], drives: &'d [String]) -> Result<Vec<DriveGroups<'d>>, TrainError> {
+    if drives.len() != train.len() {
+        return Err(TrainError::BadSequence {
+            index: drives.len().min(train.len()),
+            problem: format!("{} drives given for {} training sequences", drives.len(), train.len()),
+        });
+    }
+    let mut by_drive: BTreeMap<&str, Vec<Vec<usize>>> = BTreeMap::new();
+    for members in event_groups(train) {
+        let drive = drives[members[0]].as_str();
+        if let Some(&i) = members.iter().find(|&&i| drives[i] != drive) {
+            return Err(TrainError::BadSequence {
+                index: i,
+                problem: format!("a copy of an event of drive {drive:?} is given drive {:?}", drives[i]),
+            });
+        }
+        by_drive.entry(drive).or_default().push(members);
+    }
+    Ok(by_drive.into_iter().collect())
+}
+
+/// Events per output index among `groups`.
+fn class_counts(train: &[LabelledSequence], groups: &[Vec<usize>], outputs: usize) -> Vec<f64> {
+    let mut c = vec![0.0f64; outputs];
+    for members in groups {
+        if let Some(slot) = c.get_mut(usize::from(label_of(train, members))) {
+            *slot += 1.0;
+        }
+    }
+    c
+}
+
+/// A training fold cut into `k` parts by drive, for selection by an inner
+/// cross-validation: part j is (the sequences of every other part, the
+/// events of part j). Drives are visited in a seeded order, each going to
+/// the part it brings closest to a k-th of every class (squared distance
+/// over classes and parts), so the parts are stratified as far as drives
+/// allow. Every event is a validation event of exactly one part.
+/// Deterministic for a seed.
+pub fn partition_by_drive(
+    train: &[LabelledSequence],
+    drives: &[String],
+    setting: Setting,
+    k: usize,
+    seed: u64,
+) -> Result<Vec<InnerPart>, TrainError> {
+    let outputs = setting.classes().len() + 1;
+    let mut order = drive_groups(train, drives)?;
+    if k < 2 || order.len() < k {
+        return Err(TrainError::BadSequence {
+            index: 0,
+            problem: format!("{k} inner folds asked of {} drives (at least 2, and no more than the drives)", order.len()),
+        });
+    }
+    let mut rng = SplitMix64::new(seed ^ 0x1a7e_f01d_5eed);
+    rng.shuffle(&mut order);
+    let totals = order.iter().fold(vec![0.0; outputs], |acc, (_, g)| acc.iter().zip(class_counts(train, g, outputs)).map(|(a, b)| a + b).collect());
+    let targets: Vec<f64> = totals.iter().map(|t| t / k as f64).collect();
+    let mut counts = vec![vec![0.0; outputs]; k];
+    let mut part_of = vec![0usize; order.len()];
+    for (d, (_, groups)) in order.iter().enumerate() {
+        let add = class_counts(train, groups, outputs);
+        // The part whose distance to its target grows least (ties: the
+        // emptier part, then the first).
+        let growth = |j: usize| -> f64 {
+            (0..outputs)
+                .map(|c| {
+                    let before = counts[j][c] - targets[c];
+                    let after = before + add[c];
+                    after * after - before * before
+                })
+                .sum()
+        };
+        let size = |j: usize| counts[j].iter().sum::<f64>();
+        let best = (0..k)
+            .min_by(|&a, &b| growth(a).total_cmp(&growth(b)).then(size(a).total_cmp(&size(b))))
+            .unwrap_or(0);
+        part_of[d] = best;
+        for c in 0..outputs {
+            counts[best][c] += add[c];
+        }
+    }
+    Ok((0..k)
+        .map(|j| {
+            let held: Vec<&Vec<usize>> =
+                order.iter().zip(&part_of).filter(|(_, &p)| p == j).flat_map(|((_, groups), _)| groups.iter()).collect();
+            split_off(train, &held, setting)
+        })
+        .collect())
 }
 
 /// Training sequences from whole events `(output index, windows)`: each
@@ -358,6 +434,31 @@ mod tests {
         drives.push("2014_elsewhere".into());
         let err = carve_validation_by_drive(&train, &drives, Setting::Lane, 0.2, 1).unwrap_err();
         assert!(err.to_string().contains("is given drive"), "{err}");
+    }
+
+    #[test]
+    fn drive_partition_holds_every_event_out_once_by_whole_drives_stratified() {
+        let (train, drives) = fold(20, 3);
+        let parts = partition_by_drive(&train, &drives, Setting::Lane, 4, 1).unwrap();
+        assert_eq!(parts.len(), 4);
+        let drive_of = |id: u32| id as usize / 3;
+        let mut seen = std::collections::BTreeSet::new();
+        for (rest, val) in &parts {
+            // 60 events, 20 a class: about 5 of each class in each part.
+            for class in Setting::Lane.classes() {
+                let n = val.iter().filter(|e| e.actual == *class).count();
+                assert!((4..=6).contains(&n), "{n} {class:?} events in a part");
+            }
+            let ids: std::collections::BTreeSet<u32> = val.iter().map(|e| e.features[0][0] as u32).collect();
+            let held: std::collections::BTreeSet<usize> = ids.iter().map(|&i| drive_of(i)).collect();
+            assert!(rest.iter().all(|r| !held.contains(&drive_of(r.features[0][0] as u32))), "a drive on both sides");
+            assert!(ids.iter().all(|&i| seen.insert(i)), "an event held out twice");
+        }
+        assert_eq!(seen.len(), 60, "every event held out once");
+        let again = partition_by_drive(&train, &drives, Setting::Lane, 4, 1).unwrap();
+        assert_eq!(again.iter().map(|p| &p.1).collect::<Vec<_>>(), parts.iter().map(|p| &p.1).collect::<Vec<_>>());
+        assert!(partition_by_drive(&train, &drives, Setting::Lane, 21, 1).is_err(), "more parts than drives");
+        assert!(partition_by_drive(&train, &drives, Setting::Lane, 1, 1).is_err(), "one part");
     }
 
     #[test]
