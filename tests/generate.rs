@@ -162,7 +162,8 @@ fn generation_is_deterministic_resumable_and_verified() {
     // 18 and 2; since the single-lane streets have town blocks and no
     // straight event stands still, 17 and 3). The training sequences
     // follow the drawn track starts of these drives: 98, then 92 since the
-    // fast roads have up to 5 lanes and keep off their edge lanes.
+    // fast roads have up to 5 lanes and keep off their edge lanes (the
+    // driver's early slowing for turns leaves it at 92).
     assert_eq!((s["events"].as_u64(), s["train_events"].as_u64(), s["validation_events"].as_u64()), (Some(20), Some(17), Some(3)), "{s}");
     assert_eq!((s["episodes_without_windows"].as_u64(), s["train_sequences"].as_u64()), (Some(0), Some(92)), "{s}");
     assert!(s["validation"]["f1"].as_f64().is_some_and(|f| (0.0..=1.0).contains(&f)), "{s}");

@@ -217,7 +217,10 @@ pub struct Driver {
     pub make_room: bool,
 }
 
-const PATH_AHEAD_M: f64 = 400.0;
+/// How far ahead (m) the path is laid out; also how far ahead the driver
+/// sees a turn to slow for (at 1 m/s^2 and a 50 m held stretch, enough
+/// from up to about 95 km/h).
+pub const PATH_AHEAD_M: f64 = 400.0;
 
 /// What the driver sees at one decision step (see [`Driver::step`]).
 struct Now {
@@ -808,6 +811,12 @@ impl Driver {
     /// (a turn lane's stub), which a look at the next junction only would
     /// miss.
     fn turn_ahead(&self, net: &RoadNet, s_front: f64, reach_m: f64) -> Option<(Maneuver, usize)> {
+        self.next_turn(net, s_front, reach_m).map(|(m, ri, _)| (m, ri))
+    }
+
+    /// [`Self::turn_ahead`] with the distance (m) from `s_front` to its
+    /// junction (negative once the front axle is in it).
+    pub fn next_turn(&self, net: &RoadNet, s_front: f64, reach_m: f64) -> Option<(Maneuver, usize, f64)> {
         let normal: Vec<&Segment> = self.segments.iter().filter(|g| g.dir.is_none()).collect();
         for w in normal.windows(2) {
             let (g, h) = (w[0], w[1]);
@@ -819,7 +828,7 @@ impl Driver {
                 return None;
             }
             if let Some(m) = turn_of(heading_change_rad(net, g.lane, h.lane)) {
-                return Some((m, h.route_index));
+                return Some((m, h.route_index, junction_at - s_front));
             }
         }
         None

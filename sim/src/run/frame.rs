@@ -20,6 +20,8 @@ use crate::ego::following::{LeaderSighting, LeaderWatch, SafeFollowing};
 use crate::ego::stepper::{Stepper, StepperStopped};
 use crate::ego::signals::SignalStop;
 use crate::ego::speed_sensor::{SpeedSensor, SpeedSensorSpec};
+use crate::ego::turn_approach::TurnApproachSpec;
+use crate::ego::driver::PATH_AHEAD_M;
 use crate::ego::yielding::JunctionYield;
 use crate::error::SimError;
 use crate::record::{EgoFrame, EgoTrack, Neighbour, TrackWriter};
@@ -39,6 +41,8 @@ pub(super) struct Fixed<'a> {
     pub geo: bool,
     /// The receiver of the stream's speed and the drive's seed.
     pub speed_sensor: Option<(SpeedSensorSpec, u64)>,
+    /// How the driver slows for a turn ahead, and the drive's seed.
+    pub turn_approach: Option<(TurnApproachSpec, u64)>,
 }
 
 /// What the frame loop made: one recorded frame and one outside frame per
@@ -204,7 +208,14 @@ fn decide(
     let entering_cap = leader_watch.entering.cap_ms(&fixed.following, sighting(entering), STEP_S);
     let yield_cap = fixed.junction_yield.cap_ms(&advice.junction_foes, st.speed_ms, &fixed.following);
     let signal_cap = fixed.signal_stop.cap_ms(advice.next_signal, st.speed_ms);
-    let cap = [cap, entering_cap, yield_cap, signal_cap].into_iter().flatten().min_by(f64::total_cmp);
+    let p = &fixed.params;
+    let front_axle = [st.xy[0] + p.lf_m * st.heading_rad.cos(), st.xy[1] + p.lf_m * st.heading_rad.sin()];
+    let s_front = driver.path.project(front_axle).s;
+    let turn_cap = fixed.turn_approach.and_then(|(spec, seed)| {
+        let (turn, route_index, to_junction_m) = driver.next_turn(fixed.net, s_front, PATH_AHEAD_M)?;
+        spec.draw(seed, route_index, turn).cap_ms(to_junction_m)
+    });
+    let cap = [cap, entering_cap, yield_cap, signal_cap, turn_cap].into_iter().flatten().min_by(f64::total_cmp);
     let wanted = match cruise {
         Some(c) => {
             let desired_ms = c.desired_ms(fixed.net.lanes[driver.lane].speed_ms);
@@ -219,9 +230,6 @@ fn decide(
         None => advice.speed_ms,
     };
     let mut target_speed = cap.map_or(wanted, |c| wanted.min(c));
-    let p = &fixed.params;
-    let front_axle = [st.xy[0] + p.lf_m * st.heading_rad.cos(), st.xy[1] + p.lf_m * st.heading_rad.sin()];
-    let s_front = driver.path.project(front_axle).s;
     let s_steer = driver.path.project(st.xy).s + fixed.controller.steering_reach_m(st.speed_ms);
     driver.step(fixed.net, t, s_front, s_steer, st.speed_ms, target_speed, advice.lane_change, beside);
     if driver.make_room {

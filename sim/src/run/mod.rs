@@ -169,7 +169,7 @@ fn drive(
     let start::Started { mut sumo, body, front, departed } = start::insert_ego(sumo, sc, net, &driver, params)?;
     timers.add(Stage::Start, started.elapsed());
 
-    let fixed = Fixed { net, params, controller: Controller::default(), following: SafeFollowing::default(), junction_yield: JunctionYield::default(), signal_stop: SignalStop::default(), geo: net.projection != "!", speed_sensor: sc.ego.speed_sensor.map(|spec| (spec, sc.seed)) };
+    let fixed = Fixed { net, params, controller: Controller::default(), following: SafeFollowing::default(), junction_yield: JunctionYield::default(), signal_stop: SignalStop::default(), geo: net.projection != "!", speed_sensor: sc.ego.speed_sensor.map(|spec| (spec, sc.seed)), turn_approach: sc.ego.turn_approach.map(|spec| (spec, sc.seed)) };
     let n_frames = (sc.duration_s / STEP_S).round() as usize;
     let threaded = opts.body_thread && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
     // A caller that wants the frames gets them held; otherwise they go to

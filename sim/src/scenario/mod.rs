@@ -16,6 +16,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::ego::cruise::WanderSpec;
 use crate::ego::speed_sensor::SpeedSensorSpec;
+use crate::ego::turn_approach::TurnApproachSpec;
 
 /// `scenarios/default.toml`, run when no scenario is given.
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/default.toml");
@@ -227,6 +228,12 @@ pub struct EgoSpec {
     /// absent: the exact speed every frame.
     #[serde(deserialize_with = "de_speed_sensor", skip_serializing_if = "Option::is_none")]
     pub speed_sensor: Option<SpeedSensorSpec>,
+    /// How the driver slows for a turn ahead (`left_median_kmh`,
+    /// `right_median_kmh`, `log_sd`, `hold_min_m`, `hold_max_m`,
+    /// `decel_ms2`; every key optional over the real turns' fit); absent:
+    /// SUMO's own approach, braking late for the junction's turn speed.
+    #[serde(deserialize_with = "de_turn_approach", skip_serializing_if = "Option::is_none")]
+    pub turn_approach: Option<TurnApproachSpec>,
 }
 
 impl Default for EgoSpec {
@@ -243,6 +250,7 @@ impl Default for EgoSpec {
             script: Vec::new(),
             speed_wander: None,
             speed_sensor: None,
+            turn_approach: None,
         }
     }
 }
@@ -548,6 +556,11 @@ fn de_speed_sensor<'de, D: Deserializer<'de>>(d: D) -> Result<Option<SpeedSensor
     s.check().map_err(serde::de::Error::custom)?;
     Ok(Some(s))
 }
+fn de_turn_approach<'de, D: Deserializer<'de>>(d: D) -> Result<Option<TurnApproachSpec>, D::Error> {
+    let s = TurnApproachSpec::deserialize(d)?;
+    s.check().map_err(serde::de::Error::custom)?;
+    Ok(Some(s))
+}
 fn de_lanes<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
     ranged_u32(d, 1, 6, "a lane count")
 }
@@ -631,6 +644,20 @@ mod tests {
         assert!(e.message.contains("tick_s"), "{e}");
         let e = Scenario::parse("[ego.speed_sensor]\nhold = 2\n", "unknown.toml").unwrap_err();
         assert!(e.message.contains("hold"), "{e}");
+    }
+
+    #[test]
+    fn a_turn_approach_parses_over_its_defaults_round_trips_and_is_checked() {
+        let sc = Scenario::parse("[ego.turn_approach]\nleft_median_kmh = 12\n", "s.toml").unwrap();
+        let a = sc.ego.turn_approach.expect("approach");
+        assert_eq!((a.left_median_kmh, a.right_median_kmh, a.decel_ms2), (12.0, 30.0, 1.0));
+        assert_eq!(Scenario::parse(&sc.to_toml(), "again.toml").unwrap(), sc);
+        assert!(Scenario::parse("name = \"x\"\n", "plain.toml").unwrap().ego.turn_approach.is_none());
+        let e = Scenario::parse("name = \"x\"\n[ego.turn_approach]\nhold_min_m = 60\n", "bad.toml").unwrap_err();
+        assert_eq!(e.line, 2, "{e}");
+        assert!(e.message.contains("hold_min_m"), "{e}");
+        let e = Scenario::parse("[ego.turn_approach]\nspeed = 2\n", "unknown.toml").unwrap_err();
+        assert!(e.message.contains("speed"), "{e}");
     }
 
     #[test]

@@ -51,6 +51,13 @@ const MAX_HEADING_OFF_RAD: f64 = 1.0;
 /// A crossing the car undoes within this long is a match flicker, no
 /// lane change.
 const FLICKER_S: f64 = 1.0;
+/// Dips of the yaw rate under the threshold shorter than this (s) within
+/// a turn do not end it (looking back from its peak): at a crawl the body
+/// steers each corner of a coarse junction polyline in turn, and the yaw
+/// rate comes in pulses (a town junction at 9 km/h: 0.1-0.2 rad/s every
+/// 2.5 s, under 0.02 for 1.8 s between them). The turn's start was the
+/// last pulse's, 9 s after the car began to turn.
+const TURN_DIP_S: f64 = 2.0;
 /// A lane crossed in a turn's junction and undone within this long after
 /// the turn is the turn swinging wide or cutting in, no lane change.
 const TURN_SWING_S: f64 = 4.0;
@@ -301,9 +308,22 @@ fn turn(track: &[TrackPoint], places: &[Option<Place>], m: Maneuver, i: usize, k
     };
     let excess = |j: usize| (yaw_rate(j) - lane_rate[j]) * sign;
     let peak = (i..=k).max_by(|&x, &y| excess(x).total_cmp(&excess(y))).unwrap_or(i);
+    let turning = |j: usize| excess(j) > YAW_RATE_THRESHOLD_RADS;
+    let dip_frames = track.get(1).map_or(0, |b| {
+        let dt = b.time_s - track[0].time_s;
+        if dt > 0.0 { (TURN_DIP_S / dt).round() as usize } else { 0 }
+    });
     let mut start = peak;
-    while start > 0 && excess(start - 1) > YAW_RATE_THRESHOLD_RADS {
-        start -= 1;
+    loop {
+        while start > 0 && turning(start - 1) {
+            start -= 1;
+        }
+        // A dip under the threshold with the turn's yaw again before it is
+        // part of the turn, not its start.
+        match (2..=dip_frames + 1).take_while(|&d| d <= start).find(|&d| turning(start - d)) {
+            Some(d) => start -= d,
+            None => break,
+        }
     }
     Detected { maneuver: m, start_frame: start, start_s: track[start].time_s, key_frame: k, end_frame: k }
 }

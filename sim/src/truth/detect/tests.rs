@@ -194,6 +194,22 @@ fn a_turn_through_a_junction_is_a_turn_and_a_straight_junction_is_nothing() {
     assert!(d[0].key_frame > d[0].start_frame);
 }
 
+#[test]
+fn a_crawl_through_a_coarse_junction_starts_the_turn_at_its_first_corner() {
+    // The arc as 6 straight pieces: the heading steps at each corner, and
+    // at 2.5 m/s the corners come 1.55 s apart, the yaw rate near 0
+    // between them.
+    let mut path: Vec<[f64; 2]> = (0..=290).map(|x| [f64::from(x), -4.8]).collect();
+    path.extend(arc([290.0, 10.0], 14.8, 6).into_iter().skip(1));
+    path.extend((11..=290).map(|y| [304.8, f64::from(y)]));
+    let track = drive(&path, 2.5, |_| 0.0);
+    let d = detect(&road(), &track);
+    assert_eq!(d.len(), 1, "{d:?}");
+    assert_eq!(d[0].maneuver, Maneuver::LTurn);
+    // The first corner is at x = 290 (116 s), not the last one, 6 s later.
+    assert!((d[0].start_s - 290.0 / 2.5).abs() <= 0.3, "{d:?}");
+}
+
 /// Along the right lane's path, onto the left lane over the turn's arc
 /// (s 290-313) and back onto the right lane from `back_s` over 20 m; none
 /// if `back_s` is past the end.
