@@ -228,6 +228,44 @@ pub fn constrained_pick(curve: &[SweepPoint], max_fpp: f64) -> Option<&SweepPoin
     })
 }
 
+/// A validation sweep's pick under the options' bounds: (macro F1,
+/// threshold); without bounds, the sweep's best.
+pub(crate) fn validation_pick(sweep: &crate::scoring::Sweep, opts: &EvalOptions) -> (f64, f32) {
+    let bounded = opts.max_fpp.is_some() || opts.min_ttm_s.is_some();
+    match bounded.then(|| bounded_pick(&sweep.curve, opts.max_fpp, opts.min_ttm_s)).flatten() {
+        Some(p) => (p.f1_macro, p.threshold),
+        None => (sweep.best.f1_macro, sweep.best.threshold),
+    }
+}
+
+/// Early stopping on the validation F1: [`Flow::Stop`] after `limit`
+/// candidates in a row without a gain (never without a limit).
+pub(crate) struct Patience {
+    limit: Option<usize>,
+    best_f1: f64,
+    since_gain: usize,
+}
+
+impl Patience {
+    pub(crate) fn new(limit: Option<usize>) -> Patience {
+        Patience { limit, best_f1: f64::NEG_INFINITY, since_gain: 0 }
+    }
+
+    /// The next candidate's validation F1; whether to go on.
+    pub(crate) fn observe(&mut self, f1: f64) -> Flow {
+        if f1 > self.best_f1 {
+            self.best_f1 = f1;
+            self.since_gain = 0;
+        } else {
+            self.since_gain += 1;
+        }
+        match self.limit {
+            Some(p) if self.since_gain >= p => Flow::Stop,
+            _ => Flow::Continue,
+        }
+    }
+}
+
 /// One candidate's scores, for the selection curves in `paper.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CandidateScore {
@@ -308,8 +346,7 @@ pub fn evaluate_shared(
         };
         let mut best: Vec<Option<Best>> = protocols.iter().map(|_| None).collect();
         let mut curve: Vec<CandidateScore> = Vec::new();
-        let mut since_gain = 0usize;
-        let mut best_validation_f1 = f64::NEG_INFINITY;
+        let mut patience = Patience::new(opts.patience);
         let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<Verdict, PaperError> {
             // The anticipator runs online: a candidate that reads ahead is
             // refused, not scored on windows it would not have.
@@ -324,11 +361,7 @@ pub fn evaluate_shared(
                 None => None,
             };
             // The validation protocol's pick for this candidate: (F1, threshold).
-            let bounded = opts.max_fpp.is_some() || opts.min_ttm_s.is_some();
-            let val_pick = val_sweep.as_ref().map(|s| match bounded.then(|| bounded_pick(&s.curve, opts.max_fpp, opts.min_ttm_s)).flatten() {
-                Some(p) => (p.f1_macro, p.threshold),
-                None => (s.best.f1_macro, s.best.threshold),
-            });
+            let val_pick = val_sweep.as_ref().map(|s| validation_pick(s, opts));
             curve.push(CandidateScore {
                 candidate: label.to_string(),
                 validation_f1: val_pick.map(|p| p.0),
@@ -348,17 +381,7 @@ pub fn evaluate_shared(
                 }
             }
             let Some((val_f1, _)) = val_pick else { return Ok(Verdict::CONTINUE) };
-            if val_f1 > best_validation_f1 {
-                best_validation_f1 = val_f1;
-                since_gain = 0;
-            } else {
-                since_gain += 1;
-            }
-            let flow = match opts.patience {
-                Some(p) if since_gain >= p => Flow::Stop,
-                _ => Flow::Continue,
-            };
-            Ok(Verdict { flow, validation_f1: Some(val_f1) })
+            Ok(Verdict { flow: patience.observe(val_f1), validation_f1: Some(val_f1) })
         };
         fitter.fit(setting, &train, fold.fold, &mut sink)?;
         for (rows, b) in per_fold.iter_mut().zip(best) {

@@ -17,10 +17,10 @@
 use std::collections::BTreeMap;
 
 use super::report::{FoldScore, PaperRow};
-use super::{bounded_pick, probs_of, CandidateScore, EvalOptions, Evaluated, Fitter, Flow, FoldData, PaperError, Protocol, Verdict};
+use super::{probs_of, validation_pick, CandidateScore, EvalOptions, Evaluated, Fitter, Flow, FoldData, PaperError, Patience, Protocol, Verdict};
 use crate::episode::Maneuver;
 use crate::horizon_metrics::{horizon_scores, HORIZONS_S};
-use crate::scoring::{reference_threshold_grid, score, sweep_threshold, Sweep};
+use crate::scoring::{reference_threshold_grid, score, sweep_threshold};
 use crate::sequence_model::SequenceModel;
 use crate::setting::Setting;
 use crate::train::data::partition_by_drive;
@@ -36,15 +36,6 @@ struct Pooled {
     events: Scored,
     /// The parts' models of this candidate (kept for an ensemble only).
     models: Vec<Box<dyn SequenceModel>>,
-}
-
-/// The pick of a sweep under the options' bounds: (macro F1, threshold).
-fn pick(sweep: &Sweep, opts: &EvalOptions) -> (f64, f32) {
-    let bounded = opts.max_fpp.is_some() || opts.min_ttm_s.is_some();
-    match bounded.then(|| bounded_pick(&sweep.curve, opts.max_fpp, opts.min_ttm_s)).flatten() {
-        Some(p) => (p.f1_macro, p.threshold),
-        None => (sweep.best.f1_macro, sweep.best.threshold),
-    }
 }
 
 /// The row name under an inner cross-validation of `k` parts.
@@ -94,15 +85,14 @@ pub fn evaluate_nested(
             .map_err(|e| PaperError::Fit(format!("fold {}: inner folds: {e}", fold.fold)))?;
         let mut pooled: BTreeMap<String, Pooled> = BTreeMap::new();
         for (inner_train, inner_val) in &parts {
-            let mut since_gain = 0usize;
-            let mut best_f1 = f64::NEG_INFINITY;
+            let mut patience = Patience::new(opts.patience);
             let mut sink = |label: &str, model: &dyn SequenceModel| -> Result<Verdict, PaperError> {
                 match inner_val.first() {
                     Some(probe) => crate::causality::verify_causal(model, &probe.features)?,
                     None => crate::causality::require_causal(model)?,
                 }
                 let probs = probs_of(model, inner_val, "validation")?;
-                let (f1, _) = pick(&sweep_threshold(&probs, classes, &grid)?, opts);
+                let (f1, _) = validation_pick(&sweep_threshold(&probs, classes, &grid)?, opts);
                 let next = pooled.len();
                 let slot = pooled.entry(label.to_string()).or_insert_with(|| Pooled { order: next, parts: 0, events: Vec::new(), models: Vec::new() });
                 slot.parts += 1;
@@ -110,17 +100,7 @@ pub fn evaluate_nested(
                 if ensemble {
                     slot.models.push(model.boxed_clone().ok_or_else(|| PaperError::Fit(format!("{label}: the model cannot be copied into an ensemble")))?);
                 }
-                if f1 > best_f1 {
-                    best_f1 = f1;
-                    since_gain = 0;
-                } else {
-                    since_gain += 1;
-                }
-                let flow = match opts.patience {
-                    Some(p) if since_gain >= p => Flow::Stop,
-                    _ => Flow::Continue,
-                };
-                Ok(Verdict { flow, validation_f1: Some(f1) })
+                Ok(Verdict { flow: patience.observe(f1), validation_f1: Some(f1) })
             };
             fitter.fit(setting, inner_train, fold.fold, &mut sink)?;
         }
@@ -132,7 +112,7 @@ pub fn evaluate_nested(
             if p.parts < parts.len() || !fitter.may_pick(label) {
                 continue;
             }
-            let (f1, threshold) = pick(&sweep_threshold(&p.events, classes, &grid)?, opts);
+            let (f1, threshold) = validation_pick(&sweep_threshold(&p.events, classes, &grid)?, opts);
             pooled_f1.insert(label.clone(), f1);
             let better = match &choice {
                 None => true,
