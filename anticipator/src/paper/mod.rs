@@ -132,7 +132,10 @@ pub trait Fitter {
     }
 }
 
-fn probs_of(model: &dyn SequenceModel, events: &[Event], set: &'static str) -> Result<Vec<(Vec<Vec<f32>>, crate::episode::Maneuver)>, PaperError> {
+/// Scored events: each event's per-window probabilities and its class.
+pub(crate) type Scored = Vec<(Vec<Vec<f32>>, crate::episode::Maneuver)>;
+
+fn probs_of(model: &dyn SequenceModel, events: &[Event], set: &'static str) -> Result<Scored, PaperError> {
     events
         .iter()
         .enumerate()

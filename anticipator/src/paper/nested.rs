@@ -17,16 +17,12 @@
 use std::collections::BTreeMap;
 
 use super::report::{FoldScore, PaperRow};
-use super::{probs_of, validation_pick, CandidateScore, EvalOptions, Evaluated, Fitter, Flow, FoldData, PaperError, Patience, Protocol, Verdict};
-use crate::episode::Maneuver;
+use super::{probs_of, validation_pick, Scored, CandidateScore, EvalOptions, Evaluated, Fitter, Flow, FoldData, PaperError, Patience, Protocol, Verdict};
 use crate::horizon_metrics::{horizon_scores, HORIZONS_S};
 use crate::scoring::{reference_threshold_grid, score, sweep_threshold};
 use crate::sequence_model::SequenceModel;
 use crate::setting::Setting;
 use crate::train::data::partition_by_drive;
-
-/// Scored events: each event's per-window probabilities and its class.
-type Scored = Vec<(Vec<Vec<f32>>, Maneuver)>;
 
 /// A candidate's pooled out-of-part scores.
 struct Pooled {
