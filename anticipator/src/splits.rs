@@ -76,22 +76,47 @@ pub fn grouped_stratified_split(events: &[SplitEvent], folds: usize) -> Result<S
         return Err(SplitError::TooFewDrives { folds, drives: drives.len() });
     }
     let classes = Maneuver::ALL.len();
-    let mut totals = vec![0.0; classes];
-    for e in events {
-        totals[class_index(e.maneuver)] += 1.0;
-    }
-    let targets: Vec<f64> = totals.iter().map(|t| t / folds as f64).collect();
     let mut order: Vec<(&String, &Vec<&SplitEvent>)> = drives.iter().collect();
     order.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(b.0)));
+    let adds: Vec<Vec<f64>> = order
+        .iter()
+        .map(|(_, members)| {
+            let mut add = vec![0.0; classes];
+            for e in members.iter() {
+                add[class_index(e.maneuver)] += 1.0;
+            }
+            add
+        })
+        .collect();
+    let fold_of_drive: BTreeMap<&String, usize> = order.iter().map(|(d, _)| *d).zip(place_stratified(&adds, folds)).collect();
+    let assignments = events
+        .iter()
+        .map(|e| Assignment { event: e.clone(), fold: fold_of_drive.get(&e.drive).copied().unwrap_or(0) })
+        .collect();
+    Ok(Split { format_version: SPLIT_FORMAT_VERSION, folds, grouping: "drive".into(), assignments })
+}
 
-    let mut counts = vec![vec![0.0; classes]; folds];
-    let mut sizes = vec![0usize; folds];
-    let mut fold_of_drive = BTreeMap::new();
-    for (drive, members) in order {
-        let mut add = vec![0.0; classes];
-        for e in members {
-            add[class_index(e.maneuver)] += 1.0;
+/// Places groups (each its events per class, in the order given) into
+/// `folds` folds greedily: each into the fold where it least increases
+/// the squared distance of the per-class counts from their targets
+/// (total / folds). Ties go to the fold with fewer events, then to the
+/// lower index; while folds are still empty and only as many groups are
+/// left, they go to those, so every fold gets one when there are enough.
+/// The drive-grouped folds and the inner cross-validation's parts
+/// (`train::data::partition_by_drive`) are both placed so.
+pub fn place_stratified(adds: &[Vec<f64>], folds: usize) -> Vec<usize> {
+    let classes = adds.first().map_or(0, Vec::len);
+    let mut totals = vec![0.0; classes];
+    for add in adds {
+        for (t, a) in totals.iter_mut().zip(add) {
+            *t += a;
         }
+    }
+    let targets: Vec<f64> = totals.iter().map(|t| t / folds as f64).collect();
+    let mut counts = vec![vec![0.0; classes]; folds];
+    let mut sizes = vec![0.0f64; folds];
+    let mut placed = Vec::with_capacity(adds.len());
+    for (g, add) in adds.iter().enumerate() {
         let cost = |f: usize| -> f64 {
             (0..classes)
                 .map(|c| {
@@ -101,26 +126,20 @@ pub fn grouped_stratified_split(events: &[SplitEvent], folds: usize) -> Result<S
                 })
                 .sum()
         };
-        // Folds still empty come first so that every fold gets a drive.
-        let empty_left = sizes.iter().filter(|&&s| s == 0).count();
-        let remaining_drives = drives.len() - fold_of_drive.len();
+        // Folds still empty come first so that every fold gets a group.
+        let empty_left = sizes.iter().filter(|&&s| s == 0.0).count();
+        let remaining = adds.len() - g;
         let best = (0..folds)
-            .filter(|&f| remaining_drives > empty_left || sizes[f] == 0)
-            .min_by(|&a, &b| {
-                cost(a).total_cmp(&cost(b)).then(sizes[a].cmp(&sizes[b])).then(a.cmp(&b))
-            })
+            .filter(|&f| remaining > empty_left || sizes[f] == 0.0)
+            .min_by(|&a, &b| cost(a).total_cmp(&cost(b)).then(sizes[a].total_cmp(&sizes[b])).then(a.cmp(&b)))
             .unwrap_or(0);
         for c in 0..classes {
             counts[best][c] += add[c];
         }
-        sizes[best] += members.len();
-        fold_of_drive.insert(drive.clone(), best);
+        sizes[best] += add.iter().sum::<f64>();
+        placed.push(best);
     }
-    let assignments = events
-        .iter()
-        .map(|e| Assignment { event: e.clone(), fold: fold_of_drive.get(&e.drive).copied().unwrap_or(0) })
-        .collect();
-    Ok(Split { format_version: SPLIT_FORMAT_VERSION, folds, grouping: "drive".into(), assignments })
+    placed
 }
 
 fn group_by_drive(events: &[SplitEvent]) -> BTreeMap<String, Vec<&SplitEvent>> {

@@ -281,11 +281,11 @@ fn class_counts(train: &[LabelledSequence], groups: &[Vec<usize>], outputs: usiz
 
 /// A training fold cut into `k` parts by drive, for selection by an inner
 /// cross-validation: part j is (the sequences of every other part, the
-/// events of part j). Drives are visited in a seeded order, each going to
-/// the part it brings closest to a k-th of every class (squared distance
-/// over classes and parts), so the parts are stratified as far as drives
-/// allow. Every event is a validation event of exactly one part.
-/// Deterministic for a seed.
+/// events of part j). Drives are visited in a seeded order and placed as
+/// the drive-grouped folds are ([`crate::splits::place_stratified`]), so
+/// the parts are stratified as far as drives allow and none is empty.
+/// Every event is a validation event of exactly one part. Deterministic
+/// for a seed.
 pub fn partition_by_drive(
     train: &[LabelledSequence],
     drives: &[String],
@@ -303,32 +303,8 @@ pub fn partition_by_drive(
     }
     let mut rng = SplitMix64::new(seed ^ 0x1a7e_f01d_5eed);
     rng.shuffle(&mut order);
-    let totals = order.iter().fold(vec![0.0; outputs], |acc, (_, g)| acc.iter().zip(class_counts(train, g, outputs)).map(|(a, b)| a + b).collect());
-    let targets: Vec<f64> = totals.iter().map(|t| t / k as f64).collect();
-    let mut counts = vec![vec![0.0; outputs]; k];
-    let mut part_of = vec![0usize; order.len()];
-    for (d, (_, groups)) in order.iter().enumerate() {
-        let add = class_counts(train, groups, outputs);
-        // The part whose distance to its target grows least (ties: the
-        // emptier part, then the first).
-        let growth = |j: usize| -> f64 {
-            (0..outputs)
-                .map(|c| {
-                    let before = counts[j][c] - targets[c];
-                    let after = before + add[c];
-                    after * after - before * before
-                })
-                .sum()
-        };
-        let size = |j: usize| counts[j].iter().sum::<f64>();
-        let best = (0..k)
-            .min_by(|&a, &b| growth(a).total_cmp(&growth(b)).then(size(a).total_cmp(&size(b))))
-            .unwrap_or(0);
-        part_of[d] = best;
-        for c in 0..outputs {
-            counts[best][c] += add[c];
-        }
-    }
+    let adds: Vec<Vec<f64>> = order.iter().map(|(_, groups)| class_counts(train, groups, outputs)).collect();
+    let part_of = crate::splits::place_stratified(&adds, k);
     Ok((0..k)
         .map(|j| {
             let held: Vec<&Vec<usize>> =
