@@ -218,8 +218,9 @@ pub struct Driver {
 }
 
 /// How far ahead (m) the path is laid out; also how far ahead the driver
-/// sees a turn to slow for (at 1 m/s^2 and a 50 m held stretch, enough
-/// from up to about 95 km/h).
+/// sees a turn to slow for (with `[ego.turn_approach]`'s defaults, 1 m/s^2
+/// and at most 40 m held, enough from up to about 98 km/h; faster, the
+/// first sight of the turn brakes a little harder).
 pub const PATH_AHEAD_M: f64 = 400.0;
 
 /// What the driver sees at one decision step (see [`Driver::step`]).
