@@ -27,7 +27,13 @@ fn quiet_profile(extra: &[(&str, &str)]) -> DriverProfile {
         overrides.push((format!("cues.{kind}.sweep.to_yaw_rad"), "0".into()));
     }
     overrides.extend(extra.iter().map(|(k, v)| (k.to_string(), v.to_string())));
-    DriverProfile::fitted_default().unwrap().with_overrides(&overrides).unwrap()
+    let mut p = DriverProfile::fitted_default().unwrap().with_overrides(&overrides).unwrap();
+    for kind in [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn] {
+        if let Some(spec) = p.cues.for_maneuver_mut(kind) {
+            spec.sweep.bend_yaw_rad = [0.0; sim::head::params::BEND_POINTS];
+        }
+    }
+    p
 }
 
 const FPS: f64 = 25.0;

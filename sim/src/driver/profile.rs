@@ -197,6 +197,9 @@ impl DriverProfile {
             if !(w.from_yaw_rad.abs() <= 1.5 && w.to_yaw_rad.abs() <= 1.5 && (0.0..=30.0).contains(&w.duration_s)) {
                 return bad(&format!("cues.{name}.sweep"), "yaws must be within 1.5 rad and duration_s in [0, 30]");
             }
+            if !w.bend_yaw_rad.iter().all(|x| x.abs() <= 1.5) {
+                return bad(&format!("cues.{name}.sweep.bend_yaw_rad"), "every offset must be within 1.5 rad");
+            }
         }
         let d = &self.distraction;
         if !(d.rate_per_min.is_finite() && (0.0..=120.0).contains(&d.rate_per_min)) {

@@ -18,6 +18,8 @@ use crate::head::CueIntention;
 
 /// Windows of a full event, the course's length.
 const WINDOWS: usize = 7;
+// The bend has a point per window, at its centre.
+const _: () = assert!(WINDOWS == crate::head::params::BEND_POINTS);
 /// Length of the fitted sweeps: the events' 6 s.
 const SWEEP_S: f64 = 6.0;
 /// Simulated frames per fit (about 27 minutes, 108 maneuvers).
@@ -102,7 +104,7 @@ fn line_sweep(residual: &[f64; WINDOWS]) -> Sweep {
     let sxx: f64 = t.iter().map(|a| (a - mt).powi(2)).sum();
     let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
     let at = |x: f64| my + slope * (x - mt);
-    Sweep { from_yaw_rad: at(-SWEEP_S), to_yaw_rad: at(0.0), duration_s: SWEEP_S }
+    Sweep { from_yaw_rad: at(-SWEEP_S), to_yaw_rad: at(0.0), duration_s: SWEEP_S, ..Sweep::default() }
 }
 
 /// `profile` with each class's sweep fitted; a class with too few full
@@ -128,6 +130,7 @@ pub fn fit_sweeps(mut profile: DriverProfile, episodes: &[Episode], rest_yaw: f6
                 from_yaw_rad: clamp_yaw(now.from_yaw_rad + step.from_yaw_rad / gain),
                 to_yaw_rad: clamp_yaw(now.to_yaw_rad + step.to_yaw_rad / gain),
                 duration_s: SWEEP_S,
+                ..Sweep::default()
             };
             set_sweep(&mut profile, m, next);
             let Some(after) = simulated_course(&profile, m) else { break };
@@ -142,12 +145,24 @@ pub fn fit_sweeps(mut profile: DriverProfile, episodes: &[Episode], rest_yaw: f6
             }
             sim = after;
         }
+        // Then the shape the ramp leaves: each window's difference goes
+        // into the bend at its centre (the bend's points are the windows').
+        for _ in 0..BEND_PASSES {
+            let mut next = sweep_of(&profile, m);
+            for w in 0..WINDOWS {
+                next.bend_yaw_rad[w] = clamp_yaw(next.bend_yaw_rad[w] + (real[w] - sim[w]) / gain);
+            }
+            set_sweep(&mut profile, m, next);
+            let Some(after) = simulated_course(&profile, m) else { break };
+            sim = after;
+        }
     }
     (profile, courses)
 }
 
-/// Passes of the sweep fit (each one simulation).
+/// Passes of the sweep fit's ramp, then of its bend (each one simulation).
 const PASSES: usize = 3;
+const BEND_PASSES: usize = 2;
 
 fn clamp_yaw(x: f64) -> f64 {
     (x * 1000.0).round().clamp(-1500.0, 1500.0) / 1000.0
@@ -177,6 +192,7 @@ fn set_sweep(p: &mut DriverProfile, m: Maneuver, s: Sweep) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::head::params::BEND_POINTS;
 
     #[test]
     fn line_sweep_recovers_a_ramp() {
@@ -188,5 +204,59 @@ mod tests {
         });
         let s = line_sweep(&residual);
         assert!((s.from_yaw_rad - 0.1).abs() < 1e-9 && (s.to_yaw_rad - 0.5).abs() < 1e-9, "{s:?}");
+    }
+
+    #[test]
+    fn the_bend_takes_up_a_course_the_ramp_cannot() {
+        // "Real" left turns: the fitted default's, under a sweep that climbs
+        // and falls back over the last 2 s, cut as 6 s events from their
+        // own drive (another seed than the fit's).
+        let mut made = DriverProfile::fitted_default().unwrap();
+        made.cues.lturn.sweep = Sweep { from_yaw_rad: 0.0, to_yaw_rad: 0.3, duration_s: SWEEP_S, bend_yaw_rad: [0.0, 0.05, 0.1, 0.15, 0.1, -0.1, -0.3] };
+        let fps = made.camera.frame_rate_hz;
+        let intentions: Vec<CueIntention> =
+            (1..=80).map(|k| k as f64 * MANEUVER_EVERY_S).map(|t| CueIntention { maneuver: Maneuver::LTurn, intention_time_s: t, maneuver_start_s: t + SWEEP_S }).collect();
+        let frames = ((81.0 * MANEUVER_EVERY_S) * fps) as usize;
+        let trace = simulate_inside(frames, &intentions, &made, 0xBE7D);
+        let episodes: Vec<Episode> = intentions
+            .iter()
+            .map(|i| {
+                let start = (i.maneuver_start_s * fps).round() as usize;
+                Episode {
+                    id: format!("t_{start}"),
+                    source: anticipator::Source::Synthetic { scenario: "bend".into(), seed: 1 },
+                    maneuver: Maneuver::LTurn,
+                    frame_rate_hz: fps,
+                    first_tracked_frame: 0,
+                    maneuver_start_frame: 150,
+                    inside: trace.frames[start - 150..=start].to_vec(),
+                    outside: vec![anticipator::OutsideFrame::default(); 151],
+                }
+            })
+            .collect();
+        // Their rest: the yaw between the maneuvers, as the fit's own drive reads it.
+        let mut between: Vec<f64> = intentions
+            .iter()
+            .flat_map(|i| {
+                let e = (i.maneuver_start_s * fps) as usize;
+                trace.frames[e + 25..e + 175].iter().filter_map(|f| f.head_euler_rad.map(|x| x[1]))
+            })
+            .collect();
+        between.sort_by(f64::total_cmp);
+        let rest = between[between.len() / 2];
+        let real = real_course(&episodes, Maneuver::LTurn, rest).expect("80 full events");
+        let mut start = made.clone();
+        start.cues.lturn.sweep = Sweep::default();
+        let (fitted, _) = fit_sweeps(start, &episodes, rest);
+        let sim = simulated_course(&fitted, Maneuver::LTurn).expect("a course");
+        let worst = (0..WINDOWS).map(|w| (sim[w] - real[w]).abs()).fold(0.0, f64::max);
+        assert!(worst < 0.06, "fitted course {sim:?} against {real:?}");
+        // The ramp alone misses the fall of the last windows.
+        let mut ramp = fitted.clone();
+        ramp.cues.lturn.sweep.bend_yaw_rad = [0.0; BEND_POINTS];
+        let line = simulated_course(&ramp, Maneuver::LTurn).expect("a course");
+        let line_worst = (0..WINDOWS).map(|w| (line[w] - real[w]).abs()).fold(0.0, f64::max);
+        assert!((line[WINDOWS - 1] - real[WINDOWS - 1]).abs() > 0.1 && worst < 0.5 * line_worst, "ramp {line:?} against {real:?}");
+        assert!(fitted.cues.lturn.sweep.bend_yaw_rad[WINDOWS - 1] < -0.1, "{:?}", fitted.cues.lturn.sweep);
     }
 }

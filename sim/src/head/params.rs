@@ -173,25 +173,68 @@ pub struct CueSpec {
 /// A slow turn of the head's road direction before a maneuver: yaw
 /// offsets (driver frame, left positive) ramping linearly from `from_yaw_rad`
 /// `duration_s` before the maneuver start to `to_yaw_rad` at it, then back
-/// to the road. The real turns show it (the mean yaw into a left turn moves
-/// 0.35 rad left over the last 6 s, more than its glances explain).
+/// to the road, plus the `bend_yaw_rad` course on top. The real turns show
+/// it (the mean yaw into a left turn moves 0.35 rad left over the last 6 s,
+/// more than its glances explain).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sweep {
     pub from_yaw_rad: f64,
     pub to_yaw_rad: f64,
     pub duration_s: f64,
+    /// Offsets from the ramp at [`BEND_BEFORE_S`] before the maneuver start
+    /// (the centres of an event's seven feature windows), linear between
+    /// them, from 0 at the sweep's start to the first and held from the
+    /// last to the maneuver start. A ramp has one shape; the real courses
+    /// bend: the mean yaw into a left turn levels off over its last 1.6 s,
+    /// and the glances the cues end on made the generated one climb there
+    /// instead (0.71 rad left in the last window against the real 0.55),
+    /// so that a model trained on generated drives read the real left
+    /// turns' last window as a right turn's. All 0 when not written.
+    #[serde(default, skip_serializing_if = "is_flat")]
+    pub bend_yaw_rad: [f64; BEND_POINTS],
+}
+
+/// Points of a sweep's bend.
+pub const BEND_POINTS: usize = 7;
+
+/// When the bend's points are, in s before the maneuver start, first to
+/// last: the centres of the 0.8 s feature windows of a 6 s event.
+pub const BEND_BEFORE_S: [f64; BEND_POINTS] = [5.2, 4.4, 3.6, 2.8, 2.0, 1.2, 0.4];
+
+fn is_flat(bend: &[f64; BEND_POINTS]) -> bool {
+    bend.iter().all(|x| *x == 0.0)
 }
 
 impl Default for Sweep {
     fn default() -> Self {
-        Sweep { from_yaw_rad: 0.0, to_yaw_rad: 0.0, duration_s: 6.0 }
+        Sweep { from_yaw_rad: 0.0, to_yaw_rad: 0.0, duration_s: 6.0, bend_yaw_rad: [0.0; BEND_POINTS] }
     }
 }
 
 impl Sweep {
     pub fn is_none(&self) -> bool {
-        self.from_yaw_rad == 0.0 && self.to_yaw_rad == 0.0
+        self.from_yaw_rad == 0.0 && self.to_yaw_rad == 0.0 && is_flat(&self.bend_yaw_rad)
+    }
+
+    /// The bend's offset `before_s` before the maneuver start, for a sweep
+    /// of `duration_s` (0 at and before its start).
+    pub fn bend_at(bend: &[f64; BEND_POINTS], duration_s: f64, before_s: f64) -> f64 {
+        if is_flat(bend) || before_s >= duration_s {
+            return 0.0;
+        }
+        let last = BEND_POINTS - 1;
+        if before_s <= BEND_BEFORE_S[last] {
+            return bend[last];
+        }
+        if before_s >= BEND_BEFORE_S[0] {
+            // From 0 at the sweep's start to the first point.
+            let span = duration_s - BEND_BEFORE_S[0];
+            return if span > 0.0 { bend[0] * (duration_s - before_s) / span } else { bend[0] };
+        }
+        let k = BEND_BEFORE_S.iter().position(|&b| b <= before_s).unwrap_or(last).max(1);
+        let (b0, b1) = (BEND_BEFORE_S[k - 1], BEND_BEFORE_S[k]);
+        bend[k - 1] + (bend[k] - bend[k - 1]) * (b0 - before_s) / (b0 - b1)
     }
 }
 
@@ -437,4 +480,36 @@ pub struct GazeParams<'p> {
     pub targets: &'p Targets,
     pub cues: &'p Cues,
     pub distraction: &'p Distraction,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bend_rises_from_the_sweeps_start_runs_through_its_points_and_holds_to_the_maneuver() {
+        let bend = [0.1, 0.2, 0.0, -0.2, 0.0, 0.3, -0.1];
+        let at = |before_s: f64| Sweep::bend_at(&bend, 6.0, before_s);
+        assert_eq!(at(6.0), 0.0, "nothing at the sweep's start");
+        assert_eq!(at(7.0), 0.0, "nor before it");
+        assert!((at(5.6) - 0.05).abs() < 1e-12, "half-way from the start to the first point: {}", at(5.6));
+        for (b, want) in BEND_BEFORE_S.iter().zip(bend) {
+            assert!((at(*b) - want).abs() < 1e-12, "{b} s before: {} against {want}", at(*b));
+        }
+        assert!((at(3.2) - (-0.1)).abs() < 1e-12, "linear between 3.6 and 2.8 s: {}", at(3.2));
+        assert_eq!(at(0.2), -0.1, "held after the last point");
+        assert_eq!(at(0.0), -0.1);
+        assert_eq!(Sweep::bend_at(&[0.0; BEND_POINTS], 6.0, 2.0), 0.0);
+        // A shorter sweep starts part way: its points before the start are not reached.
+        assert_eq!(Sweep::bend_at(&bend, 3.0, 4.4), 0.0);
+        assert!((Sweep::bend_at(&bend, 3.0, 2.0) - 0.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_sweep_with_a_bend_only_is_a_sweep() {
+        let mut s = Sweep::default();
+        assert!(s.is_none());
+        s.bend_yaw_rad[6] = -0.2;
+        assert!(!s.is_none());
+    }
 }

@@ -5,7 +5,7 @@
 use anticipator::Maneuver;
 use serde::{Deserialize, Serialize};
 
-use super::params::{CueSpec, Direction, GazeParams};
+use super::params::{CueSpec, Direction, GazeParams, Sweep, BEND_POINTS};
 use super::sample::{self, exponential};
 use super::target::GazeTarget;
 use anticipator::rng::SplitMix64 as Rng;
@@ -62,6 +62,12 @@ pub struct RoadSweep {
     pub end_s: f64,
     pub from_yaw_rad: f64,
     pub to_yaw_rad: f64,
+    /// The sweep's bend and its full duration (the bend is placed from
+    /// `end_s` back, even when the sweep starts late).
+    #[serde(default)]
+    pub bend_yaw_rad: [f64; BEND_POINTS],
+    #[serde(default)]
+    pub duration_s: f64,
 }
 
 impl GazePlan {
@@ -84,7 +90,9 @@ impl GazePlan {
         let i = self.sweeps.partition_point(|s| s.start_s <= t_s);
         match i.checked_sub(1).map(|k| &self.sweeps[k]) {
             Some(s) if t_s < s.end_s && s.end_s > s.start_s => {
-                s.from_yaw_rad + (s.to_yaw_rad - s.from_yaw_rad) * (t_s - s.start_s) / (s.end_s - s.start_s)
+                s.from_yaw_rad
+                    + (s.to_yaw_rad - s.from_yaw_rad) * (t_s - s.start_s) / (s.end_s - s.start_s)
+                    + Sweep::bend_at(&s.bend_yaw_rad, s.duration_s, s.end_s - t_s)
             }
             _ => 0.0,
         }
@@ -309,6 +317,8 @@ fn road_sweeps(profile: GazeParams<'_>, intentions: &[CueIntention]) -> Vec<Road
             end_s: it.maneuver_start_s,
             from_yaw_rad: w.from_yaw_rad + (w.to_yaw_rad - w.from_yaw_rad) * along,
             to_yaw_rad: w.to_yaw_rad,
+            bend_yaw_rad: w.bend_yaw_rad,
+            duration_s: w.duration_s,
         });
     }
     out
