@@ -8,8 +8,8 @@ use sim::driver::DriverProfile;
 use sim::head::{CueIntention, FixationCause};
 
 /// The fitted default, made quiet: no distraction, small glance scatter,
-/// no cue omitted, each glance held 0.6 s or more, no sweep, so each test
-/// sees exactly the cues it plants.
+/// no cue omitted, each glance held 0.6 s or more, no sweep, one glance
+/// speed, so each test sees exactly the cues it plants.
 fn quiet_profile(extra: &[(&str, &str)]) -> DriverProfile {
     let mut overrides: Vec<(String, String)> = vec![
         ("distraction.rate_per_min".into(), "0".into()),
@@ -28,6 +28,9 @@ fn quiet_profile(extra: &[(&str, &str)]) -> DriverProfile {
     }
     overrides.extend(extra.iter().map(|(k, v)| (k.to_string(), v.to_string())));
     let mut p = DriverProfile::fitted_default().unwrap().with_overrides(&overrides).unwrap();
+    // One speed for every glance: the onset tolerance is the profile's
+    // stiffness's, and a slow draw would take longer.
+    p.head.glance_speed_log_sd = 0.0;
     for kind in [Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn] {
         if let Some(spec) = p.cues.for_maneuver_mut(kind) {
             spec.sweep.bend_yaw_rad = [0.0; sim::head::params::BEND_POINTS];

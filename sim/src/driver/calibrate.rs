@@ -661,6 +661,8 @@ pub fn fit_profile(episodes: &[Episode], base: &DriverProfile) -> Result<(Driver
     // distraction is fitted again since how far a short glance gets
     // depends on the head's speed.
     let profile = super::head_speed_fit::fit_head_speed(profile, &r.glance_speed_px);
+    // One stiffness moves every glance at one speed; the real ones spread.
+    let profile = super::head_speed_fit::fit_glance_speed_spread(profile, &r.glance_speed_px);
     r.simulated_glance_speed_px = super::head_speed_fit::simulated_glance_speeds_px(&profile);
     // After the head's speed, whose rise and fall the durations read hold.
     let real_cues = [&r.lchange, &r.rchange, &r.lturn, &r.rturn].map(|c| c.cue_glances);

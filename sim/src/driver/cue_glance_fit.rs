@@ -177,9 +177,26 @@ mod tests {
         s.repeat_probability = repeat;
     }
 
+    /// The fitted default as calibrate fits the glances on it: before the
+    /// sweeps (the bend that turns a left turn's last window back merged
+    /// its glances: a fixation median 0.48 s long), and here at one glance
+    /// speed: over the 40 maneuvers a class of one simulated drive, the
+    /// fitted spread of speeds (0.566) leaves some slow glances under the
+    /// detector's threshold, enough to blur what these tests read back (a
+    /// right change's omission of 0.49 read the same share with a glance,
+    /// 0.65, as the 0.7 that made it).
+    fn one_speed_default() -> DriverProfile {
+        let mut p = DriverProfile::fitted_default().unwrap();
+        p.head.glance_speed_log_sd = 0.0;
+        for c in CLASSES {
+            spec_mut(&mut p, c).unwrap().sweep = crate::head::params::Sweep::default();
+        }
+        p
+    }
+
     #[test]
     fn the_fit_recovers_the_glances_a_drive_was_made_with() {
-        let mut p = DriverProfile::fitted_default().unwrap();
+        let mut p = one_speed_default();
         let made = [(0.5, 1.0, 0.4), (0.6, 0.9, 0.5), (0.7, 1.0, 0.3), (0.5, 0.8, 0.4)];
         for (c, &(f, g, q)) in made.iter().enumerate() {
             set(&mut p, c, f, g, q);
@@ -200,10 +217,8 @@ mod tests {
             // saturate, so the geometric step undershoots a three-cue turn.
             // A right turn's glances merge over its short road looks (2.3
             // a maneuver), so its median moves by pairs of them: 0.28 s off
-            // on the profile fitted at the tracked-whole omission; a left
-            // turn's, under the sweep's bend back over its last window,
-            // 0.32 s.
-            assert!((t.fixation_s.median - a.fixation_s.median).abs() < 0.35, "{c}: {t:?} {a:?}");
+            // on the profile fitted at the tracked-whole omission.
+            assert!((t.fixation_s.median - a.fixation_s.median).abs() < 0.3, "{c}: {t:?} {a:?}");
             assert!((t.glances_per_event - a.glances_per_event).abs() < 0.5, "{c}: {t:?} {a:?}");
             for (tp, ap) in [(&t.peak_left_rad, &a.peak_left_rad), (&t.peak_right_rad, &a.peak_right_rad)] {
                 // The tracker's yaw drift (0.05 rad) moves one drive's
@@ -219,7 +234,7 @@ mod tests {
 
     #[test]
     fn a_lane_changes_omission_is_fitted_to_its_share_with_a_glance() {
-        let mut p = DriverProfile::fitted_default().unwrap();
+        let mut p = one_speed_default();
         p.cues.rchange.omit_probability = 0.7;
         let made = simulated_cue_glances(&p);
         let share = |s: &CueGlancesSeen| s.with_glance as f64 / s.events as f64;

@@ -87,6 +87,42 @@ pub fn fit_head_speed(mut profile: DriverProfile, target: &Summary) -> DriverPro
     profile
 }
 
+/// The upper spread of glance speeds: the log of the 90th percentile over
+/// the median (the lower tail is the glance detector's: its slowest
+/// glances are the ones that barely cross its threshold).
+fn upper_spread(s: &Summary) -> Option<f64> {
+    (s.n >= MIN_GLANCES && s.median > 0.0 && s.p90 > 0.0).then(|| (s.p90 / s.median).ln())
+}
+
+/// The largest per-glance log sd searched.
+const MAX_SPEED_LOG_SD: f64 = 1.0;
+
+/// The spread of each glance's speed (`head.glance_speed_log_sd`) at which
+/// the simulated glances' upper spread is the real one: a bisection, since
+/// a wider factor spreads the speeds wider. Then the stiffness again, for
+/// the median the factor moved. Unchanged without a usable target; 0 when
+/// one speed already spreads the glances as wide.
+pub fn fit_glance_speed_spread(mut profile: DriverProfile, target: &Summary) -> DriverProfile {
+    let Some(want) = upper_spread(target) else { return profile };
+    profile.head.glance_speed_log_sd = 0.0;
+    match upper_spread(&simulated_glance_speeds_px(&profile)) {
+        Some(one) if one < want => {}
+        _ => return profile,
+    }
+    let (mut lo, mut hi) = (0.0, MAX_SPEED_LOG_SD);
+    for _ in 0..7 {
+        let mid = (lo + hi) / 2.0;
+        profile.head.glance_speed_log_sd = mid;
+        match upper_spread(&simulated_glance_speeds_px(&profile)) {
+            Some(seen) if seen > want => hi = mid,
+            Some(_) => lo = mid,
+            None => break,
+        }
+    }
+    profile.head.glance_speed_log_sd = (((lo + hi) / 2.0) * 1000.0).round() / 1000.0;
+    fit_head_speed(profile, target)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,9 +150,33 @@ mod tests {
     }
 
     #[test]
+    fn the_spread_fit_finds_the_spread_of_a_known_profile() {
+        // Glances made at a speed spread of 0.4 by the fitted head (the
+        // builtin's rate limit, 3 rad/s, caps the fast ones); the fit
+        // starts from one speed and must find the spread again, and the
+        // median with it.
+        let mut start = DriverProfile::fitted_default().unwrap();
+        start.head.glance_speed_log_sd = 0.0;
+        let mut known = start.clone();
+        known.head.glance_speed_log_sd = 0.4;
+        let target = simulated_glance_speeds_px(&known);
+        let one = simulated_glance_speeds_px(&start);
+        assert!(upper_spread(&one).unwrap() < upper_spread(&target).unwrap() - 0.05, "{one:?} against {target:?}");
+        let fitted = fit_glance_speed_spread(start, &target);
+        let sd = fitted.head.glance_speed_log_sd;
+        assert!((sd - 0.4).abs() < 0.12, "fitted spread {sd}");
+        let seen = simulated_glance_speeds_px(&fitted);
+        assert!((seen.median / target.median - 1.0).abs() < 0.1, "median {} against {}", seen.median, target.median);
+        // Glances already as spread as the target's keep one speed.
+        let narrow = Summary { p90: target.median * 1.05, ..target };
+        assert_eq!(fit_glance_speed_spread(known.clone(), &narrow).head.glance_speed_log_sd, 0.0);
+    }
+
+    #[test]
     fn too_few_real_glances_leave_the_profile_alone() {
         let p = DriverProfile::default();
         let target = Summary { n: 3, median: 5.0, ..Summary::default() };
         assert_eq!(fit_head_speed(p.clone(), &target), p);
+        assert_eq!(fit_glance_speed_spread(p.clone(), &target), p);
     }
 }

@@ -159,6 +159,9 @@ impl DriverProfile {
         if h.natural_frequency_rad_s <= 0.0 || h.natural_frequency_rad_s > 100.0 {
             return bad("head.natural_frequency_rad_s", "must be in (0, 100]");
         }
+        if !(h.glance_speed_log_sd.is_finite() && (0.0..=2.0).contains(&h.glance_speed_log_sd)) {
+            return bad("head.glance_speed_log_sd", "must be in [0, 2]");
+        }
         if h.damping_ratio <= 0.0 || h.max_rate_rad_s <= 0.0 || h.sway_time_constant_s <= 0.0 || h.sway_sd_rad < 0.0 {
             return bad("head", "damping_ratio, max_rate_rad_s and sway_time_constant_s must be positive, sway_sd_rad not negative");
         }

@@ -102,6 +102,16 @@ pub struct HeadDynamics {
     pub sway_time_constant_s: f64,
     /// Roll that comes with yaw (the head tilts slightly into a turn).
     pub roll_per_yaw: f64,
+    /// With a value above 0: each glance's natural frequency (and the way
+    /// back to the road after it) is the profile's times a log-normal
+    /// factor of this log sd, drawn as the glance starts. One stiffness
+    /// moved every glance at one speed: the real glances' fastest frames
+    /// spread wider than the simulated ones about the same median (5th
+    /// and 90th percentiles 3.3 and 29.1 px a frame against 3.8 and 25.4),
+    /// and a quarter of the real lane changes move the face less than 4 px
+    /// a frame in every window where the generated ones all moved it 7.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub glance_speed_log_sd: f64,
 }
 
 impl Default for HeadDynamics {
@@ -113,6 +123,7 @@ impl Default for HeadDynamics {
             sway_sd_rad: 0.015,
             sway_time_constant_s: 1.5,
             roll_per_yaw: 0.05,
+            glance_speed_log_sd: 0.0,
         }
     }
 }
