@@ -6,7 +6,8 @@
 //! every 15 s, gives the course its cues and distraction already make; the
 //! sweep is the least-squares line through the difference, over the last
 //! 6 s. A second pass simulates with that sweep and corrects it by the
-//! difference left (the head lags a ramp a little).
+//! difference left (the head lags a ramp a little). What the line leaves,
+//! window by window, goes into the sweep's bend (two more passes).
 
 use anticipator::features::{episode_windows, WINDOW_FRAMES};
 use anticipator::{Episode, InsideFrame, Maneuver};

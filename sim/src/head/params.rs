@@ -109,7 +109,7 @@ pub struct HeadDynamics {
     /// spread wider than the simulated ones about the same median (5th
     /// and 90th percentiles 3.3 and 29.1 px a frame against 3.8 and 25.4),
     /// and a quarter of the real lane changes move the face less than 4 px
-    /// a frame in every window where the generated ones all moved it 7.
+    /// a frame in every window, of the generated ones less than 7.3.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub glance_speed_log_sd: f64,
 }
@@ -199,9 +199,8 @@ pub struct Sweep {
     /// last to the maneuver start. A ramp has one shape; the real courses
     /// bend: the mean yaw into a left turn levels off over its last 1.6 s,
     /// and the glances the cues end on made the generated one climb there
-    /// instead (0.71 rad left in the last window against the real 0.55),
-    /// so that a model trained on generated drives read the real left
-    /// turns' last window as a right turn's. All 0 when not written.
+    /// instead (0.71 rad left in the last window against the real 0.55).
+    /// All 0 when not written.
     #[serde(default, skip_serializing_if = "is_flat")]
     pub bend_yaw_rad: [f64; BEND_POINTS],
 }
