@@ -106,15 +106,22 @@ pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
         );
         if let Some(spec) = profile.cues.for_maneuver(*m) {
             let course: Vec<String> = f.yaw_course_rad.iter().map(|x| format!("{x:+.2}")).collect();
+            let bend: Vec<String> = spec.sweep.bend_yaw_rad.iter().map(|x| format!("{x:+.2}")).collect();
             println!(
-                "           mean yaw by window {} rad; sweep {:+.3} -> {:+.3} rad over {} s",
+                "           mean yaw by window {} rad; sweep {:+.3} -> {:+.3} rad over {} s, bent by {} rad",
                 course.join(" "),
                 spec.sweep.from_yaw_rad,
                 spec.sweep.to_yaw_rad,
-                spec.sweep.duration_s
+                spec.sweep.duration_s,
+                bend.join(" ")
             );
         }
     }
+    let (real, seen) = (&report.glance_speed_px, &report.simulated_glance_speed_px);
+    println!(
+        "  glance speed {:.1} px a frame median, {:.1} at the 90th percentile ({:.1} and {:.1} simulated): head {:.2} rad/s, each glance's speed log sd {:.3}",
+        real.median, real.p90, seen.median, seen.p90, profile.head.natural_frequency_rad_s, profile.head.glance_speed_log_sd
+    );
     println!(
         "  distraction {:.2}/min of road time, {:.2} s, {:.0}% left; track loss {:.2}/min frontal, {:.2}/min turned",
         report.distraction_per_min,
