@@ -42,6 +42,14 @@ fn out_of_range_values_are_located() {
     let text = "[cues.rchange]\nomit_probability = 1.5\n";
     let e = DriverProfile::from_toml_str(text, "p.toml").unwrap_err();
     assert_eq!(e.line, 2, "{e}");
+    let text = "[cues.lturn.sweep]\nfrom_yaw_rad = 0.0\nto_yaw_rad = 0.5\nduration_s = 6.0\nbend_yaw_rad = [0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0]\n";
+    let e = DriverProfile::from_toml_str(text, "p.toml").unwrap_err();
+    assert!(e.message.contains("bend_yaw_rad") && e.line == 5, "{e}");
+    let text = "[cues.lturn.sweep]\nfrom_yaw_rad = 0.0\nto_yaw_rad = 0.5\nduration_s = 6.0\nbend_yaw_rad = [0.0, 0.1]\n";
+    assert!(DriverProfile::from_toml_str(text, "p.toml").is_err(), "a bend of two points is not one of seven");
+    let text = "[head]\nglance_speed_log_sd = -0.5\n";
+    let e = DriverProfile::from_toml_str(text, "p.toml").unwrap_err();
+    assert!(e.message.contains("glance_speed_log_sd") && e.line == 2, "{e}");
 }
 
 #[test]
