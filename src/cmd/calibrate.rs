@@ -134,7 +134,7 @@ pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
     if let Some(path) = &a.population_out {
         let (population, pop_report) = fit_population(&episodes, "fitted");
         let header = format!(
-            "# Driver population fitted to {} real Brain4Cars events of {} drives by\n#   b4c {}\n# Centred on the scenario's driver_profile; each spread is a normal random\n# effect per driver with the between-drive sd of the one-way random-effects\n# (ANOVA) estimator over the drives (sim/src/driver/spread.rs).\n\n",
+            "# Driver population fitted to {} real Brain4Cars events of {} drives by\n#   b4c {}\n# Centred on the scenario's driver_profile; each spread is a normal random\n# effect per driver with the between-drive sd of the one-way random-effects\n# (ANOVA) estimator over the drives (sim/src/driver/spread.rs), plus its\n# setup_shift for the drives recorded without the speed sensor\n# (speed_missing_share of them).\n\n",
             pop_report.events,
             pop_report.drives,
             command.join(" ")
@@ -142,8 +142,12 @@ pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
         let text = header + &population.to_toml()?;
         DriverPopulation::from_toml_str(&text, &path.display().to_string())?;
         std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+        println!("  drives without the speed sensor: {} of {} (their traits' difference from the others: 'setup')", pop_report.drives_without_speed, pop_report.drives);
         for t in &pop_report.traits {
-            println!("  {:<72} between drives {:.4}, within {:.4} ({} events, {} drives)", t.what, t.between_sd, t.within_sd, t.events, t.drives);
+            println!(
+                "  {:<72} between drives {:.4}, within {:.4}, setup {:+.4} ({} events, {} drives)",
+                t.what, t.between_sd, t.within_sd, t.setup_difference, t.events, t.drives
+            );
         }
         for (class, c) in &pop_report.window_counts {
             println!("  {class:<10} events by window count 0..7: {c:?}");

@@ -31,6 +31,7 @@ pub const TRUNCATE_SD: f64 = 2.5;
 /// is independent of the drive's other draws from the same seed.
 const DRAW_SALT: u64 = 0xD21E_E5ED_0F0B_5EED;
 const TRACK_START_SALT: u64 = 0x7AC4_57A2_7000_0001;
+const SETUP_SALT: u64 = 0x5E7C_0B5E_ED00_0001;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -41,6 +42,11 @@ pub struct DriverPopulation {
     pub drives: usize,
     #[serde(default)]
     pub events: usize,
+    /// Share of drives recorded without the speed sensor, a recording
+    /// setup that also moves the drivers' traits (each spread's
+    /// `setup_shift`); 0 where not fitted.
+    #[serde(default)]
+    pub speed_missing_share: f64,
     #[serde(default, rename = "spread")]
     pub spreads: Vec<Spread>,
     pub track_start: TrackStart,
@@ -57,6 +63,16 @@ pub struct Spread {
     pub sd: f64,
     /// Dotted profile keys of numbers (a whole-number part indexes an array).
     pub keys: Vec<String>,
+    /// How far (on the spread's scale) the drives without a speed sensor
+    /// sit from those with one: such a drive moves by (1 - s) times it,
+    /// the others by -s times it (s the [`DriverPopulation`]'s
+    /// `speed_missing_share`), so the centre stays the pooled fit.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub setup_shift: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -151,6 +167,12 @@ impl DriverPopulation {
                 number_at(&mut schema.clone(), key).map_err(|m| at(&format!("\"{key}\""), format!("spread {:?}: {m}", s.what)))?;
             }
         }
+        if !(pop.speed_missing_share.is_finite() && (0.0..1.0).contains(&pop.speed_missing_share)) {
+            return Err(at("speed_missing_share =", format!("speed_missing_share must be at least 0 and under 1, got {}", pop.speed_missing_share)));
+        }
+        if let Some(s) = pop.spreads.iter().find(|s| !s.setup_shift.is_finite()) {
+            return Err(at(&format!("what = {:?}", s.what), format!("spread {:?}: setup_shift must be finite", s.what)));
+        }
         if let Some((class, message)) = pop.track_start.problem() {
             return Err(at(&format!("{class} ="), format!("track_start.{class}: {message}")));
         }
@@ -166,16 +188,19 @@ impl DriverPopulation {
     pub fn draw(&self, centre: &DriverProfile, seed: u64) -> Result<DriverProfile, String> {
         let mut rng = SplitMix64::new(seed ^ DRAW_SALT);
         let mut value = centre.to_value()?;
+        let share = self.speed_missing_share;
+        let setup = if self.lacks_speed(seed) { 1.0 - share } else { -share };
         for s in &self.spreads {
             let z = truncated_normal(&mut rng);
+            let moved = s.sd * z + setup * s.setup_shift;
             for key in &s.keys {
                 let x = number_at(&mut value, key)?;
                 *x = match s.kind {
-                    SpreadKind::Factor => *x * (s.sd * z).exp(),
-                    SpreadKind::Shift => *x + s.sd * z,
+                    SpreadKind::Factor => *x * moved.exp(),
+                    SpreadKind::Shift => *x + moved,
                     SpreadKind::Odds => {
                         let p = x.clamp(1e-4, 1.0 - 1e-4);
-                        1.0 / (1.0 + (-((p / (1.0 - p)).ln() + s.sd * z)).exp())
+                        1.0 / (1.0 + (-((p / (1.0 - p)).ln() + moved)).exp())
                     }
                 };
             }
@@ -183,6 +208,21 @@ impl DriverPopulation {
         let mut driver = DriverProfile::from_value(value).map_err(|m| format!("population {:?}, seed {seed}: {m}", self.name))?;
         driver.name = format!("{}/{}#{seed}", centre.name, self.name);
         Ok(driver)
+    }
+
+    /// The drive's place in the recording setups: a uniform draw from its
+    /// seed (its own stream), under `speed_missing_share` for a drive
+    /// recorded without the speed sensor. The generator drops the speed of
+    /// an episode of class c where it is under c's share of unknown speeds,
+    /// so the classes keep their shares and a drive keeps its setup.
+    pub fn setup_draw(&self, seed: u64) -> f64 {
+        SplitMix64::new(seed ^ SETUP_SALT).uniform()
+    }
+
+    /// Whether the drive with `seed` is one recorded without the speed
+    /// sensor ([`DriverPopulation::setup_draw`]).
+    pub fn lacks_speed(&self, seed: u64) -> bool {
+        self.setup_draw(seed) < self.speed_missing_share
     }
 
     /// Starts the tracker late in a cut episode as the real clips do: the
@@ -252,11 +292,45 @@ mod tests {
         // A factor moves its keys together, from the centre.
         let k = a.tracker.shape_jitter_px / centre.tracker.shape_jitter_px;
         assert!((a.tracker.shape_jitter_per_rad_px / centre.tracker.shape_jitter_per_rad_px - k).abs() < 1e-9);
-        // The face sizes spread as fitted (log sd), truncated.
+        // The face sizes spread as fitted (log sd, truncated, with the
+        // setups' two-point spread on top).
         let logs: Vec<f64> = (0..400).map(|s| (pop.draw(&centre, s).unwrap().camera.focal_px / centre.camera.focal_px).ln()).collect();
         let sd = (logs.iter().map(|x| x * x).sum::<f64>() / logs.len() as f64).sqrt();
-        let want = pop.spreads.iter().find(|s| s.keys == ["camera.focal_px"]).unwrap().sd;
+        let face = pop.spreads.iter().find(|s| s.keys == ["camera.focal_px"]).unwrap();
+        let share = pop.speed_missing_share;
+        let want = (face.sd.powi(2) + share * (1.0 - share) * face.setup_shift.powi(2)).sqrt();
         assert!((sd - want).abs() < 0.15 * want, "{sd} vs {want}");
+    }
+
+    #[test]
+    fn drives_without_the_speed_sensor_carry_their_setup() {
+        let pop = DriverPopulation::fitted_default().unwrap();
+        let centre = DriverProfile::fitted_default().unwrap();
+        let share = pop.speed_missing_share;
+        assert!(share > 0.1 && share < 0.4, "fitted share {share}");
+        let face = pop.spreads.iter().find(|s| s.keys == ["camera.focal_px"]).unwrap();
+        assert!(face.setup_shift < -0.1, "the drives without speed were filmed with smaller faces: {}", face.setup_shift);
+        let (mut lacking, mut others) = (Vec::new(), Vec::new());
+        for seed in 0..2000 {
+            let log = (pop.draw(&centre, seed).unwrap().camera.focal_px / centre.camera.focal_px).ln();
+            if pop.lacks_speed(seed) { lacking.push(log) } else { others.push(log) }
+            assert_eq!(pop.lacks_speed(seed), pop.setup_draw(seed) < share);
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let got_share = lacking.len() as f64 / 2000.0;
+        assert!((got_share - share).abs() < 0.03, "{got_share} vs {share}");
+        // The setups sit setup_shift apart, and the centre stays the pooled fit.
+        let apart = mean(&lacking) - mean(&others);
+        assert!((apart - face.setup_shift).abs() < 0.03, "{apart} vs {}", face.setup_shift);
+        let all: Vec<f64> = lacking.iter().chain(&others).copied().collect();
+        assert!(mean(&all).abs() < 0.02, "centre moved: {}", mean(&all));
+        // Without setups (an older file): no shift, nobody lacks the sensor.
+        let mut flat = pop.clone();
+        flat.speed_missing_share = 0.0;
+        assert!((0..200).all(|s| !flat.lacks_speed(s)));
+        let mut plain = flat.clone();
+        plain.spreads.iter_mut().for_each(|s| s.setup_shift = 0.0);
+        assert_eq!(flat.draw(&centre, 5).unwrap(), plain.draw(&centre, 5).unwrap());
     }
 
     #[test]
@@ -268,6 +342,10 @@ mod tests {
         assert!(e.message.contains("focal_mm"), "{e}");
         let e = DriverPopulation::from_toml_str(&good.replacen("kind = \"factor\"", "kind = \"double\"", 1), "p.toml").unwrap_err();
         assert!(e.line > 0 && e.to_string().starts_with("p.toml:"), "{e}");
+        let e = DriverPopulation::from_toml_str(&good.replacen("speed_missing_share = ", "speed_missing_share = 1", 1), "p.toml").unwrap_err();
+        let line = good.lines().position(|l| l.starts_with("speed_missing_share")).unwrap() + 1;
+        assert_eq!(e.line, line, "{e}");
+        assert!(e.message.contains("speed_missing_share"), "{e}");
         let e = DriverPopulation::from_toml_str(&format!("{good}\nextra = 1\n"), "p.toml").unwrap_err();
         assert!(e.line > 0 && e.message.contains("extra"), "{e}");
     }

@@ -23,7 +23,7 @@
 //!
 //! Pure computation over [`Episode`]s.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use anticipator::features::{episode_windows, WINDOW_FRAMES};
 use anticipator::episode::drive_id_of;
@@ -39,15 +39,23 @@ const MIN_STEADY_FRAMES: usize = 30;
 /// Fewest drives with a measure for a spread to be estimated.
 const MIN_DRIVES: usize = 10;
 
+/// Fewest drives of each setup (with and without a speed sensor) for the
+/// setups' difference of a trait to be estimated.
+const MIN_SETUP_DRIVES: usize = 10;
+
 /// The between-drive estimate of one trait.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TraitFit {
     pub what: String,
     pub drives: usize,
     pub events: usize,
-    /// Between-drive sd (on the trait's scale) and the within-drive sd.
+    /// Between-drive sd (on the trait's scale, the setups' difference
+    /// taken out) and the within-drive sd.
     pub between_sd: f64,
     pub within_sd: f64,
+    /// Mean of the drives without a speed sensor less that of the others
+    /// (drive means, on the trait's scale); 0 with too few of either.
+    pub setup_difference: f64,
 }
 
 /// The numbers behind a fitted population.
@@ -55,6 +63,9 @@ pub struct TraitFit {
 pub struct PopulationReport {
     pub drives: usize,
     pub events: usize,
+    /// Drives recorded without the speed sensor (most of their events
+    /// have no known speed).
+    pub drives_without_speed: usize,
     pub traits: Vec<TraitFit>,
     /// Per class: events with 0..=7 windows.
     pub window_counts: BTreeMap<String, Vec<usize>>,
@@ -103,11 +114,29 @@ impl Trait {
         }
     }
 
-    fn fit(&self) -> Option<(TraitFit, Spread)> {
-        let groups: Vec<Vec<f64>> = self.by_drive.values().cloned().collect();
-        if groups.len() < MIN_DRIVES {
+    /// The spread between drives. The recording setups differ (the drives
+    /// without a speed sensor were filmed with smaller faces, half the
+    /// frame-to-frame motion), so the setups' difference of drive means is
+    /// estimated first, each drive's values moved by its setup's part of
+    /// it ((1 - share) or -share times it, as the draw puts it back), and
+    /// the between-drive sd estimated on what is left: a spread that is
+    /// the setups' difference is not counted twice.
+    fn fit(&self, lacking: &BTreeSet<String>, share: f64) -> Option<(TraitFit, Spread)> {
+        if self.by_drive.len() < MIN_DRIVES {
             return None;
         }
+        let drive_mean = |v: &Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
+        let (without, with): (Vec<(&String, &Vec<f64>)>, Vec<(&String, &Vec<f64>)>) = self.by_drive.iter().partition(|(d, _)| lacking.contains(*d));
+        let mean_of = |g: &[(&String, &Vec<f64>)]| g.iter().map(|(_, v)| drive_mean(v)).sum::<f64>() / g.len() as f64;
+        let difference = if without.len() >= MIN_SETUP_DRIVES && with.len() >= MIN_SETUP_DRIVES { mean_of(&without) - mean_of(&with) } else { 0.0 };
+        let groups: Vec<Vec<f64>> = self
+            .by_drive
+            .iter()
+            .map(|(d, v)| {
+                let part = if lacking.contains(d) { 1.0 - share } else { -share } * difference;
+                v.iter().map(|x| x - part).collect()
+            })
+            .collect();
         let (between, within) = between_within_sd(&groups)?;
         let fit = TraitFit {
             what: self.what.into(),
@@ -115,8 +144,15 @@ impl Trait {
             events: groups.iter().map(Vec::len).sum(),
             between_sd: round(between, 4),
             within_sd: round(within, 4),
+            setup_difference: round(difference, 4),
         };
-        let spread = Spread { what: self.what.into(), kind: self.kind, sd: round(between / self.per_unit, 4), keys: self.keys.clone() };
+        let spread = Spread {
+            what: self.what.into(),
+            kind: self.kind,
+            sd: round(between / self.per_unit, 4),
+            keys: self.keys.clone(),
+            setup_shift: round(difference / self.per_unit, 4),
+        };
         Some((fit, spread))
     }
 }
@@ -167,8 +203,13 @@ pub fn fit_population(episodes: &[Episode], name: &str) -> (DriverPopulation, Po
     let mut class_fix: BTreeMap<&str, Vec<(String, f64)>> = BTreeMap::new();
     let mut class_omit: BTreeMap<&str, Vec<(String, f64)>> = BTreeMap::new();
     let mut rates: Vec<(String, f64)> = Vec::new();
-    let mut drives = std::collections::BTreeSet::new();
+    let mut drives = BTreeSet::new();
+    // Per drive: events, and events with a known speed somewhere.
+    let mut speed_known: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     for ep in episodes {
+        let known = speed_known.entry(drive_id_of(&ep.id).to_string()).or_default();
+        known.0 += 1;
+        known.1 += usize::from(ep.outside.iter().any(|o| o.speed_kmh.is_some()));
         let counts = window_counts.entry(ep.maneuver.name().to_string()).or_insert_with(|| vec![0; FULL_WINDOWS + 1]);
         counts[episode_windows(ep).len().min(FULL_WINDOWS)] += 1;
         if ep.inside.len() <= ep.maneuver_start_frame || ep.first_tracked_frame >= ep.maneuver_start_frame {
@@ -264,10 +305,27 @@ pub fn fit_population(episodes: &[Episode], name: &str) -> (DriverPopulation, Po
     }
     distraction_rate.per_unit = mean_rate.max(1e-9);
 
-    let mut report = PopulationReport { drives: drives.len(), events: episodes.len(), traits: Vec::new(), window_counts: window_counts.clone() };
+    // A drive without the speed sensor: most of its events know no speed
+    // (the real drives are all one or the other but for 9 of 354).
+    // Over the drives the traits are measured on.
+    let lacking: BTreeSet<String> = speed_known.iter().filter(|(d, &(n, k))| 2 * k < n && drives.contains(*d)).map(|(d, _)| d.clone()).collect();
+    let share = if lacking.len() >= MIN_SETUP_DRIVES && drives.len() - lacking.len() >= MIN_SETUP_DRIVES {
+        round(lacking.len() as f64 / drives.len() as f64, 4)
+    } else {
+        0.0
+    };
+    let none = BTreeSet::new();
+    let lacking = if share > 0.0 { lacking } else { none };
+    let mut report = PopulationReport {
+        drives: drives.len(),
+        events: episodes.len(),
+        drives_without_speed: lacking.len(),
+        traits: Vec::new(),
+        window_counts: window_counts.clone(),
+    };
     let mut spreads = Vec::new();
     for t in [&face, &place_x, &place_y, &landmark, &motion, &pitch, &roll, &cue_size, &lead, &fixation, &omit, &distraction_size, &distraction_rate] {
-        if let Some((fit, spread)) = t.fit() {
+        if let Some((fit, spread)) = t.fit(&lacking, share) {
             report.traits.push(fit);
             spreads.push(spread);
         }
@@ -288,7 +346,7 @@ pub fn fit_population(episodes: &[Episode], name: &str) -> (DriverPopulation, Po
         lturn: shares(Maneuver::LTurn),
         rturn: shares(Maneuver::RTurn),
     };
-    let population = DriverPopulation { name: name.into(), drives: drives.len(), events: episodes.len(), spreads, track_start };
+    let population = DriverPopulation { name: name.into(), drives: drives.len(), events: episodes.len(), speed_missing_share: share, spreads, track_start };
     (population, report)
 }
 
@@ -306,6 +364,33 @@ fn round(x: f64, digits: i32) -> f64 {
 mod tests {
     use super::*;
     use crate::head::sample::normal;
+
+    #[test]
+    fn the_setups_difference_is_estimated_and_not_counted_as_spread() {
+        // 300 drives of 1-4 events; a quarter without the speed sensor sit
+        // 0.5 lower; drive effect sd 0.2, event noise sd 0.3.
+        let mut rng = anticipator::rng::SplitMix64::new(5);
+        let mut t = Trait::new("x", SpreadKind::Factor, &["camera.focal_px"]);
+        let mut lacking = BTreeSet::new();
+        for d in 0..300 {
+            let drive = format!("d{d}");
+            let without = d % 4 == 0;
+            if without {
+                lacking.insert(drive.clone());
+            }
+            let effect = 0.2 * normal(&mut rng) - if without { 0.5 } else { 0.0 };
+            for _ in 0..1 + d % 4 {
+                t.push(&drive, effect + 0.3 * normal(&mut rng));
+            }
+        }
+        let (fit, spread) = t.fit(&lacking, 0.25).unwrap();
+        assert!((fit.setup_difference + 0.5).abs() < 0.06, "{fit:?}");
+        assert!((fit.between_sd - 0.2).abs() < 0.05, "{fit:?}");
+        assert_eq!(spread.setup_shift, fit.setup_difference);
+        // Ignoring the setups, their difference shows up as spread.
+        let (blind, spread) = t.fit(&BTreeSet::new(), 0.0).unwrap();
+        assert!(blind.between_sd > 0.25 && blind.setup_difference == 0.0 && spread.setup_shift == 0.0, "{blind:?}");
+    }
 
     #[test]
     fn between_within_sd_separates_drive_and_event_spread() {

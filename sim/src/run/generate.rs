@@ -27,7 +27,7 @@ use anticipator::{Episode, Maneuver};
 use serde::{Deserialize, Serialize};
 
 use crate::truth::detect::Check;
-use crate::driver::DriverProfile;
+use crate::driver::{DriverPopulation, DriverProfile};
 use crate::scenario::knobs::{self, KnobSetting};
 use crate::sumo::python_env::PythonEnv;
 use super::{self as run, RunOptions};
@@ -35,7 +35,7 @@ use crate::scenario::{NetworkKind, Policy, Scenario, ScriptAction, ScriptStep};
 use crate::SimError;
 
 /// Bumped when the same plan would make different episodes.
-pub const GENERATOR_VERSION: u32 = 12;
+pub const GENERATOR_VERSION: u32 = 13;
 /// `scenarios/generate.toml`, the scenario when none is given.
 pub const GENERATE_SCENARIO: &str = include_str!("../../../scenarios/generate.toml");
 pub const DEFAULT_SHARD_SIZE: usize = 10;
@@ -521,12 +521,23 @@ fn draw_script(rng: &mut SplitMix64, needs: &BTreeMap<Maneuver, usize>, sc: &Sce
 }
 
 /// The speed sensor of a recorded event: missing over the whole event for
-/// [`speed_unknown_share`] of its class, as in the real data, drawn per
-/// episode from the drive's seed and the episode's place in the drive.
-fn drop_speed(ep: &mut Episode, drive_seed: u64) {
-    let key = ep.maneuver_start_frame_in_drive() as u64;
-    let mut rng = SplitMix64::new(drive_seed ^ 0x5BEE_D000 ^ key.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    if rng.uniform() < speed_unknown_share(ep.maneuver) {
+/// [`speed_unknown_share`] of its class, as in the real data. With a
+/// population that has recording setups the draw is the drive's
+/// ([`DriverPopulation::setup_draw`]): the real drives are recorded with
+/// the sensor or without it (all but 9 of 354), and those without it were
+/// filmed with smaller faces and half the face motion (straight events'
+/// frame-to-frame motion, robust sd, 1.0 px against 2.1), which a draw
+/// per episode left unrelated to the face. Without one, per episode from
+/// the drive's seed and the episode's place in the drive.
+fn drop_speed(ep: &mut Episode, drive_seed: u64, population: Option<&DriverPopulation>) {
+    let u = match population.filter(|p| p.speed_missing_share > 0.0) {
+        Some(p) => p.setup_draw(drive_seed),
+        None => {
+            let key = ep.maneuver_start_frame_in_drive() as u64;
+            SplitMix64::new(drive_seed ^ 0x5BEE_D000 ^ key.wrapping_mul(0x9E37_79B9_7F4A_7C15)).uniform()
+        }
+    };
+    if u < speed_unknown_share(ep.maneuver) {
         for o in &mut ep.outside {
             o.speed_kmh = None;
         }
@@ -603,7 +614,7 @@ pub fn shard_episodes(env: &PythonEnv, plan: &Plan, shard: usize, work_dir: &Pat
                 }
                 let mut ep = ep;
                 if plan.mix == Mix::Brain4cars {
-                    drop_speed(&mut ep, sc.seed);
+                    drop_speed(&mut ep, sc.seed, population.as_ref());
                 }
                 if let Some(p) = &population {
                     p.start_track_late(&mut ep, sc.seed);
@@ -715,6 +726,55 @@ mod tests {
         let clean = tempfile::tempdir().unwrap();
         report_failed_check(clean.path(), 3, &sc, &Check::default());
         assert!(!clean.path().join("check-failed").exists());
+    }
+
+    #[test]
+    fn a_drive_without_the_speed_sensor_loses_it_in_every_class_it_lacks() {
+        let pop = DriverPopulation::fitted_default().unwrap();
+        let episode = |m: Maneuver, at: usize| Episode {
+            id: format!("sim1_gen-grid_{}_{}", at - 150, at),
+            source: anticipator::Source::Synthetic { scenario: "gen-grid".into(), seed: 1 },
+            maneuver: m,
+            frame_rate_hz: 25.0,
+            first_tracked_frame: 0,
+            maneuver_start_frame: 150,
+            inside: vec![anticipator::InsideFrame::default(); 151],
+            outside: vec![anticipator::OutsideFrame { speed_kmh: Some(50.0), ..Default::default() }; 151],
+        };
+        let classes = [Maneuver::EndAction, Maneuver::LChange, Maneuver::RChange, Maneuver::LTurn, Maneuver::RTurn];
+        let mut dropped = [0usize; 5];
+        let drives = 2000;
+        for seed in 0..drives {
+            for (k, &m) in classes.iter().enumerate() {
+                // Two episodes of the class in the drive: the same fate.
+                let fates: Vec<bool> = [300, 900]
+                    .iter()
+                    .map(|&at| {
+                        let mut ep = episode(m, at);
+                        drop_speed(&mut ep, seed, Some(&pop));
+                        ep.outside.iter().all(|o| o.speed_kmh.is_none())
+                    })
+                    .collect();
+                assert_eq!(fates[0], fates[1], "seed {seed}: one drive, one sensor");
+                dropped[k] += usize::from(fates[0]);
+                // The class with the lowest share loses it only in drives without the sensor.
+                if m == Maneuver::LChange && fates[0] {
+                    assert!(pop.lacks_speed(seed));
+                }
+            }
+        }
+        for (k, &m) in classes.iter().enumerate() {
+            let share = dropped[k] as f64 / drives as f64;
+            assert!((share - speed_unknown_share(m)).abs() < 0.03, "{m:?}: {share}");
+        }
+        // Without a population: per episode, so two episodes of a drive differ somewhere.
+        let differ = (0..200).any(|seed| {
+            let (mut a, mut b) = (episode(Maneuver::EndAction, 300), episode(Maneuver::EndAction, 900));
+            drop_speed(&mut a, seed, None);
+            drop_speed(&mut b, seed, None);
+            a.outside[0].speed_kmh != b.outside[0].speed_kmh
+        });
+        assert!(differ);
     }
 
     #[test]
