@@ -306,16 +306,12 @@ pub fn fit_population(episodes: &[Episode], name: &str) -> (DriverPopulation, Po
     distraction_rate.per_unit = mean_rate.max(1e-9);
 
     // A drive without the speed sensor: most of its events know no speed
-    // (the real drives are all one or the other but for 9 of 354).
-    // Over the drives the traits are measured on.
+    // (the real drives are all one or the other but for 9 of 354); counted
+    // over the drives the traits are measured on.
     let lacking: BTreeSet<String> = speed_known.iter().filter(|(d, &(n, k))| 2 * k < n && drives.contains(*d)).map(|(d, _)| d.clone()).collect();
-    let share = if lacking.len() >= MIN_SETUP_DRIVES && drives.len() - lacking.len() >= MIN_SETUP_DRIVES {
-        round(lacking.len() as f64 / drives.len() as f64, 4)
-    } else {
-        0.0
-    };
-    let none = BTreeSet::new();
-    let lacking = if share > 0.0 { lacking } else { none };
+    let both_setups = lacking.len() >= MIN_SETUP_DRIVES && drives.len() - lacking.len() >= MIN_SETUP_DRIVES;
+    let share = if both_setups { round(lacking.len() as f64 / drives.len() as f64, 4) } else { 0.0 };
+    let lacking = if both_setups { lacking } else { BTreeSet::new() };
     let mut report = PopulationReport {
         drives: drives.len(),
         events: episodes.len(),
