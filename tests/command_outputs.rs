@@ -373,6 +373,23 @@ fn check_realism_targets(r: &Value, line: &Value, params: &Path) {
     for key in ["f1", "fpp", "pr", "re"] {
         assert_eq!(f64_of(&r["real_extractor"], key), f64_of(&on_real, key), "{key}: {}", r["real_extractor"]);
     }
+    // The model on real drives it never trained on: the published fold 1
+    // training side opens with the first window of 293 of the real events,
+    // of 226 drives; the other drives hold 158 events. The groups by
+    // tracked span add up on both sides.
+    let u = &r["real_unseen_drives"];
+    assert_eq!((u64_of(&u["overlap"], "trained_events"), u64_of(&u["overlap"], "seen_drives")), (293, 226), "{u}");
+    assert_eq!((u64_of(&u["overlap"], "unseen_events"), u64_of(&u["overlap"], "unseen_drives")), (158, 131), "{u}");
+    let strata = u["strata"].as_array().expect("strata");
+    assert_eq!(strata.len(), 3, "{u}");
+    let n = |s: &Value| if s.is_null() { 0 } else { u64_of(s, "events") };
+    for side in ["real", "synthetic"] {
+        assert_eq!(n(&strata[0][side]), n(&strata[1][side]) + n(&strata[2][side]), "{side}: {u}");
+    }
+    assert_eq!(n(&strata[0]["real"]), 158);
+    assert_eq!(n(&strata[0]["synthetic"]), u64_of(&r["trts"], "events"));
+    assert_eq!(f64_of(&strata[0]["synthetic"], "f1"), f64_of(&r["trts"], "f1"));
+    assert!(close(f64_of(&line["unseen_drives"], "re"), f64_of(&strata[0]["real"], "re")), "{line}");
     let t = &r["targets"];
     let keys: Vec<&str> = t.as_object().expect("targets").keys().map(String::as_str).collect();
     assert_eq!(keys.len(), 8, "{t}");

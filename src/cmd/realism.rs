@@ -22,14 +22,15 @@ use anticipator::paper::report::PaperRow;
 use anticipator::paper::rnn_fitter::RnnFitter;
 use anticipator::paper::{evaluate, FoldData, Protocol};
 use anticipator::realism::{
-    feature_distances, forest_auc, logistic_auc, real_fold, single_feature_aucs, top_separating, DomainAuc, FeatureDistance, ForestAuc,
-    ForestConfig, RealFold, Sequences, SingleFeatureAuc,
+    feature_distances, forest_auc, logistic_auc, real_fold, single_feature_aucs, top_separating, unseen_drive_events, DomainAuc, FeatureDistance, ForestAuc,
+    ForestConfig, RealFold, Sequences, SingleFeatureAuc, TrainingOverlap,
 };
 use anticipator::scoring::score;
 use anticipator::sequence_model::SequenceModel;
 use anticipator::setting::Setting;
 use anticipator::train::data::{augmented_training_set, Event};
-use anticipator::Episode;
+use anticipator::class_mix::at_mix;
+use anticipator::{Episode, Maneuver};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
@@ -227,6 +228,105 @@ fn real_reference(model: &Model) -> Option<RealReference> {
     }
 }
 
+/// The model on the real events of drives its training fold holds none of
+/// (`anticipator::realism::unseen_drive_events`): drives as new to it as
+/// every synthetic one, where the published test side shares drives with
+/// the training side. Scored as TRTS is, at the model's threshold, beside
+/// TRTS itself, in all and by how much of the 6 s was tracked: the
+/// published folds hold hardly any late-tracked event, so the model never
+/// trained on one, and a fifth of the real events are late-tracked.
+#[derive(Debug, Clone, Serialize)]
+struct UnseenReference {
+    source: String,
+    overlap: TrainingOverlap,
+    strata: Vec<Stratum>,
+}
+
+/// One group of events, real (unseen drives) and synthetic.
+#[derive(Debug, Clone, Serialize)]
+struct Stratum {
+    events: &'static str,
+    real: Option<Scores>,
+    synthetic: Option<Scores>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct Scores {
+    events: u64,
+    pr: f64,
+    re: f64,
+    f1: f64,
+    ttm_s: f64,
+    fpp: f64,
+    /// The real events' F1 with their classes weighted to the synthetic
+    /// group's shares (the paper's precision falls with the share of
+    /// straight events); `None` on the synthetic side.
+    f1_at_synthetic_mix: Option<f64>,
+}
+
+/// Windows of an event tracked from at least 6 s before its maneuver.
+const FULL_WINDOWS: usize = 7;
+
+type Scored = (Vec<Vec<f32>>, Maneuver);
+
+fn strata_of(scored: &[Scored]) -> [(&'static str, Vec<Scored>); 3] {
+    let pick = |keep: &dyn Fn(usize) -> bool| scored.iter().filter(|(p, _)| keep(p.len())).cloned().collect::<Vec<_>>();
+    [
+        ("all", scored.to_vec()),
+        ("tracked 6 s (7 windows)", pick(&|n| n >= FULL_WINDOWS)),
+        ("tracked late (fewer windows)", pick(&|n| n < FULL_WINDOWS)),
+    ]
+}
+
+fn scores(set: &[Scored], classes: &[Maneuver], threshold: f32, mix_of: Option<&[Scored]>) -> Result<Option<Scores>> {
+    if set.is_empty() {
+        return Ok(None);
+    }
+    let r = score(set, classes, threshold)?;
+    let f1_at_synthetic_mix = mix_of.and_then(|other| {
+        let mix: Vec<(Maneuver, u64)> = classes.iter().map(|&c| (c, other.iter().filter(|(_, m)| *m == c).count() as u64)).collect();
+        at_mix(&r.confusion, &mix).map(|m| m.f1_macro)
+    });
+    Ok(Some(Scores { events: r.events, pr: r.pr_macro, re: r.re_macro, f1: r.f1_macro, ttm_s: r.ttm_s, fpp: r.fpp, f1_at_synthetic_mix }))
+}
+
+fn unseen_reference(model: &Model, real: &[Episode], trts: &[anticipator::episode_eval::EpisodeProbs]) -> Result<Option<UnseenReference>> {
+    let card = model.card();
+    let Some(rel) = published_fold_of(&card.provenance.data) else { return Ok(None) };
+    let dir = data_dir::or_default(None, "folds")?.join(rel);
+    data_dir::require_dir(&dir, "the model's published fold")?;
+    let fold = read_fold(&dir)?;
+    let classes = card.setting.classes();
+    let layout = model.layout();
+    let featured: Vec<(&str, Maneuver, Vec<Vec<f32>>)> = real
+        .iter()
+        .filter(|ep| classes.contains(&ep.maneuver))
+        .map(|ep| (ep.id.as_str(), ep.maneuver, extract_f32(ep, layout)))
+        .filter(|(_, _, f)| !f.is_empty())
+        .collect();
+    let firsts: Vec<(&str, &[f32])> = featured.iter().map(|(id, _, f)| (*id, f[0].as_slice())).collect();
+    let (unseen, overlap) = unseen_drive_events(&firsts, &fold.train.sequences);
+    let unseen: std::collections::BTreeSet<&str> = unseen.into_iter().collect();
+    let real_scored = featured
+        .iter()
+        .filter(|(id, _, _)| unseen.contains(id))
+        .map(|(id, actual, f)| model.sequence(f).map(|p| (p, *actual)).with_context(|| format!("real event {id}")))
+        .collect::<Result<Vec<Scored>>>()?;
+    if real_scored.is_empty() {
+        return Ok(None);
+    }
+    let syn_scored: Vec<Scored> = trts.iter().map(|e| (e.step_probs.clone(), e.actual)).collect();
+    let threshold = model.threshold();
+    let strata = strata_of(&real_scored)
+        .into_iter()
+        .zip(strata_of(&syn_scored))
+        .map(|((events, r), (_, s))| {
+            Ok(Stratum { events, real: scores(&r, classes, threshold, Some(&s))?, synthetic: scores(&s, classes, threshold, None)? })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Some(UnseenReference { source: format!("real events of the drives folds/{rel} does not train on"), overlap, strata }))
+}
+
 /// The domain classifiers and single-feature figures.
 struct Domain {
     logistic: [DomainAuc; 2],
@@ -335,6 +435,29 @@ fn anticipator_md(md: &mut String, r: &Runs<'_>) {
     }
 }
 
+/// TRTS beside the model on unseen real drives: what "behaves as on real
+/// data" compares when neither side was trained on.
+fn unseen_md(md: &mut String, u: Option<&UnseenReference>) {
+    let Some(u) = u else { return };
+    let o = &u.overlap;
+    let _ = writeln!(
+        md,
+        "\n## The model on real drives it was never trained on\n\n{}: {} of the real events open one of its training sequences, and their {} drives are half seen (the published folds were cut by event); {} events of {} other drives remain, none trained on. Every synthetic drive is new to the model: these are its real counterpart. Real F1 is read at the synthetic group's class mix; TRTS columns are the synthetic episodes.\n",
+        u.source, o.trained_events, o.seen_drives, o.unseen_events, o.unseen_drives
+    );
+    md.push_str("| events | real: n | real Re | real fpp | real F1 | synthetic: n | synthetic Re | synthetic fpp | synthetic F1 |\n|---|---|---|---|---|---|---|---|---|\n");
+    let cells = |s: Option<&Scores>, real: bool| match s {
+        None => "- | - | - | -".to_string(),
+        Some(s) => {
+            let f1 = if real { s.f1_at_synthetic_mix.unwrap_or(s.f1) } else { s.f1 };
+            format!("{} | {:.3} | {:.3} | {f1:.3}", s.events, s.re, s.fpp)
+        }
+    };
+    for st in &u.strata {
+        let _ = writeln!(md, "| {} | {} | {} |", st.events, cells(st.real.as_ref(), true), cells(st.synthetic.as_ref(), false));
+    }
+}
+
 fn auc_line(name: &str, a: &DomainAuc) -> String {
     format!("| {name} | {:.3} ± {:.3} | {} | {} | {} |\n", a.auc_mean, a.auc_se, a.folds, a.real_sequences, a.synthetic_sequences)
 }
@@ -425,6 +548,11 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     let trts = evaluate_episodes(&model, &synthetic, model.threshold())?;
     let real_ref = real_reference(&model);
     let real_extractor = evaluate_episodes(&model, &real, model.threshold())?;
+    let unseen = unseen_reference(&model, &real, &trts.scored).unwrap_or_else(|e| {
+        // The report is still worth writing without this row.
+        eprintln!("warning: the model on unseen real drives not measured: {e:#}");
+        None
+    });
     let tstr_row = if a.no_tstr { None } else { Some(tstr(&a, &real, &synthetic)?) };
     // A set too small or one-sided for calibrate's reading (no straight
     // episode, too few frames) still gets the rest of the report.
@@ -451,6 +579,7 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
             "pr": real_extractor.report.pr_macro, "re": real_extractor.report.re_macro, "f1": real_extractor.report.f1_macro,
             "ttm_s": real_extractor.report.ttm_s, "fpp": real_extractor.report.fpp, "events": real_extractor.report.events,
         },
+        "real_unseen_drives": unseen,
         "tstr": tstr_row.as_ref().map(|r| serde_json::json!({
             "model": "f-rnn-el", "protocol": "validation (selection on held-out synthetic events)",
             "pr": r.pr.mean, "re": r.re.mean, "f1": r.f1.mean, "ttm_s": r.ttm_s.mean, "fpp": r.fpp.mean,
@@ -477,6 +606,7 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     summary_md(&mut md, &targets);
     let runs = Runs { model: &model, tstr: tstr_row.as_ref(), trts: &trts.report, real: real_ref.as_ref(), real_extractor: &real_extractor.report };
     anticipator_md(&mut md, &runs);
+    unseen_md(&mut md, unseen.as_ref());
     classifiers_md(&mut md, &d);
     separating_md(&mut md, &d);
     distances_md(&mut md, &distances);
@@ -495,6 +625,9 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
         "trts_f1": trts.report.f1_macro,
         "trts_fpp": trts.report.fpp,
         "real_fpp": real_ref.as_ref().map(|r| r.fpp),
+        "unseen_drives": unseen.as_ref().and_then(|u| u.strata.first()).and_then(|s| s.real.as_ref()).map(|r| serde_json::json!({
+            "re": r.re, "fpp": r.fpp, "f1_at_synthetic_mix": r.f1_at_synthetic_mix, "events": r.events,
+        })),
         "auc_face13": d.logistic[0].auc_mean,
         "auc_head_pose16": d.logistic[1].auc_mean,
         "forest_auc_face13": d.forest[0].auc.auc_mean,

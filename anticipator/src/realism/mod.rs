@@ -5,7 +5,9 @@
 //! logistic regression and of a random forest), how well each summary
 //! feature does alone ([`single`]), and the real events of one drive-grouped
 //! fold ([`real_fold`]) so that a population fitted on the other folds can be
-//! measured against drives it never saw.
+//! measured against drives it never saw, and the real events of drives a
+//! model was never trained on ([`unseen_drive_events`]), the yardstick of
+//! the model on synthetic drives.
 //!
 //! Values in, values out: the caller reads the episodes and writes the
 //! report; TSTR and TRTS are training and scoring runs the caller makes
@@ -17,12 +19,14 @@ mod domain;
 mod real_fold;
 mod single;
 mod summary;
+mod unseen;
 
 pub use distance::{feature_distances, FeatureDistance};
 pub use domain::{forest_auc, logistic_auc, DomainAuc, ForestAuc, ForestConfig, Importance};
 pub use real_fold::{fold_members, real_fold, RealFold};
 pub use single::{single_feature_aucs, top_separating, SingleFeatureAuc};
 pub use summary::{summary_names, Sequences};
+pub use unseen::{unseen_drive_events, TrainingOverlap};
 
 use crate::features::{extract_f32, FeatureLayout};
 use crate::{Episode, Maneuver};
