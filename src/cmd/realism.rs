@@ -262,6 +262,15 @@ struct Scores {
     /// group's shares (the paper's precision falls with the share of
     /// straight events); `None` on the synthetic side.
     f1_at_synthetic_mix: Option<f64>,
+    /// Each maneuver's recall, and its events.
+    per_class: Vec<ClassRecall>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct ClassRecall {
+    maneuver: Maneuver,
+    events: u64,
+    recall: f64,
 }
 
 /// Windows of an event tracked from at least 6 s before its maneuver.
@@ -287,7 +296,8 @@ fn scores(set: &[Scored], classes: &[Maneuver], threshold: f32, mix_of: Option<&
         let mix: Vec<(Maneuver, u64)> = classes.iter().map(|&c| (c, other.iter().filter(|(_, m)| *m == c).count() as u64)).collect();
         at_mix(&r.confusion, &mix).map(|m| m.f1_macro)
     });
-    Ok(Some(Scores { events: r.events, pr: r.pr_macro, re: r.re_macro, f1: r.f1_macro, ttm_s: r.ttm_s, fpp: r.fpp, f1_at_synthetic_mix }))
+    let per_class = r.per_class.iter().map(|c| ClassRecall { maneuver: c.maneuver, events: c.actual, recall: c.recall }).collect();
+    Ok(Some(Scores { events: r.events, pr: r.pr_macro, re: r.re_macro, f1: r.f1_macro, ttm_s: r.ttm_s, fpp: r.fpp, f1_at_synthetic_mix, per_class }))
 }
 
 fn unseen_reference(model: &Model, real: &[Episode], trts: &[anticipator::episode_eval::EpisodeProbs]) -> Result<Option<UnseenReference>> {
@@ -455,6 +465,13 @@ fn unseen_md(md: &mut String, u: Option<&UnseenReference>) {
     };
     for st in &u.strata {
         let _ = writeln!(md, "| {} | {} | {} |", st.events, cells(st.real.as_ref(), true), cells(st.synthetic.as_ref(), false));
+    }
+    md.push_str("\nRecall by maneuver (events), real unseen drives against synthetic:\n\n| events | maneuver | real | synthetic |\n|---|---|---|---|\n");
+    for st in &u.strata {
+        let (Some(r), Some(s)) = (&st.real, &st.synthetic) else { continue };
+        for (a, b) in r.per_class.iter().zip(&s.per_class) {
+            let _ = writeln!(md, "| {} | {} | {:.2} ({}) | {:.2} ({}) |", st.events, a.maneuver.name(), a.recall, a.events, b.recall, b.events);
+        }
     }
 }
 
