@@ -300,7 +300,12 @@ fn scores(set: &[Scored], classes: &[Maneuver], threshold: f32, mix_of: Option<&
     Ok(Some(Scores { events: r.events, pr: r.pr_macro, re: r.re_macro, f1: r.f1_macro, ttm_s: r.ttm_s, fpp: r.fpp, f1_at_synthetic_mix, per_class }))
 }
 
-fn unseen_reference(model: &Model, real: &[Episode], trts: &[anticipator::episode_eval::EpisodeProbs]) -> Result<Option<UnseenReference>> {
+fn unseen_reference(
+    model: &Model,
+    real: &[Episode],
+    on_real: &[anticipator::episode_eval::EpisodeProbs],
+    trts: &[anticipator::episode_eval::EpisodeProbs],
+) -> Result<Option<UnseenReference>> {
     let card = model.card();
     let Some(rel) = published_fold_of(&card.provenance.data) else { return Ok(None) };
     let dir = data_dir::or_default(None, "folds")?.join(rel);
@@ -308,20 +313,17 @@ fn unseen_reference(model: &Model, real: &[Episode], trts: &[anticipator::episod
     let fold = read_fold(&dir)?;
     let classes = card.setting.classes();
     let layout = model.layout();
-    let featured: Vec<(&str, Maneuver, Vec<Vec<f32>>)> = real
+    // The events the model was scored on (`on_real`), by their first window.
+    let scored_ids: std::collections::BTreeSet<&str> = on_real.iter().map(|e| e.id.as_str()).collect();
+    let firsts: Vec<(&str, Vec<f32>)> = real
         .iter()
-        .filter(|ep| classes.contains(&ep.maneuver))
-        .map(|ep| (ep.id.as_str(), ep.maneuver, extract_f32(ep, layout)))
-        .filter(|(_, _, f)| !f.is_empty())
+        .filter(|ep| scored_ids.contains(ep.id.as_str()))
+        .filter_map(|ep| extract_f32(ep, layout).into_iter().next().map(|w| (ep.id.as_str(), w)))
         .collect();
-    let firsts: Vec<(&str, &[f32])> = featured.iter().map(|(id, _, f)| (*id, f[0].as_slice())).collect();
-    let (unseen, overlap) = unseen_drive_events(&firsts, &fold.train.sequences);
+    let borrowed: Vec<(&str, &[f32])> = firsts.iter().map(|(id, w)| (*id, w.as_slice())).collect();
+    let (unseen, overlap) = unseen_drive_events(&borrowed, &fold.train.sequences);
     let unseen: std::collections::BTreeSet<&str> = unseen.into_iter().collect();
-    let real_scored = featured
-        .iter()
-        .filter(|(id, _, _)| unseen.contains(id))
-        .map(|(id, actual, f)| model.sequence(f).map(|p| (p, *actual)).with_context(|| format!("real event {id}")))
-        .collect::<Result<Vec<Scored>>>()?;
+    let real_scored: Vec<Scored> = on_real.iter().filter(|e| unseen.contains(e.id.as_str())).map(|e| (e.step_probs.clone(), e.actual)).collect();
     if real_scored.is_empty() {
         return Ok(None);
     }
@@ -565,7 +567,7 @@ pub fn run(a: RealismArgs) -> Result<ExitCode> {
     let trts = evaluate_episodes(&model, &synthetic, model.threshold())?;
     let real_ref = real_reference(&model);
     let real_extractor = evaluate_episodes(&model, &real, model.threshold())?;
-    let unseen = unseen_reference(&model, &real, &trts.scored).unwrap_or_else(|e| {
+    let unseen = unseen_reference(&model, &real, &real_extractor.scored, &trts.scored).unwrap_or_else(|e| {
         // The report is still worth writing without this row.
         eprintln!("warning: the model on unseen real drives not measured: {e:#}");
         None
