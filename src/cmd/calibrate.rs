@@ -123,8 +123,9 @@ pub fn run(a: CalibrateArgs) -> Result<ExitCode> {
         real.median, real.p90, seen.median, seen.p90, profile.head.natural_frequency_rad_s, profile.head.glance_speed_log_sd
     );
     println!(
-        "  distraction {:.2}/min of road time, {:.2} s, {:.0}% left; track loss {:.2}/min frontal, {:.2}/min turned",
+        "  distraction {:.2}/min of road time (x{:.2} at intersections), {:.2} s, {:.0}% left; track loss {:.2}/min frontal, {:.2}/min turned",
         report.distraction_per_min,
+        report.distraction_intersection_factor,
         report.distraction_duration_s.median,
         100.0 * report.distraction_left_share,
         report.loss_per_min,

@@ -169,7 +169,13 @@ pub struct CalibrationReport {
     pub rchange: ClassFit,
     pub lturn: ClassFit,
     pub rturn: ClassFit,
+    /// Straight-event glances per minute of road time, over the events not
+    /// at an intersection (the fit's simulated drive has none).
     pub distraction_per_min: f64,
+    /// The rate over the straight events at an intersection (flagged at
+    /// their last frame) divided by [`Self::distraction_per_min`]; 1 with
+    /// under a minute of such road time.
+    pub distraction_intersection_factor: f64,
     pub distraction_duration_s: Summary,
     pub distraction_left_share: f64,
     /// Share of the straight events tracked whole with a feature window
@@ -862,6 +868,8 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
     let (mut tracked_s, mut turned_s) = (0.0, 0.0);
     let (mut whole, mut with_window_glance) = (0usize, 0usize);
     let loss_yaw = base.tracker.loss_yaw_rad;
+    // Straight glances and road time (s) away from intersections, and at one.
+    let mut by_place = [(0usize, 0.0f64); 2];
     for ep in episodes {
         let dev = yaw_deviation(ep);
         let frames = &ep.inside[ep.first_tracked_frame..ep.first_tracked_frame + dev.len()];
@@ -897,6 +905,10 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
         }
         if ep.maneuver == Maneuver::EndAction {
             let g = glances(&dev);
+            let at_intersection = ep.outside.get(ep.maneuver_start_frame).is_some_and(|o| o.intersection == Some(true));
+            let near = &mut by_place[usize::from(at_intersection)];
+            near.0 += g.len();
+            near.1 += dev.len() as f64 / FPS - g.iter().map(|g| (g.end - g.start) as f64 / FPS).sum::<f64>();
             n_glances += g.len();
             left += g.iter().filter(|g| g.peak_rad > 0.0).count();
             straight_peaks.extend(g.iter().map(|g| g.peak_rad.abs()));
@@ -905,7 +917,13 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
             road_s += dev.len() as f64 / FPS - away;
         }
     }
-    r.distraction_per_min = if road_s > 0.0 { n_glances as f64 / road_s * 60.0 } else { 0.0 };
+    let rate = |(n, road): (usize, f64)| (road > 0.0).then(|| n as f64 / road * 60.0);
+    let overall = if road_s > 0.0 { n_glances as f64 / road_s * 60.0 } else { 0.0 };
+    r.distraction_per_min = rate(by_place[0]).unwrap_or(overall);
+    r.distraction_intersection_factor = match rate(by_place[1]) {
+        Some(at) if by_place[1].1 >= MIN_INTERSECTION_ROAD_S && r.distraction_per_min > 0.0 => (at / r.distraction_per_min).clamp(0.0, 20.0),
+        _ => 1.0,
+    };
     r.distraction_duration_s = Summary::of(&durations);
     r.distraction_peak_abs_rad = Summary::of(&straight_peaks);
     r.distraction_left_share = if n_glances > 0 { left as f64 / n_glances as f64 } else { 0.5 };
@@ -915,6 +933,10 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
     r.loss_turned_per_min = if turned_s > 1.0 { losses_turned as f64 / turned_s * 60.0 } else { base.tracker.loss_rate_turned_per_min };
     r.loss_duration_s = Summary::of(&loss_len);
 }
+
+/// Road time (s) of straight events at an intersection below which their
+/// glance rate is not read apart from the others'.
+const MIN_INTERSECTION_ROAD_S: f64 = 60.0;
 
 /// Simulated frames every fit by simulation measures on (the distraction,
 /// the pivot, the head's speed, the pose errors): 40 minutes of driving,
@@ -1432,6 +1454,7 @@ fn apply(base: &DriverProfile, r: &CalibrationReport) -> DriverProfile {
 
     // Distraction, with the left/right share of the mix.
     p.distraction.rate_per_min = round(r.distraction_per_min.clamp(0.0, 120.0), 3);
+    p.distraction.intersection_rate_factor = round(r.distraction_intersection_factor, 3);
     p.distraction.duration = round_dist(dist(&r.distraction_duration_s, base.distraction.duration, 0.2));
     p.distraction.mix.set_left_share(r.distraction_left_share.clamp(0.0, 1.0));
     p.distraction.mix = p.distraction.mix.rounded();

@@ -36,7 +36,21 @@ pub fn inside_stream(frame_count: usize, intentions: &[CueIntention], profile: &
 
 /// [`inside_stream`] with the ground truth behind it.
 pub fn simulate_inside(frame_count: usize, intentions: &[CueIntention], profile: &DriverProfile, seed: u64) -> InsideTrace {
-    let mut stream = InsideStream::new(frame_count, intentions, profile, seed);
+    simulate_inside_on_road(frame_count, intentions, &[], profile, seed)
+}
+
+/// [`simulate_inside`] on a road with intersections: `near_intersections_s`
+/// are the spans (s, sorted, disjoint) where the car drives straight
+/// toward or through one, where the driver glances more
+/// (`distraction.intersection_rate_factor`).
+pub fn simulate_inside_on_road(
+    frame_count: usize,
+    intentions: &[CueIntention],
+    near_intersections_s: &[(f64, f64)],
+    profile: &DriverProfile,
+    seed: u64,
+) -> InsideTrace {
+    let mut stream = InsideStream::new(frame_count, intentions, near_intersections_s, profile, seed);
     let mut head_poses = Vec::with_capacity(frame_count);
     let mut frames = Vec::with_capacity(frame_count);
     for (pose, frame) in stream.by_ref() {
@@ -70,11 +84,17 @@ pub struct InsideStream<'p> {
 }
 
 impl<'p> InsideStream<'p> {
-    pub fn new(frame_count: usize, intentions: &[CueIntention], profile: &'p DriverProfile, seed: u64) -> InsideStream<'p> {
+    pub fn new(
+        frame_count: usize,
+        intentions: &[CueIntention],
+        near_intersections_s: &[(f64, f64)],
+        profile: &'p DriverProfile,
+        seed: u64,
+    ) -> InsideStream<'p> {
         let rate_hz = profile.camera.frame_rate_hz;
         let dt_s = 1.0 / rate_hz;
         let duration_s = frame_count as f64 * dt_s;
-        let (plan, cue_onsets) = plan_drive(profile.gaze(), duration_s, intentions, &mut stream_rng(seed, 1));
+        let (plan, cue_onsets) = plan_drive(profile.gaze(), duration_s, intentions, near_intersections_s, &mut stream_rng(seed, 1));
         let face = Face3d::from_spec(&profile.face);
         let camera = CabinCamera::new(&profile.camera, &face);
         let rest_yaw_rad = camera.head_euler_in_camera(&HeadPose::default())[1];

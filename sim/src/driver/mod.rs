@@ -16,6 +16,6 @@ pub mod profile;
 pub mod spread;
 pub mod sweep_fit;
 
-pub use inside::{inside_stream, simulate_inside, InsideStream, InsideTrace};
+pub use inside::{inside_stream, simulate_inside, simulate_inside_on_road, InsideStream, InsideTrace};
 pub use population::DriverPopulation;
 pub use profile::{DriverProfile, ProfileError};

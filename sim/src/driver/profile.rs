@@ -208,6 +208,9 @@ impl DriverProfile {
         if !(d.rate_per_min.is_finite() && (0.0..=120.0).contains(&d.rate_per_min)) {
             return bad("distraction.rate_per_min", "must be in [0, 120]");
         }
+        if !(d.intersection_rate_factor.is_finite() && (0.0..=20.0).contains(&d.intersection_rate_factor)) {
+            return bad("distraction.intersection_rate_factor", "must be in [0, 20]");
+        }
         if !(d.yaw_scale.is_finite() && d.yaw_scale > 0.0 && d.yaw_scale <= 2.0) {
             return bad("distraction.yaw_scale", "must be in (0, 2]");
         }

@@ -383,6 +383,11 @@ pub struct Distraction {
     /// with the maneuver cues, while glances on straight drives are smaller
     /// (fitted by `b4c calibrate`).
     pub yaw_scale: f64,
+    /// The rate's multiple in the 6 s before and while the car drives
+    /// straight through an intersection (the driver looks out for the
+    /// crossing street): the real straight events at one glance more
+    /// (fitted by `b4c calibrate`; 1 leaves the rate alone).
+    pub intersection_rate_factor: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -480,6 +485,7 @@ impl Default for Distraction {
             duration: DurationDist { mean_s: 0.9, sd_s: 0.4, min_s: 0.3, max_s: 2.5 },
             mix: DistractionMix::default(),
             yaw_scale: 1.0,
+            intersection_rate_factor: 1.0,
         }
     }
 }

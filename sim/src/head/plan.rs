@@ -224,8 +224,10 @@ pub struct DistractionProcess<'p> {
 
 impl DistractionProcess<'_> {
     /// Distraction glances over `[0, duration_s)`, skipping the windows in
-    /// `blocked` (cue sequences: the driver is busy with the maneuver).
-    pub fn plan(&self, duration_s: f64, blocked: &[(f64, f64)], rng: &mut Rng) -> Vec<Fixation> {
+    /// `blocked` (cue sequences: the driver is busy with the maneuver), at
+    /// `intersection_rate_factor` times the rate inside `near_intersections`
+    /// (sorted, disjoint: the driver looks out for the crossing street).
+    pub fn plan(&self, duration_s: f64, blocked: &[(f64, f64)], near_intersections: &[(f64, f64)], rng: &mut Rng) -> Vec<Fixation> {
         let d = &self.profile.distraction;
         let mut out = Vec::new();
         if d.rate_per_min <= 0.0 {
@@ -237,7 +239,8 @@ impl DistractionProcess<'_> {
             return out;
         }
         let mean_gap_s = 60.0 / d.rate_per_min;
-        let mut t = exponential(rng, mean_gap_s);
+        let boost = RateBoost { windows: near_intersections, factor: d.intersection_rate_factor };
+        let mut t = boost.advance(0.0, exponential(rng, mean_gap_s));
         while t < duration_s {
             let dur_s = d.duration.sample(rng);
             let mut pick = rng.uniform() * total;
@@ -254,7 +257,7 @@ impl DistractionProcess<'_> {
             // A glance that would run into a cue window is not started; the
             // road clock goes on from the end of the window.
             if let Some(&(_, b_end)) = blocked.iter().find(|&&(b0, b1)| t < b1 && end_s > b0) {
-                t = b_end + exponential(rng, mean_gap_s);
+                t = boost.advance(b_end, exponential(rng, mean_gap_s));
                 continue;
             }
             let tg = &self.profile.targets;
@@ -266,9 +269,44 @@ impl DistractionProcess<'_> {
                 direction: Direction { yaw_rad: d.yaw_scale * (base.yaw_rad + tg.yaw_sd_rad * zy), pitch_rad: base.pitch_rad + tg.pitch_sd_rad * zp },
                 cause: FixationCause::Distraction,
             });
-            t = end_s + exponential(rng, mean_gap_s);
+            t = boost.advance(end_s, exponential(rng, mean_gap_s));
         }
         out
+    }
+}
+
+/// A rate `factor` times the base one inside `windows`: the road clock's
+/// exponential gaps are in base-rate time, so inside a window a gap takes
+/// 1 / factor of its length (an inhomogeneous Poisson process by time
+/// rescaling). Without windows a gap is its length, as before.
+struct RateBoost<'w> {
+    windows: &'w [(f64, f64)],
+    factor: f64,
+}
+
+impl RateBoost<'_> {
+    /// The time `gap` of base-rate time after `t`.
+    fn advance(&self, mut t: f64, mut gap: f64) -> f64 {
+        if !(self.factor > 0.0) || self.factor == 1.0 {
+            return t + gap;
+        }
+        let from = self.windows.partition_point(|w| w.1 <= t);
+        for &(w0, w1) in &self.windows[from..] {
+            if t + gap <= w0 {
+                return t + gap;
+            }
+            if t < w0 {
+                gap -= w0 - t;
+                t = w0;
+            }
+            let inside = (w1 - t) * self.factor;
+            if gap <= inside {
+                return t + gap / self.factor;
+            }
+            gap -= inside;
+            t = w1;
+        }
+        t + gap
     }
 }
 
@@ -277,6 +315,7 @@ pub fn plan_drive(
     profile: GazeParams<'_>,
     duration_s: f64,
     intentions: &[CueIntention],
+    near_intersections: &[(f64, f64)],
     rng: &mut Rng,
 ) -> (GazePlan, Vec<CueOnset>) {
     let (cues, onsets) = CuePlanner { profile }.plan(intentions, rng);
@@ -286,7 +325,7 @@ pub fn plan_drive(
         .map(|o| (o.onset_s - 1.0, intentions[o.intention].maneuver_start_s + 1.0))
         .collect();
     blocked.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let distraction = DistractionProcess { profile }.plan(duration_s, &blocked, rng);
+    let distraction = DistractionProcess { profile }.plan(duration_s, &blocked, near_intersections, rng);
     let mut fixations: Vec<Fixation> = cues.into_iter().chain(distraction).collect();
     fixations.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
     let sweeps = road_sweeps(profile, intentions);

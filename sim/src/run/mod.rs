@@ -191,16 +191,17 @@ fn drive(
     let (detected, maneuvers) = timers.time(Stage::Label, || label::detect_maneuvers(net, track.points(), &driver.intentions));
     label::settle_fates(&mut driver.intentions, &maneuvers, track.len());
     let cues = inside::cue_intentions(&driver.intentions, &maneuvers);
+    let near = inside::near_intersections_s(&outside, &cues);
     let frame_count = outside.len();
     let (mut inside, events) = if opts.keep_streams {
-        let inside = timers.time(Stage::Inside, || inside::simulate_driver(&driver.intentions, &maneuvers, frame_count, &profile, sc.seed));
+        let inside = timers.time(Stage::Inside, || inside::simulate_driver(&driver.intentions, &maneuvers, &outside, &profile, sc.seed));
         let events = timers.time(Stage::Label, || label::cut_events(sc, &detected, &driver.intentions, &maneuvers, &inside.frames, &outside));
         (inside, events)
     } else {
         // The stream goes by once for the episodes' windows; the writer
         // makes it again.
         let mut events = timers.time(Stage::Label, || label::cut_events(sc, &detected, &driver.intentions, &maneuvers, &[], &outside));
-        let mut stream = InsideStream::new(frame_count, &cues, &profile, sc.seed);
+        let mut stream = InsideStream::new(frame_count, &cues, &near, &profile, sc.seed);
         let wanted: &[GroundTruth] = if opts.keep_episodes { &events.ground_truth } else { &[] };
         events.episodes = timers.time(Stage::Inside, || inside::cut_streamed(sc, &mut stream, &outside, wanted));
         let track_losses = stream.track_losses();
@@ -214,12 +215,12 @@ fn drive(
     if let Some(out) = &opts.out {
         let held = opts.keep_streams;
         let (drive_inside, head_poses) = (&made.drive.inside, &made.inside.head_poses);
-        let (cues, profile) = (&cues, &profile);
+        let (cues, near, profile) = (&cues, &near, &profile);
         let source = move || -> Box<dyn Iterator<Item = (HeadPose, InsideFrame)> + Send + '_> {
             if held {
                 Box::new(head_poses.iter().copied().zip(drive_inside.iter().cloned()))
             } else {
-                Box::new(InsideStream::new(frame_count, cues, profile, sc.seed))
+                Box::new(InsideStream::new(frame_count, cues, near, profile, sc.seed))
             }
         };
         timers.time(Stage::Record, || recording::write_recording(out, sc, profile, &sumo_version, net, &params, &made, &source))?;
