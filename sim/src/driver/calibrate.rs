@@ -897,6 +897,12 @@ fn fit_distraction_and_losses(episodes: &[Episode], base: &DriverProfile, r: &mu
             }
         }
         let last_event_frames = ep.maneuver_start_frame.checked_sub(STRAIGHT_EVENT_FRAMES - 1).and_then(|lo| ep.inside.get(lo..=ep.maneuver_start_frame));
+        // Over every straight event, at an intersection or not, though the
+        // fit's simulated drive has none: read away from them only (0.272
+        // against 0.290) the rate fitted to it fell from 8.19 to 7.70 a
+        // minute, and the generated straight events, whose detected rate is
+        // already under the real one (6.7 against 7.2), told the domains
+        // apart more easily (logistic AUC 0.640 against 0.615, seeds 1-4).
         if let (Maneuver::EndAction, true, Some(frames)) = (ep.maneuver, tracked_whole(ep), last_event_frames) {
             if let Some(seen) = window_glance(frames) {
                 whole += 1;
