@@ -50,6 +50,9 @@ fn out_of_range_values_are_located() {
     let text = "[head]\nglance_speed_log_sd = -0.5\n";
     let e = DriverProfile::from_toml_str(text, "p.toml").unwrap_err();
     assert!(e.message.contains("glance_speed_log_sd") && e.line == 2, "{e}");
+    let text = "[distraction]\nrate_per_min = 4.0\nintersection_rate_factor = -1.0\n";
+    let e = DriverProfile::from_toml_str(text, "p.toml").unwrap_err();
+    assert!(e.message.contains("intersection_rate_factor") && e.line == 3, "{e}");
 }
 
 #[test]
