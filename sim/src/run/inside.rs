@@ -6,26 +6,11 @@ use anticipator::{Episode, Maneuver, OutsideFrame, Source};
 
 use anticipator::InsideFrame;
 
-use crate::driver::{simulate_inside_on_road, InsideStream, InsideTrace};
+use crate::driver::{InsideStream, InsideTrace};
 use crate::ego::driver::Intention;
-use crate::driver::DriverProfile;
 use crate::head::CueIntention;
 use crate::scenario::{Scenario, STEP_S};
 use crate::truth::labels::{self, GroundTruth};
-
-/// The inside stream of `frame_count` frames: cues end at each carried-out
-/// intention's labelled maneuver start (its executed time if no label
-/// matched); abandoned intentions give no cues.
-pub(super) fn simulate_driver(
-    intentions: &[Intention],
-    maneuvers: &[GroundTruth],
-    outside: &[OutsideFrame],
-    profile: &DriverProfile,
-    seed: u64,
-) -> InsideTrace {
-    let cues = cue_intentions(intentions, maneuvers);
-    simulate_inside_on_road(outside.len(), &cues, &near_intersections_s(outside, &cues), profile, seed)
-}
 
 /// Where the car drives straight toward or through an intersection: each
 /// run of frames flagged at one (the label's flag, 15 m either side),

@@ -194,7 +194,7 @@ fn drive(
     let near = inside::near_intersections_s(&outside, &cues);
     let frame_count = outside.len();
     let (mut inside, events) = if opts.keep_streams {
-        let inside = timers.time(Stage::Inside, || inside::simulate_driver(&driver.intentions, &maneuvers, &outside, &profile, sc.seed));
+        let inside = timers.time(Stage::Inside, || crate::driver::simulate_inside_on_road(frame_count, &cues, &near, &profile, sc.seed));
         let events = timers.time(Stage::Label, || label::cut_events(sc, &detected, &driver.intentions, &maneuvers, &inside.frames, &outside));
         (inside, events)
     } else {
