@@ -63,9 +63,13 @@ fn extractor_gives_finite_16_dim_features_with_the_glance_visible() {
             glance_windows += 1;
         }
         // The head-pose dims carry the glance: the yaw (dim 1) of some
-        // window drops below the first window's (looking left lowers it).
-        let min_yaw = f.iter().map(|w| w[1]).fold(f64::INFINITY, f64::min);
-        assert!(min_yaw < f[0][1] - 0.02, "seed {seed}: yaw dims {:?}", f.iter().map(|w| w[1]).collect::<Vec<_>>());
+        // window drops below the windows' median (looking left lowers it;
+        // a cue up to 6 s ahead may fall in the first window already).
+        let mut yaws: Vec<f64> = f.iter().map(|w| w[1]).collect();
+        let min_yaw = yaws.iter().copied().fold(f64::INFINITY, f64::min);
+        yaws.sort_by(f64::total_cmp);
+        let median = yaws[yaws.len() / 2];
+        assert!(min_yaw < median - 0.02, "seed {seed}: yaw dims {:?}", f.iter().map(|w| w[1]).collect::<Vec<_>>());
     }
     assert!(glance_windows >= 9, "only {glance_windows}/10 lane changes moved the face beyond the tracker's wobble");
 }
